@@ -1,0 +1,42 @@
+/* shellmesh: checking and repairing an input surface before meshing.
+ * Every defect is either repaired, with a warning in the report that counts it and names the
+ * first offending index, or refused with a status and a precise message. Nothing aborts. */
+#ifndef SM_REPAIR_H
+#define SM_REPAIR_H
+#include "mesh.h"
+#include "report.h"
+
+typedef struct sm_repair_opts {
+    double weld_tol;       /* duplicate-vertex tolerance relative to the bbox diagonal,
+                              default 1e-9 (0 = exact duplicates only) */
+    double min_area_rel;   /* triangles with area below min_area_rel * diag^2 are degenerate,
+                              default 1e-14 */
+    int allow_open;        /* 1: boundary edges give a warning, 0: SM_EOPEN (default 0) */
+    int allow_components;  /* 1: several components give a warning (default 1), 0: refused */
+    int allow_nonmanifold; /* 1: non-manifold edges give a warning, 0: SM_ENONMANIFOLD (0) */
+} sm_repair_opts;
+
+typedef struct sm_repair_stats {
+    size_t welded_vertices;      /* vertices merged into another within weld_tol */
+    size_t unused_vertices;      /* vertices referenced by no triangle, removed */
+    size_t degenerate_triangles; /* zero-area or repeated-index triangles, removed */
+    size_t duplicate_triangles;  /* same vertex set as an earlier triangle, removed */
+    size_t flipped_triangles;    /* reoriented to agree with their neighbours */
+    size_t components;           /* edge-connected components */
+    size_t inverted_components;  /* components flipped because they enclosed negative volume */
+    size_t boundary_edges;       /* edges used by one triangle (holes) */
+    size_t nonmanifold_edges;    /* edges used by more than two triangles */
+    int closed;                  /* 1 when no boundary and no non-manifold edges remain */
+} sm_repair_stats;
+
+void sm_repair_opts_default(sm_repair_opts *o);
+
+/* Checks and repairs m in place (arrays may be reallocated, vertices renumbered). Order:
+ * empty -> SM_EEMPTY; NaN/Inf -> SM_ENONFINITE; index >= nv -> SM_EINDEX; then weld
+ * duplicates, drop degenerate and duplicate triangles, drop unused vertices, classify edges,
+ * orient each component consistently, orient outward by enclosed volume (a component inside
+ * an odd number of others is a cavity and faces inward). stats may be NULL. */
+sm_status sm_repair(sm_mesh *m, const sm_repair_opts *o, sm_repair_stats *stats,
+                    sm_report *r);
+
+#endif

@@ -1,0 +1,33 @@
+/* shellmesh: Draco mesh decoding and encoding (the C++ library behind a C interface).
+ * Untrusted data: sm_draco_prefilter() checks the header and the counts it claims against the
+ * input size; sm_draco_decode_safe() decodes in a forked child under RLIMIT_AS / RLIMIT_CPU
+ * and validates the result, so a hostile stream costs one child process, never the caller. */
+#ifndef SM_DRACO_H
+#define SM_DRACO_H
+#include <stddef.h>
+#include "../core/mesh.h"
+#include "../core/report.h"
+#include "read.h"
+
+/* SM_OK if buf looks like a Draco 2.x triangle-mesh stream whose claimed sizes are plausible
+ * for n bytes and within lim; otherwise SM_EPARSE / SM_ELIMIT with the reason. */
+sm_status sm_draco_prefilter(const void *buf, size_t n, const sm_read_limits *lim,
+                             sm_report *r);
+/* Decodes in this process (trusted input only). Triangles use position-value indices. */
+sm_status sm_draco_decode(const void *buf, size_t n, const sm_read_limits *lim,
+                          sm_mesh **out, sm_report *r);
+
+typedef struct sm_draco_sandbox {
+    size_t max_memory;     /* RLIMIT_AS for the child, bytes; default 1 GiB */
+    unsigned cpu_seconds;  /* RLIMIT_CPU for the child; default 10 */
+} sm_draco_sandbox;
+
+/* prefilter + decode in a forked child + validation. sb may be NULL for defaults. */
+sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_read_limits *lim,
+                               const sm_draco_sandbox *sb, sm_mesh **out, sm_report *r);
+
+/* Encodes a triangle mesh (positions quantised to qbits, 0 = lossless-ish 20 bits) into a
+ * malloc'ed buffer the caller frees with sm_free(). */
+sm_status sm_draco_encode(const sm_mesh *m, int qbits, void **buf, size_t *n, sm_report *r);
+
+#endif

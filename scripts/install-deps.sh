@@ -1,0 +1,28 @@
+#!/bin/sh
+# Installs the Debian packages shellmesh needs, only those that are missing.
+# Used by the Makefile (make, make run, make test), .ci/run and docker/Dockerfile.
+set -eu
+
+PKGS="build-essential pkg-config libembree-dev libdraco-dev draco libmicrohttpd-dev \
+libcjson-dev libgmp-dev libpng-dev libomp-dev curl jq python3 python3-meshio gmsh tetgen"
+
+missing=""
+for p in $PKGS; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+        missing="$missing $p"
+    fi
+done
+
+if [ -z "$missing" ]; then
+    exit 0
+fi
+
+echo "install-deps: installing:$missing" >&2
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then
+    SUDO="sudo"
+fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq >&2
+# shellcheck disable=SC2086
+$SUDO apt-get install -y -qq --no-install-recommends $missing >&2
