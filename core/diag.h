@@ -1,0 +1,54 @@
+/* shellmesh: diagnostics of a finished shell: counts, volumes, measured fill and overlap,
+ * element quality. fill and overlap are measured by sampling: the points of a regular grid
+ * (samples cells along the longest bbox side, cell-centred) that lie inside the surface are
+ * tested against every tet that could contain them. */
+#ifndef SM_DIAG_H
+#define SM_DIAG_H
+#include <stddef.h>
+#include "mesh.h"
+#include "progress.h"
+#include "report.h"
+
+#define SM_DIAG_MAX_LAYERS 64
+#define SM_DIAG_MAX_STAGES 16
+#define SM_DIAG_HIST_BINS 18   /* dihedral histogram: 10-degree bins over [0, 180] */
+
+typedef struct sm_stage_time {
+    char name[24];
+    double seconds;
+} sm_stage_time;
+
+typedef struct sm_diag {
+    size_t surface_vertices, surface_triangles;
+    size_t points, tets;
+    int layers;
+    size_t tets_per_layer[SM_DIAG_MAX_LAYERS];
+    size_t inverted_tets;       /* det <= 0 in the canonical prism orientation */
+    size_t boundary_faces_missing; /* input triangles that are not a boundary face */
+    double surface_volume, tet_volume;
+    double fill, overlap, void_share;   /* shares of the interior, measured by sampling */
+    size_t samples_inside;              /* interior samples used */
+    double sample_spacing;              /* mesh units */
+    double fill_error_bound;            /* bound on |fill error| from boundary cells */
+    double min_dihedral_deg, mean_dihedral_deg, max_dihedral_deg;
+    size_t dihedral_hist[SM_DIAG_HIST_BINS];
+    double min_radius_ratio, mean_radius_ratio;  /* 3 r_in / R_circ, 1 = regular */
+    size_t radius_ratio_below_01;
+    /* extrusion */
+    double min_extrusion, mean_extrusion, max_extrusion;   /* mesh units */
+    size_t zero_extrusions;
+    size_t welded_points, dropped_tets, shortened_vertices;
+    int nstages;
+    sm_stage_time stages[SM_DIAG_MAX_STAGES];
+} sm_diag;
+
+/* Adds (or accumulates into) a named stage time. */
+void sm_diag_add_time(sm_diag *d, const char *stage, double seconds);
+
+/* Computes counts, volumes, quality and the sampled fill/overlap of tets against surface.
+ * samples: cells along the longest bbox side (e.g. 128). Leaves extrusion/weld/stage fields
+ * untouched. */
+sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *tets, int samples,
+                          const sm_progress *p, sm_diag *d, sm_report *r);
+
+#endif
