@@ -1,0 +1,310 @@
+/* shellmesh: the command-line tool: surface mesh file in, layered shell tet mesh file out,
+ * with diagnostics JSON, optional inner surface and traces, and a progress bar on stderr. */
+#include "core/alloc.h"
+#include "core/pipeline.h"
+#include "proto/diag_json.h"
+#include "proto/params.h"
+#include "proto/read.h"
+#include "proto/write.h"
+#include <errno.h>
+#include <getopt.h>
+#include <omp.h>
+#include <signal.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+enum {
+    EXIT_OK = 0,
+    EXIT_USAGE = 2,     /* bad command line or parameter */
+    EXIT_INPUT = 3,     /* input missing, unreadable or malformed */
+    EXIT_REFUSED = 4,   /* mesh refused by the checks (open, non-manifold, ...) */
+    EXIT_OUTPUT = 5,    /* an output file could not be written */
+    EXIT_INTERNAL = 6,  /* out of memory or internal error */
+    EXIT_CANCELED = 130 /* interrupted (SIGINT / SIGTERM) */
+};
+
+static atomic_int g_cancel;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    atomic_store(&g_cancel, 1);
+}
+
+typedef struct progress_state {
+    int tty, quiet;
+    char stage[32];
+    int last_pct;
+    double start;
+} progress_state;
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void on_progress(void *ud, const char *stage, double f)
+{
+    progress_state *ps = ud;
+    int pct = (int)(f * 100.0 + 0.5), same = strcmp(ps->stage, stage) == 0;
+    if (ps->quiet)
+        return;
+    if (pct < 0) pct = 0;
+    if (pct > 100) pct = 100;
+    if (ps->tty) {
+        char bar[31];
+        int n = pct * 30 / 100;
+        if (same && pct == ps->last_pct)
+            return;
+        if (!same && ps->stage[0])
+            fputc('\n', stderr);
+        for (int i = 0; i < 30; i++)
+            bar[i] = i < n ? '#' : '-';
+        bar[30] = 0;
+        fprintf(stderr, "\r%-12s [%s] %3d%%  %6.2f s", stage, bar, pct, now_s() - ps->start);
+        fflush(stderr);
+    } else {
+        /* plain lines: each stage's start and end, and every quarter in between */
+        if (same && pct / 25 == ps->last_pct / 25 && pct != 100)
+            return;
+        if (same && pct == ps->last_pct)
+            return;
+        fprintf(stderr, "progress: %s %d%% (%.2f s)\n", stage, pct, now_s() - ps->start);
+    }
+    snprintf(ps->stage, sizeof ps->stage, "%s", stage);
+    ps->last_pct = pct;
+}
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+        "usage: shellmesh INPUT -o OUTPUT [options]\n"
+        "\n"
+        "Turns a closed triangle surface mesh into a thick shell of tetrahedra: prism layers\n"
+        "between the surface and its inward extrusion toward the medial surface, each prism\n"
+        "split into 3 tetrahedra.\n"
+        "\n"
+        "INPUT   .obj .off .ply .stl .drc (format by extension, else sniffed)\n"
+        "OUTPUT  .msh (Gmsh 4.1 binary; --ascii for ASCII) .vtu .vtk .mesh .node (+ .ele)\n"
+        "\n"
+        "options:\n"
+        "  -o, --output FILE      tet mesh output (required)\n"
+        "  -m, --method NAME      extrusion method: sdf (default sdf)\n"
+        "  -r, --resolution N     distance field cells along the longest side, 8..512 (128)\n"
+        "      --rho R            normal test threshold, cos of accepted angle (0.9)\n"
+        "  -l, --layers L         prism layers, 1..64 (1)\n"
+        "      --spacing S        layer spacing: uniform or geometric (uniform)\n"
+        "      --ratio R          geometric spacing ratio (1.5)\n"
+        "      --max-length F     longest extrusion, fraction of the bbox diagonal (0.5)\n"
+        "      --weld-tol C       weld distance in grid cells, 0 = off (1.0)\n"
+        "      --diag-samples N   fill/overlap sampling cells along the longest side (128)\n"
+        "      --allow-open       accept meshes with holes (warning instead of error)\n"
+        "  -d, --diagnostics FILE write the diagnostics JSON object to FILE ('-' = stdout)\n"
+        "      --inner FILE       write the innermost extruded surface (.obj .ply .drc)\n"
+        "      --traces FILE      write each vertex's extrusion trace as OBJ polylines\n"
+        "      --ascii            ASCII variant of the output format where there is one\n"
+        "  -t, --threads T        worker threads (default: all cores)\n"
+        "  -q, --quiet            no progress output\n"
+        "  -h, --help             this text\n"
+        "\n"
+        "exit status: 0 ok, 2 bad arguments, 3 unreadable input, 4 mesh refused,\n"
+        "             5 output not written, 6 internal error, 130 interrupted\n");
+}
+
+static int write_traces(const char *path, const sm_result *res)
+{
+    FILE *f = fopen(path, "w");
+    const sm_traces *t = res->traces;
+    if (!f)
+        return -1;
+    fprintf(f, "# shellmesh extrusion traces: one polyline per surface vertex\n");
+    for (size_t i = 0; t && i < t->off[t->nv]; i++)
+        fprintf(f, "v %.9g %.9g %.9g\n", t->pts[3 * i], t->pts[3 * i + 1], t->pts[3 * i + 2]);
+    for (size_t v = 0; t && v < t->nv; v++) {
+        if (t->off[v + 1] - t->off[v] < 2)
+            continue;
+        fputc('l', f);
+        for (size_t i = t->off[v]; i < t->off[v + 1]; i++)
+            fprintf(f, " %zu", i + 1);
+        fputc('\n', f);
+    }
+    return fclose(f) == 0 ? 0 : -1;
+}
+
+static int exit_for(sm_status st)
+{
+    switch (st) {
+    case SM_OK: return EXIT_OK;
+    case SM_EINVAL: return EXIT_USAGE;
+    case SM_EIO: case SM_EPARSE: case SM_EFORMAT: case SM_ELIMIT: return EXIT_INPUT;
+    case SM_EEMPTY: case SM_ENONFINITE: case SM_EINDEX: case SM_EDEGENERATE:
+    case SM_ENONMANIFOLD: case SM_EOPEN: return EXIT_REFUSED;
+    case SM_ECANCELED: return EXIT_CANCELED;
+    default: return EXIT_INTERNAL;
+    }
+}
+
+static void print_warnings(const sm_report *r)
+{
+    for (size_t i = 0; i < r->nwarnings; i++)
+        fprintf(stderr, "shellmesh: warning: %s\n", r->warnings[i].message);
+}
+
+int main(int argc, char **argv)
+{
+    static const struct option opts[] = {
+        {"output", required_argument, 0, 'o'},   {"method", required_argument, 0, 'm'},
+        {"resolution", required_argument, 0, 'r'}, {"rho", required_argument, 0, 1},
+        {"layers", required_argument, 0, 'l'},   {"spacing", required_argument, 0, 2},
+        {"ratio", required_argument, 0, 3},      {"max-length", required_argument, 0, 4},
+        {"weld-tol", required_argument, 0, 5},   {"diag-samples", required_argument, 0, 6},
+        {"allow-open", no_argument, 0, 7},       {"diagnostics", required_argument, 0, 'd'},
+        {"inner", required_argument, 0, 8},      {"traces", required_argument, 0, 9},
+        {"ascii", no_argument, 0, 10},           {"threads", required_argument, 0, 't'},
+        {"quiet", no_argument, 0, 'q'},          {"help", no_argument, 0, 'h'},
+        {0, 0, 0, 0}};
+    const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
+    int ascii = 0, quiet = 0, c, rc = EXIT_OK;
+    sm_params params;
+    sm_tet_format fmt;
+    sm_report rep;
+    sm_mesh *mesh = NULL;
+    sm_result *res = NULL;
+    sm_status st;
+    progress_state ps;
+    sm_progress prog;
+    char *json = NULL;
+
+    sm_params_default(&params);
+    sm_report_init(&rep);
+    while ((c = getopt_long(argc, argv, "o:m:r:l:d:t:qh", opts, NULL)) != -1) {
+        const char *name = NULL;
+        switch (c) {
+        case 'o': out_path = optarg; break;
+        case 'm': name = "method"; break;
+        case 'r': name = "resolution"; break;
+        case 1: name = "rho"; break;
+        case 'l': name = "layers"; break;
+        case 2: name = "spacing"; break;
+        case 3: name = "ratio"; break;
+        case 4: name = "max_length"; break;
+        case 5: name = "weld_tol"; break;
+        case 6: name = "diag_samples"; break;
+        case 7: params.repair.allow_open = 1; break;
+        case 'd': diag_path = optarg; break;
+        case 8: inner_path = optarg; break;
+        case 9: traces_path = optarg; params.keep_traces = 1; break;
+        case 10: ascii = 1; break;
+        case 't': name = "threads"; break;
+        case 'q': quiet = 1; break;
+        case 'h': usage(stdout); return EXIT_OK;
+        default: usage(stderr); return EXIT_USAGE;
+        }
+        if (name && sm_params_set(&params, NULL, name, optarg, &rep) != SM_OK) {
+            fprintf(stderr, "shellmesh: --%s: %s\n", name, rep.error);
+            return EXIT_USAGE;
+        }
+    }
+    if (optind != argc - 1 || !out_path) {
+        fprintf(stderr, "shellmesh: %s\n", optind >= argc ? "missing INPUT" :
+                        optind < argc - 1 ? "more than one INPUT" : "missing -o OUTPUT");
+        usage(stderr);
+        return EXIT_USAGE;
+    }
+    fmt = sm_tet_format_from_path(out_path, ascii);
+    if (fmt == SM_TET_UNKNOWN) {
+        fprintf(stderr, "shellmesh: %s: unknown output format (use .msh .vtu .vtk .mesh .node)\n",
+                out_path);
+        return EXIT_USAGE;
+    }
+    if (sm_params_validate(&params, &rep) != SM_OK) {
+        fprintf(stderr, "shellmesh: %s\n", rep.error);
+        return EXIT_USAGE;
+    }
+    if (params.threads > 0)
+        omp_set_num_threads(params.threads);
+
+    signal(SIGINT, on_signal);
+    signal(SIGTERM, on_signal);
+    memset(&ps, 0, sizeof ps);
+    ps.tty = isatty(STDERR_FILENO);
+    ps.quiet = quiet;
+    ps.last_pct = -1;
+    ps.start = now_s();
+    prog.fn = on_progress;
+    prog.ud = &ps;
+    prog.cancel = &g_cancel;
+
+    on_progress(&ps, "read", 0.0);
+    st = sm_read_mesh_file(argv[optind], NULL, &mesh, &rep);
+    if (st != SM_OK) {
+        if (ps.tty && !quiet) fputc('\n', stderr);
+        fprintf(stderr, "shellmesh: %s: %s\n", argv[optind], rep.error[0] ? rep.error : sm_status_str(st));
+        rc = exit_for(st);
+        goto done;
+    }
+    on_progress(&ps, "read", 1.0);
+    st = sm_pipeline_run(mesh, &params, &prog, &res, &rep);
+    if (ps.tty && !quiet)
+        fputc('\n', stderr);
+    if (st != SM_OK) {
+        if (!quiet)
+            print_warnings(&rep);
+        fprintf(stderr, "shellmesh: %s: %s\n", argv[optind],
+                st == SM_ECANCELED ? "interrupted" : (rep.error[0] ? rep.error : sm_status_str(st)));
+        rc = exit_for(st);
+        goto done;
+    }
+    if (!quiet)
+        print_warnings(&rep);
+    {
+        double t0 = now_s();
+        st = sm_write_tets_file(res->tets, out_path, fmt, &rep);
+        sm_diag_add_time(&res->diag, "write", now_s() - t0);
+    }
+    if (st != SM_OK) {
+        fprintf(stderr, "shellmesh: %s: %s\n", out_path, rep.error[0] ? rep.error : strerror(errno));
+        rc = EXIT_OUTPUT;
+        goto done;
+    }
+    if (inner_path && sm_write_surface_file(res->inner, inner_path, &rep) != SM_OK) {
+        fprintf(stderr, "shellmesh: %s: %s\n", inner_path, rep.error[0] ? rep.error : "cannot write");
+        rc = EXIT_OUTPUT;
+        goto done;
+    }
+    if (traces_path && write_traces(traces_path, res) != 0) {
+        fprintf(stderr, "shellmesh: %s: %s\n", traces_path, strerror(errno));
+        rc = EXIT_OUTPUT;
+        goto done;
+    }
+    if (diag_path) {
+        FILE *f;
+        if (sm_diag_to_json(res, &rep, &params, fmt, 1, &json) != SM_OK) {
+            rc = EXIT_INTERNAL;
+            goto done;
+        }
+        f = strcmp(diag_path, "-") == 0 ? stdout : fopen(diag_path, "w");
+        if (!f || fputs(json, f) < 0 || fputc('\n', f) < 0 || (f != stdout && fclose(f) != 0)) {
+            fprintf(stderr, "shellmesh: %s: %s\n", diag_path, strerror(errno));
+            rc = EXIT_OUTPUT;
+            goto done;
+        }
+    }
+    if (!quiet)
+        fprintf(stderr,
+                "shellmesh: %zu tets, %zu points, fill %.1f %%, overlap %.2f %%, inverted %zu, "
+                "min dihedral %.2f deg, %.2f s\n",
+                res->diag.tets, res->diag.points, 100.0 * res->diag.fill, 100.0 * res->diag.overlap,
+                res->diag.inverted_tets, res->diag.min_dihedral_deg, now_s() - ps.start);
+done:
+    sm_free(json);
+    sm_result_destroy(res);
+    sm_mesh_destroy(mesh);
+    return rc;
+}

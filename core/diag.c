@@ -1,0 +1,418 @@
+/* shellmesh: shell diagnostics. fill/overlap are measured on a cell-centred sample grid:
+ * a sample is inside the surface by crossing parity along its x-row (exact edge tie-break,
+ * so shared edges count once), and covered by a tet by a barycentric test. */
+#include "diag.h"
+#include "alloc.h"
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+void sm_diag_add_time(sm_diag *d, const char *stage, double seconds)
+{
+    for (int i = 0; i < d->nstages; i++)
+        if (strcmp(d->stages[i].name, stage) == 0) {
+            d->stages[i].seconds += seconds;
+            return;
+        }
+    if (d->nstages < SM_DIAG_MAX_STAGES) {
+        sm_stage_time *s = &d->stages[d->nstages++];
+        strncpy(s->name, stage, sizeof s->name - 1);
+        s->name[sizeof s->name - 1] = 0;
+        s->seconds = seconds;
+    }
+}
+
+typedef struct sm__grid3 {
+    double lo[3], h;
+    int n[3];
+} sm__grid3;
+
+/* 2D orientation of (a, b, p) in the yz plane. */
+static double sm__orient2(const double *a, const double *b, double py, double pz)
+{
+    return (b[1] - a[1]) * (pz - a[2]) - (b[2] - a[2]) * (py - a[1]);
+}
+
+static int sm__cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Marks inside[] for every sample of g whose x-row crosses the surface an odd number of
+ * times before it. Edge ties are broken by the edge's canonical direction (lower vertex
+ * index first): of two triangles sharing an edge exactly one claims a row through it. */
+static sm_status sm__inside_samples(const sm_mesh *m, const sm__grid3 *g, unsigned char *inside)
+{
+    const int ny = g->n[1], nz = g->n[2], nx = g->n[0];
+    size_t nrows = (size_t)ny * (size_t)nz, *cnt = NULL, *off = NULL, total = 0;
+    double *xs = NULL;
+    sm_status st = SM_OK;
+    cnt = sm_calloc_array(nrows + 1, sizeof(size_t));
+    off = sm_calloc_array(nrows + 1, sizeof(size_t));
+    if (!cnt || !off) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    for (int pass = 0; pass < 2; pass++) {
+        if (pass == 1) {
+            for (size_t i = 0; i < nrows; i++)
+                off[i + 1] = off[i] + cnt[i];
+            total = off[nrows];
+            xs = sm_malloc_array(total ? total : 1, sizeof(double));
+            if (!xs) {
+                st = SM_ENOMEM;
+                goto done;
+            }
+            memset(cnt, 0, nrows * sizeof(size_t));
+        }
+        for (size_t t = 0; t < m->nt; t++) {
+            const uint32_t *tv = m->t + 3 * t;
+            const double *p[3] = {m->v + 3 * (size_t)tv[0], m->v + 3 * (size_t)tv[1],
+                                  m->v + 3 * (size_t)tv[2]};
+            double ylo = p[0][1], yhi = p[0][1], zlo = p[0][2], zhi = p[0][2];
+            double area = sm__orient2(p[0], p[1], p[2][1], p[2][2]);
+            int j0, j1, k0, k1;
+            if (area == 0.0)
+                continue;
+            for (int c = 1; c < 3; c++) {
+                ylo = fmin(ylo, p[c][1]);
+                yhi = fmax(yhi, p[c][1]);
+                zlo = fmin(zlo, p[c][2]);
+                zhi = fmax(zhi, p[c][2]);
+            }
+            j0 = (int)ceil((ylo - g->lo[1]) / g->h - 0.5);
+            j1 = (int)floor((yhi - g->lo[1]) / g->h - 0.5);
+            k0 = (int)ceil((zlo - g->lo[2]) / g->h - 0.5);
+            k1 = (int)floor((zhi - g->lo[2]) / g->h - 0.5);
+            if (j0 < 0) j0 = 0;
+            if (k0 < 0) k0 = 0;
+            if (j1 > ny - 1) j1 = ny - 1;
+            if (k1 > nz - 1) k1 = nz - 1;
+            for (int k = k0; k <= k1; k++)
+                for (int j = j0; j <= j1; j++) {
+                    double py = g->lo[1] + (j + 0.5) * g->h, pz = g->lo[2] + (k + 0.5) * g->h;
+                    double w[3];
+                    int in = 1;
+                    for (int c = 0; c < 3 && in; c++) {
+                        uint32_t ia = tv[c], ib = tv[(c + 1) % 3];
+                        const double *a = p[c], *b = p[(c + 1) % 3];
+                        /* evaluate with canonical endpoint order so both triangles of an
+                         * edge compute the bitwise same value */
+                        double e = ia < ib ? sm__orient2(a, b, py, pz) : -sm__orient2(b, a, py, pz);
+                        double se = area > 0 ? e : -e;
+                        w[c] = e;
+                        if (se < 0 || (se == 0 && !((ia < ib) == (area > 0))))
+                            in = 0;
+                    }
+                    if (!in)
+                        continue;
+                    {
+                        size_t row = (size_t)k * (size_t)ny + (size_t)j;
+                        if (pass == 1) {
+                            /* barycentric weights from the edge functions (opposite vertex) */
+                            double s = w[0] + w[1] + w[2];
+                            double x = (w[1] * p[0][0] + w[2] * p[1][0] + w[0] * p[2][0]) / s;
+                            xs[off[row] + cnt[row]] = x;
+                        }
+                        cnt[row]++;
+                    }
+                }
+        }
+    }
+#pragma omp parallel for schedule(dynamic, 16)
+    for (size_t row = 0; row < nrows; row++) {
+        double *x = xs + off[row];
+        size_t c = cnt[row], q = 0;
+        unsigned char *out = inside + row * (size_t)nx;
+        qsort(x, c, sizeof(double), sm__cmp_double);
+        for (int i = 0; i < nx; i++) {
+            double px = g->lo[0] + (i + 0.5) * g->h;
+            while (q < c && x[q] < px)
+                q++;
+            out[i] = (unsigned char)(q & 1);
+        }
+    }
+done:
+    sm_free(cnt);
+    sm_free(off);
+    sm_free(xs);
+    return st;
+}
+
+static void sm__sub(const double *a, const double *b, double *c)
+{
+    c[0] = a[0] - b[0];
+    c[1] = a[1] - b[1];
+    c[2] = a[2] - b[2];
+}
+static void sm__cross(const double *a, const double *b, double *c)
+{
+    c[0] = a[1] * b[2] - a[2] * b[1];
+    c[1] = a[2] * b[0] - a[0] * b[2];
+    c[2] = a[0] * b[1] - a[1] * b[0];
+}
+static double sm__dot(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+static double sm__len(const double *a) { return sqrt(sm__dot(a, a)); }
+
+/* Dihedral angles (degrees) at the 6 edges, and radius ratio 3 r_in / R_circ. */
+static void sm__tet_quality(const double *p[4], double dih[6], double *rr)
+{
+    static const int faces[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+    static const int edges[6][2] = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
+    double n[4][3], area[4], sum_area = 0, a[3], b[3], c[3], bc[3], ca[3], ab[3], o[3];
+    double vol6;
+    for (int f = 0; f < 4; f++) {
+        double u[3], w[3];
+        sm__sub(p[faces[f][1]], p[faces[f][0]], u);
+        sm__sub(p[faces[f][2]], p[faces[f][0]], w);
+        sm__cross(u, w, n[f]);
+        area[f] = 0.5 * sm__len(n[f]);
+        sum_area += area[f];
+    }
+    for (int e = 0; e < 6; e++) {
+        /* the two faces sharing edge e are the ones opposite the other two vertices */
+        int f1 = -1, f2 = -1;
+        for (int v = 0; v < 4; v++)
+            if (v != edges[e][0] && v != edges[e][1]) {
+                if (f1 < 0)
+                    f1 = v;
+                else
+                    f2 = v;
+            }
+        {
+            double l1 = sm__len(n[f1]), l2 = sm__len(n[f2]), cs;
+            cs = (l1 > 0 && l2 > 0) ? -sm__dot(n[f1], n[f2]) / (l1 * l2) : 1.0;
+            if (cs > 1) cs = 1;
+            if (cs < -1) cs = -1;
+            dih[e] = acos(cs) * (180.0 / M_PI);
+        }
+    }
+    sm__sub(p[1], p[0], a);
+    sm__sub(p[2], p[0], b);
+    sm__sub(p[3], p[0], c);
+    sm__cross(b, c, bc);
+    sm__cross(c, a, ca);
+    sm__cross(a, b, ab);
+    vol6 = sm__dot(a, bc);
+    if (fabs(vol6) <= 0 || sum_area <= 0) {
+        *rr = 0.0;
+        return;
+    }
+    for (int k = 0; k < 3; k++)
+        o[k] = (sm__dot(a, a) * bc[k] + sm__dot(b, b) * ca[k] + sm__dot(c, c) * ab[k]) / (2 * vol6);
+    {
+        double R = sm__len(o), rin = fabs(vol6) / 2.0 / sum_area; /* 3V / A, V = vol6 / 6 */
+        *rr = R > 0 ? 3.0 * rin / R : 0.0;
+    }
+}
+
+typedef struct sm__face {
+    uint32_t v[3];
+} sm__face;
+
+static int sm__cmp_face(const void *a, const void *b)
+{
+    const sm__face *x = a, *y = b;
+    for (int k = 0; k < 3; k++)
+        if (x->v[k] != y->v[k])
+            return x->v[k] < y->v[k] ? -1 : 1;
+    return 0;
+}
+
+static void sm__sort3(uint32_t v[3])
+{
+    uint32_t t;
+    if (v[0] > v[1]) { t = v[0]; v[0] = v[1]; v[1] = t; }
+    if (v[1] > v[2]) { t = v[1]; v[1] = v[2]; v[2] = t; }
+    if (v[0] > v[1]) { t = v[0]; v[0] = v[1]; v[1] = t; }
+}
+
+/* Counts input triangles that are not a boundary face (used by exactly one tet). */
+static sm_status sm__missing_faces(const sm_mesh *s, const sm_tetmesh *m, size_t *missing)
+{
+    static const int fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+    size_t nf = 4 * m->ntet, miss = 0;
+    sm__face *f = sm_malloc_array(nf ? nf : 1, sizeof *f);
+    if (!f)
+        return SM_ENOMEM;
+    for (size_t t = 0; t < m->ntet; t++)
+        for (int k = 0; k < 4; k++) {
+            sm__face *x = &f[4 * t + (size_t)k];
+            for (int c = 0; c < 3; c++)
+                x->v[c] = m->tet[4 * t + (size_t)fv[k][c]];
+            sm__sort3(x->v);
+        }
+    qsort(f, nf, sizeof *f, sm__cmp_face);
+    for (size_t t = 0; t < s->nt; t++) {
+        sm__face key, *hit;
+        size_t lo, hi, uses = 0;
+        memcpy(key.v, s->t + 3 * t, sizeof key.v);
+        sm__sort3(key.v);
+        hit = bsearch(&key, f, nf, sizeof *f, sm__cmp_face);
+        if (hit) {
+            lo = hi = (size_t)(hit - f);
+            while (lo > 0 && sm__cmp_face(&f[lo - 1], &key) == 0)
+                lo--;
+            while (hi + 1 < nf && sm__cmp_face(&f[hi + 1], &key) == 0)
+                hi++;
+            uses = hi - lo + 1;
+        }
+        if (uses != 1)
+            miss++;
+    }
+    sm_free(f);
+    *missing = miss;
+    return SM_OK;
+}
+
+sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int samples,
+                          const sm_progress *p, sm_diag *d, sm_report *r)
+{
+    sm_status st = SM_OK;
+    sm__grid3 g;
+    double lo[3], hi[3], ext = 0;
+    unsigned char *inside = NULL;
+    uint16_t *cover = NULL;
+    size_t ns, nin = 0, nfill = 0, nover = 0, inverted = 0, rr_low = 0;
+    double tvol = 0, dmin = 180, dmax = 0, dsum = 0, rrmin = 1e300, rrsum = 0;
+    size_t hist[SM_DIAG_HIST_BINS] = {0};
+    size_t tpl[SM_DIAG_MAX_LAYERS] = {0};
+    (void)r;
+
+    if (samples < 8)
+        samples = 8;
+    sm_mesh_bbox(surface, lo, hi);
+    for (int k = 0; k < 3; k++)
+        if (hi[k] - lo[k] > ext)
+            ext = hi[k] - lo[k];
+    g.h = ext / samples;
+    if (!(g.h > 0))
+        return SM_EDEGENERATE;
+    for (int k = 0; k < 3; k++) {
+        /* a tiny irrational offset keeps sample rows off the vertices of axis-aligned meshes */
+        g.n[k] = (int)ceil((hi[k] - lo[k]) / g.h) + 1;
+        g.lo[k] = lo[k] - 0.5 * g.h + 1e-7 * M_SQRT2 * g.h * (k + 1);
+    }
+    ns = (size_t)g.n[0] * (size_t)g.n[1] * (size_t)g.n[2];
+    inside = sm_calloc_array(ns, 1);
+    cover = sm_calloc_array(ns, sizeof(uint16_t));
+    if (!inside || !cover) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    sm_progress_update(p, "diagnostics", 0.0);
+    st = sm__inside_samples(surface, &g, inside);
+    if (st != SM_OK)
+        goto done;
+    if (sm_progress_canceled(p)) {
+        st = SM_ECANCELED;
+        goto done;
+    }
+
+#pragma omp parallel for schedule(dynamic, 256) reduction(+ : tvol, inverted, dsum, rrsum, rr_low) \
+    reduction(min : dmin, rrmin) reduction(max : dmax)
+    for (size_t t = 0; t < m->ntet; t++) {
+        const double *q[4];
+        double blo[3], bhi[3], dih[6], rr, det;
+        int i0[3], i1[3];
+        size_t hloc[SM_DIAG_HIST_BINS] = {0};
+        for (int k = 0; k < 4; k++)
+            q[k] = m->p + 3 * (size_t)m->tet[4 * t + (size_t)k];
+        det = sm_det3(q[0], q[1], q[2], q[3]);
+        tvol += det / 6.0;
+        if (det <= 0)
+            inverted++;
+        sm__tet_quality(q, dih, &rr);
+        for (int e = 0; e < 6; e++) {
+            int b = (int)(dih[e] / 10.0);
+            if (b >= SM_DIAG_HIST_BINS) b = SM_DIAG_HIST_BINS - 1;
+            if (b < 0) b = 0;
+            hloc[b]++;
+            dsum += dih[e];
+            if (dih[e] < dmin) dmin = dih[e];
+            if (dih[e] > dmax) dmax = dih[e];
+        }
+        rrsum += rr;
+        if (rr < rrmin) rrmin = rr;
+        if (rr < 0.1) rr_low++;
+        for (int b = 0; b < SM_DIAG_HIST_BINS; b++)
+            if (hloc[b]) {
+#pragma omp atomic
+                hist[b] += hloc[b];
+            }
+        if (det <= 0)
+            continue;
+        /* coverage of the samples in the tet's bounding box */
+        for (int k = 0; k < 3; k++) {
+            blo[k] = fmin(fmin(q[0][k], q[1][k]), fmin(q[2][k], q[3][k]));
+            bhi[k] = fmax(fmax(q[0][k], q[1][k]), fmax(q[2][k], q[3][k]));
+            i0[k] = (int)ceil((blo[k] - g.lo[k]) / g.h - 0.5);
+            i1[k] = (int)floor((bhi[k] - g.lo[k]) / g.h - 0.5);
+            if (i0[k] < 0) i0[k] = 0;
+            if (i1[k] > g.n[k] - 1) i1[k] = g.n[k] - 1;
+        }
+        for (int z = i0[2]; z <= i1[2]; z++)
+            for (int y = i0[1]; y <= i1[1]; y++)
+                for (int x = i0[0]; x <= i1[0]; x++) {
+                    double s[3] = {g.lo[0] + (x + 0.5) * g.h, g.lo[1] + (y + 0.5) * g.h,
+                                   g.lo[2] + (z + 0.5) * g.h};
+                    double b0 = sm_det3(s, q[1], q[2], q[3]), b1 = sm_det3(q[0], s, q[2], q[3]),
+                           b2 = sm_det3(q[0], q[1], s, q[3]), b3 = sm_det3(q[0], q[1], q[2], s);
+                    if (b0 > 0 && b1 > 0 && b2 > 0 && b3 > 0) {
+                        size_t idx = (size_t)x + (size_t)g.n[0] * ((size_t)y + (size_t)g.n[1] * (size_t)z);
+#pragma omp atomic
+                        cover[idx]++;
+                    }
+                }
+    }
+    if (sm_progress_canceled(p)) {
+        st = SM_ECANCELED;
+        goto done;
+    }
+    for (size_t i = 0; i < ns; i++) {
+        if (!inside[i])
+            continue;
+        nin++;
+        nfill += cover[i] >= 1;
+        nover += cover[i] >= 2;
+    }
+    for (size_t t = 0; t < m->ntet; t++) {
+        int l = m->layer[t];
+        if (l >= 0 && l < SM_DIAG_MAX_LAYERS)
+            tpl[l]++;
+    }
+    d->surface_vertices = surface->nv;
+    d->surface_triangles = surface->nt;
+    d->points = m->np;
+    d->tets = m->ntet;
+    d->layers = m->nlayers;
+    memcpy(d->tets_per_layer, tpl, sizeof tpl);
+    d->inverted_tets = inverted;
+    d->surface_volume = sm_mesh_volume(surface);
+    d->tet_volume = tvol;
+    d->samples_inside = nin;
+    d->sample_spacing = g.h;
+    d->fill = nin ? (double)nfill / (double)nin : 0.0;
+    d->overlap = nin ? (double)nover / (double)nin : 0.0;
+    d->void_share = 1.0 - d->fill;
+    /* a sample can be misjudged only if a boundary (surface or tet face) passes within
+     * half a cell diagonal of it: bound by the surface's share of such samples */
+    d->fill_error_bound = d->surface_volume > 0
+                              ? fmin(1.0, sm_mesh_area(surface) * g.h * 0.5 * sqrt(3.0) /
+                                              d->surface_volume)
+                              : 1.0;
+    d->min_dihedral_deg = m->ntet ? dmin : 0;
+    d->max_dihedral_deg = m->ntet ? dmax : 0;
+    d->mean_dihedral_deg = m->ntet ? dsum / (6.0 * (double)m->ntet) : 0;
+    memcpy(d->dihedral_hist, hist, sizeof hist);
+    d->min_radius_ratio = m->ntet ? rrmin : 0;
+    d->mean_radius_ratio = m->ntet ? rrsum / (double)m->ntet : 0;
+    d->radius_ratio_below_01 = rr_low;
+    st = sm__missing_faces(surface, m, &d->boundary_faces_missing);
+    sm_progress_update(p, "diagnostics", 1.0);
+done:
+    sm_free(inside);
+    sm_free(cover);
+    return st;
+}

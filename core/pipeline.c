@@ -1,0 +1,239 @@
+/* shellmesh: the whole pipeline (see pipeline.h): repair -> SDF -> extrusion -> inversion
+ * repair -> layers, split, weld -> diagnostics, timing every stage. */
+#include "pipeline.h"
+#include "alloc.h"
+#include "extrude.h"
+#include "sdf.h"
+#include "shell.h"
+#include <math.h>
+#include <string.h>
+#include <time.h>
+
+static double sm__now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+void sm_params_default(sm_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->method = SM_METHOD_SDF;
+    p->resolution = 128;
+    p->rho = 0.9;
+    p->layers = 1;
+    p->spacing = SM_SPACING_UNIFORM;
+    p->ratio = 1.5;
+    p->max_length = 0.5;
+    p->weld_tol = 1.0;
+    p->threads = 0;
+    p->diag_samples = 128;
+    p->keep_traces = 0;
+    sm_repair_opts_default(&p->repair);
+}
+
+const char *sm_method_name(sm_method m)
+{
+    switch (m) {
+    case SM_METHOD_SDF:
+        return "sdf";
+    }
+    return "unknown";
+}
+
+int sm_method_from_name(const char *name, sm_method *out)
+{
+    if (name && strcmp(name, "sdf") == 0) {
+        *out = SM_METHOD_SDF;
+        return 0;
+    }
+    return -1;
+}
+
+#define SM__RANGE(cond, ...)                      \
+    do {                                          \
+        if (!(cond)) {                            \
+            sm_report_error(r, __VA_ARGS__);      \
+            return SM_EINVAL;                     \
+        }                                         \
+    } while (0)
+
+sm_status sm_params_validate(const sm_params *p, sm_report *r)
+{
+    SM__RANGE(p->method == SM_METHOD_SDF, "method: unknown method (allowed: sdf)");
+    SM__RANGE(p->resolution >= 8 && p->resolution <= 512,
+              "resolution: %d is out of range (allowed: 8 to 512)", p->resolution);
+    SM__RANGE(p->rho > -1.0 && p->rho < 1.0, "rho: %g is out of range (allowed: -1 < rho < 1)",
+              p->rho);
+    SM__RANGE(p->layers >= 1 && p->layers <= 64, "layers: %d is out of range (allowed: 1 to 64)",
+              p->layers);
+    SM__RANGE(p->spacing == SM_SPACING_UNIFORM || p->spacing == SM_SPACING_GEOMETRIC,
+              "spacing: unknown (allowed: uniform, geometric)");
+    SM__RANGE(p->ratio > 0.01 && p->ratio < 100.0,
+              "ratio: %g is out of range (allowed: 0.01 < ratio < 100)", p->ratio);
+    SM__RANGE(p->max_length > 0.0 && p->max_length <= 1.0,
+              "max_length: %g is out of range (allowed: 0 < max_length <= 1, relative to the "
+              "bounding-box diagonal)", p->max_length);
+    SM__RANGE(p->weld_tol >= 0.0 && p->weld_tol <= 4.0,
+              "weld_tol: %g is out of range (allowed: 0 to 4 grid cells)", p->weld_tol);
+    SM__RANGE(p->threads >= 0 && p->threads <= 256,
+              "threads: %d is out of range (allowed: 0 to 256)", p->threads);
+    SM__RANGE(p->diag_samples >= 16 && p->diag_samples <= 1024,
+              "diag_samples: %d is out of range (allowed: 16 to 1024)", p->diag_samples);
+    return SM_OK;
+}
+
+void sm_result_destroy(sm_result *res)
+{
+    if (!res)
+        return;
+    sm_mesh_destroy(res->surface);
+    sm_mesh_destroy(res->inner);
+    sm_tetmesh_destroy(res->tets);
+    sm_traces_destroy(res->traces);
+    sm_free(res);
+}
+
+static sm_status sm__inner_surface(const sm_mesh *m, const sm_extrusion *e, sm_mesh **out)
+{
+    sm_status st = sm_mesh_create(m->nv, m->nt, out);
+    if (st != SM_OK)
+        return st;
+    for (size_t i = 0; i < m->nv; i++)
+        for (int k = 0; k < 3; k++)
+            (*out)->v[3 * i + (size_t)k] = m->v[3 * i + (size_t)k] + e->len[i] * e->dir[3 * i + (size_t)k];
+    memcpy((*out)->t, m->t, m->nt * 3 * sizeof(uint32_t));
+    return SM_OK;
+}
+
+sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_progress *pr,
+                          sm_result **out, sm_report *r)
+{
+    sm_status st;
+    sm_result *res = NULL;
+    sm_grid *grid = NULL;
+    sm_extrusion *ex = NULL;
+    sm_sdf_opts so;
+    sm_extrude_opts eo;
+    sm_shell_opts sho;
+    sm_shell_stats sst;
+    double t0, lo[3], hi[3], diag;
+
+    *out = NULL;
+    st = sm_params_validate(p, r);
+    if (st != SM_OK)
+        return st;
+    res = sm_calloc_array(1, sizeof *res);
+    if (!res)
+        return SM_ENOMEM;
+    memset(&sst, 0, sizeof sst);
+
+#define SM__CHECK_CANCEL()             \
+    do {                               \
+        if (sm_progress_canceled(pr)) { \
+            st = SM_ECANCELED;         \
+            goto done;                 \
+        }                              \
+    } while (0)
+
+    t0 = sm__now();
+    sm_progress_update(pr, "repair", 0.0);
+    st = sm_mesh_clone(input, &res->surface);
+    if (st != SM_OK)
+        goto done;
+    st = sm_repair(res->surface, &p->repair, &res->repair, r);
+    if (st != SM_OK)
+        goto done;
+    sm_progress_update(pr, "repair", 1.0);
+    sm_diag_add_time(&res->diag, "repair", sm__now() - t0);
+    SM__CHECK_CANCEL();
+
+    t0 = sm__now();
+    sm_sdf_opts_default(&so);
+    so.resolution = p->resolution;
+    so.threads = p->threads;
+    st = sm_sdf_build(res->surface, &so, pr, &grid, r);
+    if (st != SM_OK)
+        goto done;
+    sm_diag_add_time(&res->diag, "sdf", sm__now() - t0);
+    SM__CHECK_CANCEL();
+
+    t0 = sm__now();
+    sm_mesh_bbox(res->surface, lo, hi);
+    diag = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+                (hi[2] - lo[2]) * (hi[2] - lo[2]));
+    memset(&eo, 0, sizeof eo);
+    eo.rho = p->rho;
+    eo.step = 0.5 * grid->h;
+    eo.max_length = p->max_length * diag;
+    eo.keep_traces = p->keep_traces;
+    st = sm_extrude_sdf(res->surface, grid, &eo, pr, &ex, r);
+    if (st != SM_OK)
+        goto done;
+    sm_diag_add_time(&res->diag, "extrude", sm__now() - t0);
+    SM__CHECK_CANCEL();
+
+    t0 = sm__now();
+    sm_progress_update(pr, "shell", 0.0);
+    sho.layers = p->layers;
+    sho.spacing = p->spacing;
+    sho.ratio = p->ratio;
+    sho.weld_tol = p->weld_tol * grid->h;
+    st = sm_shell_fix_inverted(res->surface, &sho, ex, &sst);
+    if (st != SM_OK)
+        goto done;
+    if (sst.shortened_vertices)
+        sm_report_warn(r, "shortened_extrusions", sst.shortened_vertices, -1,
+                       "%zu extrusions were shortened so that no tet is inverted (%zu to zero "
+                       "length)",
+                       sst.shortened_vertices, sst.collapsed_vertices);
+    st = sm__inner_surface(res->surface, ex, &res->inner);
+    if (st != SM_OK)
+        goto done;
+    st = sm_shell_build(res->surface, ex, &sho, &res->tets, &sst, r);
+    if (st != SM_OK)
+        goto done;
+    sm_progress_update(pr, "shell", 1.0);
+    sm_diag_add_time(&res->diag, "shell", sm__now() - t0);
+    SM__CHECK_CANCEL();
+
+    {
+        double lsum = 0, lmin = 1e300, lmax = 0;
+        size_t zero = 0;
+        for (size_t i = 0; i < ex->nv; i++) {
+            double l = ex->len[i];
+            lsum += l;
+            if (l < lmin) lmin = l;
+            if (l > lmax) lmax = l;
+            zero += l <= 0.0;
+        }
+        res->diag.min_extrusion = ex->nv ? lmin : 0;
+        res->diag.max_extrusion = lmax;
+        res->diag.mean_extrusion = ex->nv ? lsum / (double)ex->nv : 0;
+        res->diag.zero_extrusions = zero;
+        res->diag.welded_points = sst.welded_points;
+        res->diag.dropped_tets = sst.dropped_tets;
+        res->diag.shortened_vertices = sst.shortened_vertices;
+    }
+
+    t0 = sm__now();
+    st = sm_diag_compute(res->surface, res->tets, p->diag_samples, pr, &res->diag, r);
+    if (st != SM_OK)
+        goto done;
+    sm_diag_add_time(&res->diag, "diagnostics", sm__now() - t0);
+    if (p->keep_traces) {
+        res->traces = ex->traces;
+        ex->traces = NULL;
+    }
+    *out = res;
+    res = NULL;
+done:
+    if (st != SM_OK && st != SM_ECANCELED && r && !r->error[0])
+        sm_report_error(r, "%s", sm_status_str(st));
+    sm_grid_destroy(grid);
+    sm_extrusion_destroy(ex);
+    sm_result_destroy(res);
+    return st;
+#undef SM__CHECK_CANCEL
+}

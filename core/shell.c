@@ -1,0 +1,410 @@
+/* shellmesh: prism layers, the conforming smallest-label prism split, inversion repair by
+ * shortening, and welding of coincident inner points by spatial hashing (report 2.2). */
+#include "shell.h"
+#include "alloc.h"
+#include <math.h>
+#include <string.h>
+
+/* A tet flatter than this (6 V relative to the product of its three edges from vertex 0)
+ * counts as inverted: beyond it the orientation is not trustworthy in double precision. */
+#define SM__FLAT_REL 1e-10
+#define SM__FIX_ROUNDS 48
+#define SM__FIX_FACTOR 0.6
+
+void sm_shell_layer_fractions(int layers, sm_spacing spacing, double ratio, double *s)
+{
+    double total = 0.0, w = 1.0, acc = 0.0;
+    s[0] = 0.0;
+    if (spacing == SM_SPACING_UNIFORM || ratio == 1.0) {
+        for (int l = 1; l <= layers; l++)
+            s[l] = (double)l / layers;
+        return;
+    }
+    for (int l = 0; l < layers; l++, w *= ratio)
+        total += w;
+    w = 1.0;
+    for (int l = 1; l <= layers; l++, w *= ratio) {
+        acc += w;
+        s[l] = acc / total;
+    }
+    s[layers] = 1.0;
+}
+
+/* Reference prism: bottom z = 0 counter-clockwise seen from +z (the outside), top z = -1. */
+static const double sm__ref[6][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0},
+                                     {0, 0, -1}, {1, 0, -1}, {0, 1, -1}};
+
+void sm_prism_split(const uint32_t lab[6], uint32_t tets[3][4])
+{
+    /* Slot permutations that keep the prism's structure (k+3 below k): 3 rotations, and the
+     * bottom/top swap; find the one that puts the smallest label in slot 0. */
+    int s[6], best = 0;
+    uint32_t t[3][4];
+    for (int k = 1; k < 6; k++)
+        if (lab[k] < lab[best])
+            best = k;
+    {
+        int r = best % 3, top = best >= 3;
+        for (int k = 0; k < 3; k++) {
+            int b = (r + k) % 3;
+            s[k] = top ? b + 3 : b;
+            s[k + 3] = top ? b : b + 3;
+        }
+    }
+    /* s[0] holds the smallest label: diagonals s0-s4 and s0-s5; the quad s1 s2 s5 s4 is cut
+     * through its own smallest label. */
+    {
+        uint32_t l1 = lab[s[1]], l2 = lab[s[2]], l4 = lab[s[4]], l5 = lab[s[5]];
+        uint32_t mn = l1;
+        if (l2 < mn) mn = l2;
+        if (l4 < mn) mn = l4;
+        if (l5 < mn) mn = l5;
+        if (mn == l1 || mn == l5) { /* diagonal s1-s5 */
+            uint32_t a[3][4] = {{(uint32_t)s[0], (uint32_t)s[1], (uint32_t)s[2], (uint32_t)s[5]},
+                                {(uint32_t)s[0], (uint32_t)s[1], (uint32_t)s[5], (uint32_t)s[4]},
+                                {(uint32_t)s[0], (uint32_t)s[4], (uint32_t)s[5], (uint32_t)s[3]}};
+            memcpy(t, a, sizeof t);
+        } else { /* diagonal s2-s4 */
+            uint32_t a[3][4] = {{(uint32_t)s[0], (uint32_t)s[1], (uint32_t)s[2], (uint32_t)s[4]},
+                                {(uint32_t)s[0], (uint32_t)s[4], (uint32_t)s[2], (uint32_t)s[5]},
+                                {(uint32_t)s[0], (uint32_t)s[4], (uint32_t)s[5], (uint32_t)s[3]}};
+            memcpy(t, a, sizeof t);
+        }
+    }
+    for (int i = 0; i < 3; i++) {
+        if (sm_det3(sm__ref[t[i][0]], sm__ref[t[i][1]], sm__ref[t[i][2]], sm__ref[t[i][3]]) < 0) {
+            uint32_t x = t[i][2];
+            t[i][2] = t[i][3];
+            t[i][3] = x;
+        }
+        for (int k = 0; k < 4; k++)
+            tets[i][k] = lab[t[i][k]];
+    }
+}
+
+static void sm__point(const sm_mesh *m, const sm_extrusion *e, const double *s, size_t l,
+                      size_t v, double out[3])
+{
+    double f = s[l] * e->len[v];
+    for (int k = 0; k < 3; k++)
+        out[k] = m->v[3 * v + (size_t)k] + f * e->dir[3 * v + (size_t)k];
+}
+
+static int sm__flat_or_inverted(const double a[3], const double b[3], const double c[3],
+                                const double d[3])
+{
+    double det = sm_det3(a, b, c, d), l1 = 0, l2 = 0, l3 = 0;
+    for (int k = 0; k < 3; k++) {
+        l1 += (b[k] - a[k]) * (b[k] - a[k]);
+        l2 += (c[k] - a[k]) * (c[k] - a[k]);
+        l3 += (d[k] - a[k]) * (d[k] - a[k]);
+    }
+    return det <= SM__FLAT_REL * sqrt(l1 * l2 * l3);
+}
+
+/* Point identity of layer point (l, v): layer 0 and zero-length extrusions are the surface
+ * vertex itself. */
+static size_t sm__ident(const sm_extrusion *e, size_t nv, size_t l, size_t v)
+{
+    return (l == 0 || e->len[v] <= 0.0) ? v : l * nv + v;
+}
+
+sm_status sm_shell_fix_inverted(const sm_mesh *m, const sm_shell_opts *o, sm_extrusion *e,
+                                sm_shell_stats *st)
+{
+    const size_t nv = m->nv, L = (size_t)o->layers;
+    double s[65];
+    unsigned char *mark = sm_calloc_array(nv, 1), *ever = sm_calloc_array(nv, 1);
+    size_t shortened = 0, collapsed = 0;
+    if (!mark || !ever) {
+        sm_free(mark);
+        sm_free(ever);
+        return SM_ENOMEM;
+    }
+    sm_shell_layer_fractions(o->layers, o->spacing, o->ratio, s);
+    for (int round = 0; round < SM__FIX_ROUNDS; round++) {
+        size_t bad = 0;
+        memset(mark, 0, nv);
+#pragma omp parallel for schedule(static) reduction(+ : bad)
+        for (size_t t = 0; t < m->nt; t++) {
+            const uint32_t *tri = m->t + 3 * t;
+            for (size_t l = 0; l < L; l++) {
+                uint32_t lab[6], tets[3][4];
+                for (int k = 0; k < 3; k++) {
+                    lab[k] = (uint32_t)(l * nv + tri[k]);
+                    lab[k + 3] = (uint32_t)((l + 1) * nv + tri[k]);
+                }
+                sm_prism_split(lab, tets);
+                for (int i = 0; i < 3; i++) {
+                    double p[4][3];
+                    size_t id[4];
+                    int rep = 0;
+                    for (int k = 0; k < 4; k++) {
+                        size_t ll = tets[i][k] / nv, v = tets[i][k] % nv;
+                        id[k] = sm__ident(e, nv, ll, v);
+                        sm__point(m, e, s, ll, v, p[k]);
+                    }
+                    for (int a = 0; a < 4; a++)
+                        for (int b = a + 1; b < 4; b++)
+                            rep |= id[a] == id[b];
+                    if (rep || !sm__flat_or_inverted(p[0], p[1], p[2], p[3]))
+                        continue;
+                    bad++;
+                    for (int k = 0; k < 4; k++)
+                        if (tets[i][k] >= nv) {
+#pragma omp atomic write
+                            mark[tets[i][k] % nv] = 1;
+                        }
+                }
+            }
+        }
+        if (!bad)
+            break;
+        for (size_t v = 0; v < nv; v++) {
+            if (!mark[v] || e->len[v] <= 0.0)
+                continue;
+            if (!ever[v]) {
+                ever[v] = 1;
+                shortened++;
+            }
+            e->len[v] = round == SM__FIX_ROUNDS - 1 ? 0.0 : e->len[v] * SM__FIX_FACTOR;
+            if (e->len[v] == 0.0)
+                collapsed++;
+        }
+    }
+    if (st) {
+        st->shortened_vertices += shortened;
+        st->collapsed_vertices += collapsed;
+    }
+    sm_free(mark);
+    sm_free(ever);
+    return SM_OK;
+}
+
+/* --- welding: spatial hash of inner points on cells of size tol --- */
+
+typedef struct sm__hash {
+    size_t cap;         /* power of two */
+    uint64_t *key;      /* cell key + 1 (0 = empty) */
+    size_t *head;       /* first point in the cell's chain */
+} sm__hash;
+
+static uint64_t sm__cell_key(long long x, long long y, long long z)
+{
+    return ((uint64_t)(x & 0x1fffff) << 42) | ((uint64_t)(y & 0x1fffff) << 21) |
+           (uint64_t)(z & 0x1fffff);
+}
+
+static size_t sm__hash_slot(const sm__hash *h, uint64_t key)
+{
+    uint64_t x = key * 0x9e3779b97f4a7c15ULL;
+    size_t i = (size_t)(x >> 17) & (h->cap - 1);
+    while (h->key[i] && h->key[i] != key + 1)
+        i = (i + 1) & (h->cap - 1);
+    return i;
+}
+
+sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
+                         sm_tetmesh **out, sm_shell_stats *st, sm_report *r)
+{
+    const size_t nv = m->nv, L = (size_t)o->layers, np = (L + 1) * nv;
+    const size_t ntet_max = 3 * L * m->nt;
+    sm_status status = SM_OK;
+    double s[65];
+    double *pos = NULL;
+    size_t *rep = NULL, *next = NULL, *newid = NULL;
+    uint32_t *tet = NULL;
+    int32_t *layer = NULL, *tri = NULL;
+    sm__hash h = {0, NULL, NULL};
+    sm_tetmesh *tm = NULL;
+    size_t welded = 0, unwelded = 0, dropped = 0, ntet = 0, npts = 0;
+
+    *out = NULL;
+    if (np > UINT32_MAX || ntet_max > UINT32_MAX) {
+        sm_report_error(r, "shell too large: %zu points, %zu tets exceed 32-bit indices", np,
+                        ntet_max);
+        return SM_ELIMIT;
+    }
+    sm_shell_layer_fractions(o->layers, o->spacing, o->ratio, s);
+    pos = sm_malloc_array(np, 3 * sizeof(double));
+    rep = sm_malloc_array(np, sizeof(size_t));
+    tet = sm_malloc_array(ntet_max, 4 * sizeof(uint32_t));
+    layer = sm_malloc_array(ntet_max, sizeof(int32_t));
+    tri = sm_malloc_array(ntet_max, sizeof(int32_t));
+    if (!pos || !rep || !tet || !layer || !tri) {
+        status = SM_ENOMEM;
+        goto done;
+    }
+    for (size_t l = 0; l <= L; l++)
+        for (size_t v = 0; v < nv; v++) {
+            size_t i = l * nv + v;
+            sm__point(m, e, s, l, v, pos + 3 * i);
+            rep[i] = sm__ident(e, nv, l, v);
+        }
+
+    /* Weld: an inner point joins the first earlier inner point within tol (report 2.2: the
+     * first point inserted represents its neighbourhood). Surface points never move. */
+    if (o->weld_tol > 0 && L > 0) {
+        const double tol = o->weld_tol, tol2 = tol * tol;
+        size_t cap = 16;
+        while (cap < 2 * np)
+            cap *= 2;
+        h.cap = cap;
+        h.key = sm_calloc_array(cap, sizeof(uint64_t));
+        h.head = sm_malloc_array(cap, sizeof(size_t));
+        next = sm_malloc_array(np, sizeof(size_t));
+        if (!h.key || !h.head || !next) {
+            status = SM_ENOMEM;
+            goto done;
+        }
+        for (size_t i = nv; i < np; i++) {
+            const double *x = pos + 3 * i;
+            long long c[3];
+            size_t found = SIZE_MAX;
+            if (rep[i] != i)
+                continue;
+            for (int k = 0; k < 3; k++)
+                c[k] = (long long)floor(x[k] / tol);
+            for (int dz = -1; dz <= 1 && found == SIZE_MAX; dz++)
+                for (int dy = -1; dy <= 1 && found == SIZE_MAX; dy++)
+                    for (int dx = -1; dx <= 1 && found == SIZE_MAX; dx++) {
+                        uint64_t key = sm__cell_key(c[0] + dx, c[1] + dy, c[2] + dz);
+                        size_t slot = sm__hash_slot(&h, key);
+                        if (!h.key[slot])
+                            continue;
+                        for (size_t j = h.head[slot]; j != SIZE_MAX; j = next[j]) {
+                            const double *y = pos + 3 * j;
+                            double d2 = (x[0] - y[0]) * (x[0] - y[0]) +
+                                        (x[1] - y[1]) * (x[1] - y[1]) +
+                                        (x[2] - y[2]) * (x[2] - y[2]);
+                            if (d2 <= tol2) {
+                                found = j;
+                                break;
+                            }
+                        }
+                    }
+            if (found != SIZE_MAX) {
+                rep[i] = found;
+                welded++;
+            } else {
+                uint64_t key = sm__cell_key(c[0], c[1], c[2]);
+                size_t slot = sm__hash_slot(&h, key);
+                if (!h.key[slot]) {
+                    h.key[slot] = key + 1;
+                    h.head[slot] = SIZE_MAX;
+                }
+                next[i] = h.head[slot];
+                h.head[slot] = i;
+            }
+        }
+    }
+
+    /* Tets: split every prism, map to representatives, drop repeated-point tets; a weld that
+     * flattens or inverts a tet is undone and the pass repeated (bounded: each undo is
+     * permanent). */
+    for (int pass = 0; pass < 8; pass++) {
+        size_t undone = 0;
+        ntet = 0;
+        dropped = 0;
+        for (size_t t = 0; t < m->nt; t++) {
+            const uint32_t *tv = m->t + 3 * t;
+            for (size_t l = 0; l < L; l++) {
+                uint32_t lab[6], tt[3][4];
+                for (int k = 0; k < 3; k++) {
+                    lab[k] = (uint32_t)(l * nv + tv[k]);
+                    lab[k + 3] = (uint32_t)((l + 1) * nv + tv[k]);
+                }
+                sm_prism_split(lab, tt);
+                for (int i = 0; i < 3; i++) {
+                    size_t id[4];
+                    int repd = 0;
+                    for (int k = 0; k < 4; k++)
+                        id[k] = rep[tt[i][k]];
+                    for (int a = 0; a < 4; a++)
+                        for (int b = a + 1; b < 4; b++)
+                            repd |= id[a] == id[b];
+                    if (repd) {
+                        dropped++;
+                        continue;
+                    }
+                    if (sm__flat_or_inverted(pos + 3 * id[0], pos + 3 * id[1], pos + 3 * id[2],
+                                             pos + 3 * id[3])) {
+                        /* undo welds of this tet's points if that restores it */
+                        int any = 0;
+                        for (int k = 0; k < 4; k++)
+                            if (rep[tt[i][k]] != sm__ident(e, nv, tt[i][k] / nv, tt[i][k] % nv)) {
+                                rep[tt[i][k]] = sm__ident(e, nv, tt[i][k] / nv, tt[i][k] % nv);
+                                any = 1;
+                            }
+                        if (any) {
+                            undone++;
+                            continue;
+                        }
+                    }
+                    for (int k = 0; k < 4; k++)
+                        tet[4 * ntet + (size_t)k] = (uint32_t)id[k];
+                    layer[ntet] = (int32_t)l;
+                    tri[ntet] = (int32_t)t;
+                    ntet++;
+                }
+            }
+        }
+        unwelded += undone;
+        if (!undone)
+            break;
+        /* points that pointed at an undone point keep their target: representatives are
+         * never themselves redirected, since only non-representatives are reset */
+    }
+    /* chains: a representative may itself have been welded onto an earlier point? No: only
+     * points with rep[i] == i are inserted into the hash, so rep is one level deep. */
+
+    /* Compact: surface points first (unchanged), then referenced inner points. */
+    newid = sm_malloc_array(np, sizeof(size_t));
+    if (!newid) {
+        status = SM_ENOMEM;
+        goto done;
+    }
+    for (size_t i = 0; i < np; i++)
+        newid[i] = i < nv ? i : SIZE_MAX;
+    npts = nv;
+    for (size_t j = 0; j < 4 * ntet; j++) {
+        size_t i = tet[j];
+        if (newid[i] == SIZE_MAX)
+            newid[i] = npts++;
+        tet[j] = (uint32_t)newid[i];
+    }
+    status = sm_tetmesh_create(npts, ntet, &tm);
+    if (status != SM_OK)
+        goto done;
+    for (size_t i = 0; i < np; i++)
+        if (newid[i] != SIZE_MAX)
+            memcpy(tm->p + 3 * newid[i], i < nv ? m->v + 3 * i : pos + 3 * i, 3 * sizeof(double));
+    memcpy(tm->tet, tet, ntet * 4 * sizeof(uint32_t));
+    memcpy(tm->layer, layer, ntet * sizeof(int32_t));
+    memcpy(tm->tri, tri, ntet * sizeof(int32_t));
+    tm->nsurf = nv;
+    tm->nlayers = o->layers;
+    if (st) {
+        st->welded_points += welded - (unwelded < welded ? unwelded : welded);
+        st->unwelded_points += unwelded;
+        st->dropped_tets += dropped;
+    }
+    if (unwelded)
+        sm_report_warn(r, "welds_undone", unwelded, -1,
+                       "%zu welds were undone because they would have inverted a tet",
+                       unwelded);
+    *out = tm;
+    tm = NULL;
+done:
+    sm_tetmesh_destroy(tm);
+    sm_free(pos);
+    sm_free(rep);
+    sm_free(next);
+    sm_free(newid);
+    sm_free(tet);
+    sm_free(layer);
+    sm_free(tri);
+    sm_free(h.key);
+    sm_free(h.head);
+    return status;
+}
