@@ -30,9 +30,13 @@ def record(reader, f, problems):
 
 
 def quiet_read(f):
-    """meshio.read without the blank lines meshio 5 prints to stdout."""
+    """meshio.read without the blank lines meshio 5 prints to stdout; meshio calls
+    sys.exit(1) when no reader accepts a file, turned into an exception here."""
     with contextlib.redirect_stdout(io.StringIO()):
-        return meshio.read(f)
+        try:
+            return meshio.read(f)
+        except SystemExit as e:
+            raise RuntimeError(f"meshio rejected {os.path.basename(f)}") from e
 
 
 def load_ref(name):
