@@ -4,6 +4,7 @@
 #include "alloc.h"
 #include "extrude.h"
 #include "sdf.h"
+#include "makevalid.h"
 #include "shell.h"
 #include <math.h>
 #include <string.h>
@@ -30,6 +31,7 @@ void sm_params_default(sm_params *p)
     p->threads = 0;
     p->diag_samples = 128;
     p->keep_traces = 0;
+    p->repair = 1;
     sm_repair_opts_default(&p->repair);
 }
 
@@ -79,6 +81,7 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
               "weld_tol: %g is out of range (allowed: 0 to 4 grid cells)", p->weld_tol);
     SM__RANGE(p->threads >= 0 && p->threads <= 256,
               "threads: %d is out of range (allowed: 0 to 256)", p->threads);
+    SM__RANGE(p->repair == 0 || p->repair == 1, "repair: must be true or false");
     SM__RANGE(p->diag_samples >= 16 && p->diag_samples <= 1024,
               "diag_samples: %d is out of range (allowed: 16 to 1024)", p->diag_samples);
     return SM_OK;
@@ -118,6 +121,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sm_extrude_opts eo;
     sm_shell_opts sho;
     sm_shell_stats sst;
+    sm_makevalid_stats mv;
     double t0, lo[3], hi[3], diag;
 
     *out = NULL;
@@ -180,7 +184,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sho.spacing = p->spacing;
     sho.ratio = p->ratio;
     sho.weld_tol = p->weld_tol * grid->h;
-    st = sm_shell_fix_inverted(res->surface, &sho, ex, &sst);
+    st = sm_shell_build_valid(res->surface, ex, &sho, p->repair, pr, &res->tets, &sst, &mv, r);
     if (st != SM_OK)
         goto done;
     if (sst.shortened_vertices)
@@ -188,10 +192,14 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
                        "%zu extrusions were shortened so that no tet is inverted (%zu to zero "
                        "length)",
                        sst.shortened_vertices, sst.collapsed_vertices);
+    res->diag.repair_enabled = p->repair;
+    res->diag.repair_rounds = mv.rounds;
+    res->diag.crossings_initial = mv.initial_crossings;
+    res->diag.crossings_final = mv.final_crossings;
+    res->diag.surface_crossings = mv.surface_crossings;
+    res->diag.repair_shortened = mv.shortened_vertices;
+    res->diag.raw_tet_volume = mv.raw_volume;
     st = sm__inner_surface(res->surface, ex, &res->inner);
-    if (st != SM_OK)
-        goto done;
-    st = sm_shell_build(res->surface, ex, &sho, &res->tets, &sst, r);
     if (st != SM_OK)
         goto done;
     sm_progress_update(pr, "shell", 1.0);

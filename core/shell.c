@@ -205,7 +205,8 @@ static size_t sm__hash_slot(const sm__hash *h, uint64_t key)
 }
 
 sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
-                         sm_tetmesh **out, sm_shell_stats *st, sm_report *r)
+                         sm_tetmesh **out, uint32_t *label_point, sm_shell_stats *st,
+                         sm_report *r)
 {
     const size_t nv = m->nv, L = (size_t)o->layers, np = (L + 1) * nv;
     const size_t ntet_max = 3 * L * m->nt;
@@ -379,6 +380,11 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
     for (size_t i = 0; i < np; i++)
         if (newid[i] != SIZE_MAX)
             memcpy(tm->p + 3 * newid[i], i < nv ? m->v + 3 * i : pos + 3 * i, 3 * sizeof(double));
+    if (label_point)
+        for (size_t i = 0; i < np; i++) {
+            size_t rp = rep[i];
+            label_point[i] = newid[rp] == SIZE_MAX ? UINT32_MAX : (uint32_t)newid[rp];
+        }
     memcpy(tm->tet, tet, ntet * 4 * sizeof(uint32_t));
     memcpy(tm->layer, layer, ntet * sizeof(int32_t));
     memcpy(tm->tri, tri, ntet * sizeof(int32_t));

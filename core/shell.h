@@ -38,8 +38,11 @@ sm_status sm_shell_fix_inverted(const sm_mesh *m, const sm_shell_opts *o, sm_ext
                                 sm_shell_stats *st);
 
 /* Builds the layered, split, welded tet mesh. The first m->nv points are the surface
- * vertices, unchanged. Sets *out = NULL first. */
+ * vertices, unchanged. Sets *out = NULL first. label_point (may be NULL; caller-allocated,
+ * (layers + 1) * nv entries) receives, for label l * nv + v (vertex v at layer l), the index
+ * of the tet mesh point that represents it, or UINT32_MAX if no tet uses it. */
 sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
-                         sm_tetmesh **out, sm_shell_stats *st, sm_report *r);
+                         sm_tetmesh **out, uint32_t *label_point, sm_shell_stats *st,
+                         sm_report *r);
 
 #endif

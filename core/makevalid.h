@@ -1,0 +1,26 @@
+/* shellmesh: building a shell that validates: positive tets and no crossing boundary faces,
+ * hence no overlaps. Offending extrusions are shortened (bounded rounds, guaranteed end). */
+#ifndef SM_MAKEVALID_H
+#define SM_MAKEVALID_H
+#include "extrude.h"
+#include "progress.h"
+#include "shell.h"
+#include "validate.h"
+
+typedef struct sm_makevalid_stats {
+    int rounds;                 /* validate/shorten rounds used */
+    size_t shortened_vertices;  /* vertices whose extrusion the overlap repair shortened */
+    size_t initial_crossings;   /* crossing boundary-face pairs of the raw shell */
+    size_t final_crossings;     /* left after repair (0 unless the input itself intersects) */
+    size_t surface_crossings;   /* crossings within the input surface (cannot be repaired) */
+    double raw_volume;          /* tet volume of the raw (unrepaired) shell */
+    double final_volume;
+} sm_makevalid_stats;
+
+/* Builds the shell from e (lengths are shortened in place). repair = 0 builds the raw shell
+ * once (still validating, to report crossings). Sets *out = NULL first. */
+sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
+                               int repair, const sm_progress *p, sm_tetmesh **out,
+                               sm_shell_stats *sst, sm_makevalid_stats *vst, sm_report *r);
+
+#endif

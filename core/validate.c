@@ -1,0 +1,267 @@
+/* shellmesh: shell validation: boundary faces by sorting, candidate face pairs by a uniform
+ * grid over their bounding boxes, exact crossing tests (predicates.c). */
+#include "validate.h"
+#include "alloc.h"
+#include "predicates.h"
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct sm__vface {
+    uint32_t s[3];   /* sorted point ids (key) */
+    uint32_t v[3];   /* oriented as seen from its tet (outward) */
+    uint32_t tet;
+} sm__vface;
+
+static int sm__cmp_vface(const void *a, const void *b)
+{
+    const sm__vface *x = a, *y = b;
+    for (int k = 0; k < 3; k++)
+        if (x->s[k] != y->s[k])
+            return x->s[k] < y->s[k] ? -1 : 1;
+    return 0;
+}
+
+typedef struct sm__cellref {
+    uint64_t cell;
+    uint32_t face;
+} sm__cellref;
+
+static int sm__cmp_cellref(const void *a, const void *b)
+{
+    const sm__cellref *x = a, *y = b;
+    if (x->cell != y->cell)
+        return x->cell < y->cell ? -1 : 1;
+    return (x->face > y->face) - (x->face < y->face);
+}
+
+static void sm__sort3u(uint32_t v[3])
+{
+    uint32_t t;
+    if (v[0] > v[1]) { t = v[0]; v[0] = v[1]; v[1] = t; }
+    if (v[1] > v[2]) { t = v[1]; v[1] = v[2]; v[2] = t; }
+    if (v[0] > v[1]) { t = v[0]; v[0] = v[1]; v[1] = t; }
+}
+
+/* Do boundary faces A and B cross? Faces sharing an edge cross only when they fold onto
+ * each other (coplanar, on the same side of the edge). */
+static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_t *B)
+{
+    const double *a[3], *b[3];
+    int shared = 0;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            shared += A[i] == B[j];
+    for (int k = 0; k < 3; k++) {
+        a[k] = m->p + 3 * (size_t)A[k];
+        b[k] = m->p + 3 * (size_t)B[k];
+    }
+    if (shared >= 3)
+        return 0;
+    if (shared == 2) {
+        uint32_t x = 0, y = 0, u = 0, w = 0;
+        int nu = 0;
+        for (int i = 0; i < 3; i++) {
+            int in = A[i] == B[0] || A[i] == B[1] || A[i] == B[2];
+            if (!in)
+                x = A[i];
+            else if (nu++ == 0)
+                u = A[i];
+            else
+                w = A[i];
+            if (!(B[i] == A[0] || B[i] == A[1] || B[i] == A[2]))
+                y = B[i];
+        }
+        {
+            const double *pu = m->p + 3 * (size_t)u, *pw = m->p + 3 * (size_t)w,
+                         *px = m->p + 3 * (size_t)x, *py = m->p + 3 * (size_t)y;
+            double e[3], cx[3], cy[3], ex[3], ey[3];
+            if (sm_orient3d(pu, pw, px, py) != 0)
+                return 0;
+            for (int k = 0; k < 3; k++) {
+                e[k] = pw[k] - pu[k];
+                ex[k] = px[k] - pu[k];
+                ey[k] = py[k] - pu[k];
+            }
+            cx[0] = e[1] * ex[2] - e[2] * ex[1];
+            cx[1] = e[2] * ex[0] - e[0] * ex[2];
+            cx[2] = e[0] * ex[1] - e[1] * ex[0];
+            cy[0] = e[1] * ey[2] - e[2] * ey[1];
+            cy[1] = e[2] * ey[0] - e[0] * ey[2];
+            cy[2] = e[0] * ey[1] - e[1] * ey[0];
+            return cx[0] * cy[0] + cx[1] * cy[1] + cx[2] * cy[2] > 0;
+        }
+    }
+    for (int k = 0; k < 3; k++) {
+        if (sm_segment_crosses_triangle(a[k], a[(k + 1) % 3], b[0], b[1], b[2]))
+            return 1;
+        if (sm_segment_crosses_triangle(b[k], b[(k + 1) % 3], a[0], a[1], a[2]))
+            return 1;
+    }
+    return 0;
+}
+
+sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
+                            sm_validate_result *res, size_t *pairs_out, size_t max_pairs)
+{
+    static const int fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+    sm_status st = SM_OK;
+    size_t nf = 4 * m->ntet, nb = 0, nref = 0, pairs = 0;
+    sm__vface *f = NULL;
+    uint32_t *bf = NULL; /* boundary face indices into f */
+    sm__cellref *refs = NULL;
+    double cell, extent = 0;
+    int first = 1;
+
+    memset(res, 0, sizeof *res);
+    f = sm_malloc_array(nf ? nf : 1, sizeof *f);
+    if (!f)
+        return SM_ENOMEM;
+    for (size_t t = 0; t < m->ntet; t++) {
+        const uint32_t *tv = m->tet + 4 * t;
+        if (sm_orient3d(m->p + 3 * (size_t)tv[0], m->p + 3 * (size_t)tv[1],
+                        m->p + 3 * (size_t)tv[2], m->p + 3 * (size_t)tv[3]) <= 0) {
+            res->inverted_tets++;
+            if (bad_point)
+                for (int k = 0; k < 4; k++)
+                    if (tv[k] >= m->nsurf)
+                        bad_point[tv[k]] = 1;
+        }
+        for (int k = 0; k < 4; k++) {
+            sm__vface *x = &f[4 * t + (size_t)k];
+            for (int c = 0; c < 3; c++)
+                x->v[c] = x->s[c] = tv[fv[k][c]];
+            sm__sort3u(x->s);
+            x->tet = (uint32_t)t;
+        }
+    }
+    qsort(f, nf, sizeof *f, sm__cmp_vface);
+    bf = sm_malloc_array(nf ? nf : 1, sizeof *bf);
+    if (!bf) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    for (size_t i = 0; i < nf;) {
+        size_t j = i + 1;
+        while (j < nf && sm__cmp_vface(&f[i], &f[j]) == 0)
+            j++;
+        if (j - i == 1)
+            bf[nb++] = (uint32_t)i;
+        else if (j - i > 2)
+            res->nonmanifold_faces++;
+        i = j;
+    }
+    res->boundary_faces = nb;
+    if (nb < 2)
+        goto done;
+    /* grid cell: twice the mean bounding-box extent of a boundary face */
+    for (size_t i = 0; i < nb; i++) {
+        const sm__vface *x = &f[bf[i]];
+        for (int k = 0; k < 3; k++) {
+            double lo = 1e300, hi = -1e300;
+            for (int c = 0; c < 3; c++) {
+                double v = m->p[3 * (size_t)x->v[c] + (size_t)k];
+                lo = fmin(lo, v);
+                hi = fmax(hi, v);
+            }
+            extent += hi - lo;
+        }
+    }
+    cell = 2.0 * extent / (3.0 * (double)nb);
+    if (!(cell > 0))
+        cell = 1.0;
+    /* count, then fill cell references (capped to keep hostile inputs bounded) */
+    for (int pass = 0; pass < 2; pass++) {
+        nref = 0;
+        for (size_t i = 0; i < nb; i++) {
+            const sm__vface *x = &f[bf[i]];
+            long long lo[3], hi[3];
+            for (int k = 0; k < 3; k++) {
+                double a = 1e300, b = -1e300;
+                for (int c = 0; c < 3; c++) {
+                    double v = m->p[3 * (size_t)x->v[c] + (size_t)k];
+                    a = fmin(a, v);
+                    b = fmax(b, v);
+                }
+                lo[k] = (long long)floor(a / cell);
+                hi[k] = (long long)floor(b / cell);
+                if (hi[k] - lo[k] > 64)
+                    hi[k] = lo[k] + 64;
+            }
+            for (long long z = lo[2]; z <= hi[2]; z++)
+                for (long long y = lo[1]; y <= hi[1]; y++)
+                    for (long long xx = lo[0]; xx <= hi[0]; xx++) {
+                        if (pass == 1) {
+                            refs[nref].cell = ((uint64_t)(xx & 0x1fffff) << 42) |
+                                              ((uint64_t)(y & 0x1fffff) << 21) |
+                                              (uint64_t)(z & 0x1fffff);
+                            refs[nref].face = (uint32_t)i;
+                        }
+                        nref++;
+                    }
+        }
+        if (pass == 0) {
+            refs = sm_malloc_array(nref ? nref : 1, sizeof *refs);
+            if (!refs) {
+                st = SM_ENOMEM;
+                goto done;
+            }
+        }
+    }
+    qsort(refs, nref, sizeof *refs, sm__cmp_cellref);
+    for (size_t i = 0; i < nref;) {
+        size_t j = i + 1;
+        while (j < nref && refs[j].cell == refs[i].cell)
+            j++;
+        for (size_t a = i; a < j; a++)
+            for (size_t b = a + 1; b < j; b++) {
+                const sm__vface *A = &f[bf[refs[a].face]], *B = &f[bf[refs[b].face]];
+                int surfA = A->v[0] < m->nsurf && A->v[1] < m->nsurf && A->v[2] < m->nsurf;
+                int surfB = B->v[0] < m->nsurf && B->v[1] < m->nsurf && B->v[2] < m->nsurf;
+                /* test each pair once: in the lowest cell both bounding boxes share */
+                double la[3], lb[3];
+                uint64_t c0;
+                long long cc[3];
+                for (int k = 0; k < 3; k++) {
+                    la[k] = fmin(fmin(m->p[3 * (size_t)A->v[0] + (size_t)k], m->p[3 * (size_t)A->v[1] + (size_t)k]),
+                                 m->p[3 * (size_t)A->v[2] + (size_t)k]);
+                    lb[k] = fmin(fmin(m->p[3 * (size_t)B->v[0] + (size_t)k], m->p[3 * (size_t)B->v[1] + (size_t)k]),
+                                 m->p[3 * (size_t)B->v[2] + (size_t)k]);
+                    cc[k] = (long long)floor(fmax(la[k], lb[k]) / cell);
+                }
+                c0 = ((uint64_t)(cc[0] & 0x1fffff) << 42) | ((uint64_t)(cc[1] & 0x1fffff) << 21) |
+                     (uint64_t)(cc[2] & 0x1fffff);
+                if (c0 != refs[i].cell)
+                    continue;
+                if (!sm__faces_cross(m, A->v, B->v))
+                    continue;
+                if (surfA && surfB) {
+                    res->surface_pairs++;
+                    continue;
+                }
+                if (pairs_out && pairs < max_pairs) {
+                    pairs_out[2 * pairs] = A->tet;
+                    pairs_out[2 * pairs + 1] = B->tet;
+                }
+                pairs++;
+                if (first) {
+                    for (int k = 0; k < 3; k++)
+                        res->first_crossing[k] = (m->p[3 * (size_t)A->v[0] + (size_t)k] +
+                                                  m->p[3 * (size_t)B->v[0] + (size_t)k]) * 0.5;
+                    first = 0;
+                }
+                if (bad_point)
+                    for (int c = 0; c < 3; c++) {
+                        if (A->v[c] >= m->nsurf) bad_point[A->v[c]] = 1;
+                        if (B->v[c] >= m->nsurf) bad_point[B->v[c]] = 1;
+                    }
+            }
+        i = j;
+    }
+    res->crossing_pairs = pairs;
+done:
+    sm_free(f);
+    sm_free(bf);
+    sm_free(refs);
+    return st;
+}

@@ -1,0 +1,27 @@
+/* shellmesh: validation of a finished shell (issue: a valid shell, always). A conforming
+ * mesh of positive tets covers a point as many times as its boundary surface winds around
+ * it, so the shell is free of overlaps when its tets are positive and its boundary faces
+ * (the input surface plus the exposed inner faces) do not cross each other. This module
+ * finds boundary faces that cross, with exact predicates (core/predicates.h). */
+#ifndef SM_VALIDATE_H
+#define SM_VALIDATE_H
+#include "mesh.h"
+#include "report.h"
+
+typedef struct sm_validate_result {
+    size_t boundary_faces;     /* faces used by exactly one tet */
+    size_t inverted_tets;      /* det <= 0 (exact sign) */
+    size_t crossing_pairs;     /* pairs of boundary faces whose interiors cross */
+    size_t surface_pairs;      /* of which both faces lie on the input surface */
+    size_t nonmanifold_faces;  /* faces used by more than two tets */
+    double first_crossing[3];  /* a point near the first crossing found */
+} sm_validate_result;
+
+/* Checks m. bad_point (may be NULL) is an array of m->np flags set to 1 for every point of a
+ * crossing face or an inverted tet (points of the input surface are never flagged since
+ * they cannot move). pairs_out (may be NULL): up to max_pairs (face, face) crossing pairs as
+ * indices of tets (tet of face A, tet of face B). */
+sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
+                            sm_validate_result *res, size_t *pairs_out, size_t max_pairs);
+
+#endif
