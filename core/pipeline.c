@@ -31,7 +31,7 @@ void sm_params_default(sm_params *p)
     p->threads = 0;
     p->diag_samples = 128;
     p->keep_traces = 0;
-    p->repair = 1;
+    p->fix_overlaps = 1;
     sm_repair_opts_default(&p->repair);
 }
 
@@ -81,7 +81,7 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
               "weld_tol: %g is out of range (allowed: 0 to 4 grid cells)", p->weld_tol);
     SM__RANGE(p->threads >= 0 && p->threads <= 256,
               "threads: %d is out of range (allowed: 0 to 256)", p->threads);
-    SM__RANGE(p->repair == 0 || p->repair == 1, "repair: must be true or false");
+    SM__RANGE(p->fix_overlaps == 0 || p->fix_overlaps == 1, "repair: must be true or false");
     SM__RANGE(p->diag_samples >= 16 && p->diag_samples <= 1024,
               "diag_samples: %d is out of range (allowed: 16 to 1024)", p->diag_samples);
     return SM_OK;
@@ -184,7 +184,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sho.spacing = p->spacing;
     sho.ratio = p->ratio;
     sho.weld_tol = p->weld_tol * grid->h;
-    st = sm_shell_build_valid(res->surface, ex, &sho, p->repair, pr, &res->tets, &sst, &mv, r);
+    st = sm_shell_build_valid(res->surface, ex, &sho, p->fix_overlaps, pr, &res->tets, &sst, &mv, r);
     if (st != SM_OK)
         goto done;
     if (sst.shortened_vertices)
@@ -192,7 +192,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
                        "%zu extrusions were shortened so that no tet is inverted (%zu to zero "
                        "length)",
                        sst.shortened_vertices, sst.collapsed_vertices);
-    res->diag.repair_enabled = p->repair;
+    res->diag.repair_enabled = p->fix_overlaps;
     res->diag.repair_rounds = mv.rounds;
     res->diag.crossings_initial = mv.initial_crossings;
     res->diag.crossings_final = mv.final_crossings;
