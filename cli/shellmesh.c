@@ -105,6 +105,8 @@ static void usage(FILE *f)
         "      --weld-tol C       weld distance in grid cells, 0 = off (1.0)\n"
         "      --diag-samples N   fill/overlap sampling cells along the longest side (128)\n"
         "      --allow-open       accept meshes with holes (warning instead of error)\n"
+        "      --no-repair        keep the raw extrusion: do not shorten extrusions whose\n"
+        "                         inner faces cross (overlaps are then reported, not fixed)\n"
         "  -d, --diagnostics FILE write the diagnostics JSON object to FILE ('-' = stdout)\n"
         "      --inner FILE       write the innermost extruded surface (.obj .ply .drc)\n"
         "      --traces FILE      write each vertex's extrusion trace as OBJ polylines\n"
@@ -168,6 +170,7 @@ int main(int argc, char **argv)
         {"inner", required_argument, 0, 8},      {"traces", required_argument, 0, 9},
         {"ascii", no_argument, 0, 10},           {"threads", required_argument, 0, 't'},
         {"quiet", no_argument, 0, 'q'},          {"help", no_argument, 0, 'h'},
+        {"no-repair", no_argument, 0, 11},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     int ascii = 0, quiet = 0, c, rc = EXIT_OK;
@@ -201,6 +204,7 @@ int main(int argc, char **argv)
         case 8: inner_path = optarg; break;
         case 9: traces_path = optarg; params.keep_traces = 1; break;
         case 10: ascii = 1; break;
+        case 11: params.fix_overlaps = 0; break;
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;
