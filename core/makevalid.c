@@ -74,12 +74,13 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             goto done;
         vst->rounds = round + 1;
         if (round == 0) {
-            vst->initial_crossings = vr.crossing_pairs;
+            vst->initial_crossings = vr.crossing_pairs + vr.wrapped_components;
             vst->raw_volume = sm__tet_volume(tm);
         }
-        vst->final_crossings = vr.crossing_pairs;
+        vst->final_crossings = vr.crossing_pairs + vr.wrapped_components;
         vst->surface_crossings = vr.surface_pairs;
-        if (!repair || (vr.crossing_pairs == 0 && vr.inverted_tets == 0))
+        if (!repair || (vr.crossing_pairs == 0 && vr.inverted_tets == 0 &&
+                        vr.wrapped_components == 0))
             break;
         if (sm_progress_canceled(p)) {
             st = SM_ECANCELED;

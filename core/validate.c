@@ -101,6 +101,129 @@ static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_
     return 0;
 }
 
+/* Union-find root with path halving. */
+static uint32_t sm__find(uint32_t *parent, uint32_t x)
+{
+    while (parent[x] != x) {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    return x;
+}
+
+typedef struct sm__edgeref {
+    uint32_t a, b, face;
+} sm__edgeref;
+
+static int sm__cmp_edgeref(const void *x, const void *y)
+{
+    const sm__edgeref *p = x, *q = y;
+    if (p->a != q->a)
+        return p->a < q->a ? -1 : 1;
+    if (p->b != q->b)
+        return p->b < q->b ? -1 : 1;
+    return 0;
+}
+
+/* Signed solid angle of triangle (a, b, c) seen from q (Van Oosterom and Strackee). */
+static double sm__solid_angle(const double *q, const double *a, const double *b, const double *c)
+{
+    double x[3], y[3], z[3], lx, ly, lz, det, den;
+    for (int k = 0; k < 3; k++) {
+        x[k] = a[k] - q[k];
+        y[k] = b[k] - q[k];
+        z[k] = c[k] - q[k];
+    }
+    lx = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+    ly = sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2]);
+    lz = sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2]);
+    det = x[0] * (y[1] * z[2] - y[2] * z[1]) - x[1] * (y[0] * z[2] - y[2] * z[0]) +
+          x[2] * (y[0] * z[1] - y[1] * z[0]);
+    den = lx * ly * lz + (x[0] * y[0] + x[1] * y[1] + x[2] * y[2]) * lz +
+          (y[0] * z[0] + y[1] * z[1] + y[2] * z[2]) * lx +
+          (z[0] * x[0] + z[1] * x[1] + z[2] * x[2]) * ly;
+    return 2.0 * atan2(det, den);
+}
+
+/* Positive tets cover a point as often as the boundary winds around it. With boundary faces
+ * that do not cross, the winding number just outside every face of one boundary component
+ * is the same; it must be 0, or that component is wrapped inside the shell (e.g. an inner
+ * surface turned inside out, covering the core twice). Checks one point per component. */
+static sm_status sm__check_winding(const sm_tetmesh *m, const sm__vface *f, const uint32_t *bf,
+                                   size_t nb, unsigned char *bad_point, sm_validate_result *res)
+{
+    uint32_t *parent = sm_malloc_array(nb, sizeof(uint32_t));
+    sm__edgeref *e = sm_malloc_array(3 * nb, sizeof *e);
+    unsigned char *done_comp = sm_calloc_array(nb, 1);
+    sm_status st = SM_OK;
+    if (!parent || !e || !done_comp) {
+        st = SM_ENOMEM;
+        goto out;
+    }
+    for (size_t i = 0; i < nb; i++) {
+        parent[i] = (uint32_t)i;
+        for (int k = 0; k < 3; k++) {
+            uint32_t a = f[bf[i]].v[k], b = f[bf[i]].v[(k + 1) % 3];
+            e[3 * i + (size_t)k].a = a < b ? a : b;
+            e[3 * i + (size_t)k].b = a < b ? b : a;
+            e[3 * i + (size_t)k].face = (uint32_t)i;
+        }
+    }
+    qsort(e, 3 * nb, sizeof *e, sm__cmp_edgeref);
+    for (size_t i = 1; i < 3 * nb; i++)
+        if (e[i].a == e[i - 1].a && e[i].b == e[i - 1].b) {
+            uint32_t x = sm__find(parent, e[i].face), y = sm__find(parent, e[i - 1].face);
+            if (x != y)
+                parent[x] = y;
+        }
+    for (size_t i = 0; i < nb; i++) {
+        uint32_t root = sm__find(parent, (uint32_t)i);
+        const sm__vface *x = &f[bf[i]];
+        double c[3], n[3], u[3], w[3], q[3], len, size, wind = 0;
+        if (done_comp[root])
+            continue;
+        done_comp[root] = 1;
+        res->boundary_components++;
+        /* a point just outside the face, off its centroid along the outward normal */
+        for (int k = 0; k < 3; k++) {
+            const double *p0 = m->p + 3 * (size_t)x->v[0], *p1 = m->p + 3 * (size_t)x->v[1],
+                         *p2 = m->p + 3 * (size_t)x->v[2];
+            c[k] = (p0[k] + p1[k] + p2[k]) / 3.0;
+            u[k] = p1[k] - p0[k];
+            w[k] = p2[k] - p0[k];
+        }
+        n[0] = u[1] * w[2] - u[2] * w[1];
+        n[1] = u[2] * w[0] - u[0] * w[2];
+        n[2] = u[0] * w[1] - u[1] * w[0];
+        len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        size = sqrt(len);
+        if (!(len > 0))
+            continue;
+        for (int k = 0; k < 3; k++)
+            q[k] = c[k] + 1e-3 * size * n[k] / len;
+        for (size_t j = 0; j < nb; j++) {
+            const sm__vface *y = &f[bf[j]];
+            wind += sm__solid_angle(q, m->p + 3 * (size_t)y->v[0], m->p + 3 * (size_t)y->v[1],
+                                    m->p + 3 * (size_t)y->v[2]);
+        }
+        wind /= 4.0 * M_PI;
+        if (fabs(wind) < 0.5)
+            continue;
+        res->wrapped_components++;
+        if (bad_point)
+            for (size_t j = 0; j < nb; j++)
+                if (sm__find(parent, (uint32_t)j) == root)
+                    for (int k = 0; k < 3; k++)
+                        if (f[bf[j]].v[k] >= m->nsurf)
+                            bad_point[f[bf[j]].v[k]] = 1;
+    }
+out:
+    sm_free(parent);
+    sm_free(e);
+    sm_free(done_comp);
+    return st;
+}
+
 sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
                             sm_validate_result *res, size_t *pairs_out, size_t max_pairs)
 {
@@ -259,6 +382,7 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
         i = j;
     }
     res->crossing_pairs = pairs;
+    st = sm__check_winding(m, f, bf, nb, bad_point, res);
 done:
     sm_free(f);
     sm_free(bf);

@@ -14,6 +14,8 @@ typedef struct sm_validate_result {
     size_t crossing_pairs;     /* pairs of boundary faces whose interiors cross */
     size_t surface_pairs;      /* of which both faces lie on the input surface */
     size_t nonmanifold_faces;  /* faces used by more than two tets */
+    size_t boundary_components;/* edge-connected components of the boundary faces */
+    size_t wrapped_components; /* components with a nonzero winding number just outside */
     double first_crossing[3];  /* a point near the first crossing found */
 } sm_validate_result;
 
