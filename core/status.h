@@ -18,6 +18,7 @@
     X(SM_EDEGENERATE, "mesh is degenerate")                                   \
     X(SM_ENONMANIFOLD, "mesh has non-manifold edges")                         \
     X(SM_EOPEN, "mesh is not closed")                                         \
+    X(SM_ENONORIENTABLE, "mesh is not orientable")                            \
     X(SM_EEMBREE, "ray engine error")                                         \
     X(SM_ECANCELED, "canceled")                                               \
     X(SM_EINTERNAL, "internal error")
