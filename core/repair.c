@@ -73,9 +73,15 @@ static void cross3(const double *a, const double *b, double *d)
     d[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+static double dot3(const double *a, const double *b)
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
 
-static const char *plural(size_t n, const char *one, const char *many) { return n == 1 ? one : many; }
+static const char *plural(size_t n, const char *one, const char *many)
+{
+    return n == 1 ? one : many;
+}
 
 /* ---- stage 1: empty, non-finite, out-of-range ---------------------------------------- */
 
@@ -334,7 +340,10 @@ static void sort3(const uint32_t *t, uint32_t *s)
 }
 
 /* 1 when (a, b, c) with distinct entries is an even permutation of its sorted order. */
-static int even_perm(const uint32_t *t) { return (t[0] < t[1]) + (t[1] < t[2]) + (t[2] < t[0]) == 2; }
+static int even_perm(const uint32_t *t)
+{
+    return (t[0] < t[1]) + (t[1] < t[2]) + (t[2] < t[0]) == 2;
+}
 
 static sm_status drop_degenerate(ctx *c)
 {
@@ -436,11 +445,13 @@ static sm_status drop_duplicates(ctx *c)
     }
     c->n = w;
     c->st.duplicate_triangles = walls + dups;
+    if (!ndup)
+        first_dup = first_wall;   /* copies beyond a cancelled pair in the same group */
     if (dups)
-        sm_report_warn(c->r, "duplicate_triangles", dups, (long long)(ndup ? first_dup : first_wall),
+        sm_report_warn(c->r, "duplicate_triangles", dups, (long long)first_dup,
                        "removed %zu duplicate %s (same vertices and orientation as a kept "
-                       "triangle); first: triangle %zu", dups, plural(dups, "triangle", "triangles"),
-                       ndup ? first_dup : first_wall);
+                       "triangle); first: triangle %zu", dups,
+                       plural(dups, "triangle", "triangles"), first_dup);
     if (walls)
         sm_report_warn(c->r, "double_walls", walls, (long long)first_wall,
                        "removed %zu triangles forming internal double walls (pairs over the same "
@@ -892,10 +903,10 @@ sm_status sm_repair(sm_mesh *m, const sm_repair_opts *o, sm_repair_stats *stats,
         st = SM_EINVAL;
         goto cleanup;
     }
-    if (!(o->weld_tol >= 0.0) || !isfinite(o->weld_tol) || !(o->min_area_rel >= 0.0) ||
+    if (!(o->weld_tol >= 0.0 && o->weld_tol <= 1.0) || !(o->min_area_rel >= 0.0) ||
         !isfinite(o->min_area_rel)) {
-        sm_report_error(r, "repair options out of range: weld_tol = %g and min_area_rel = %g "
-                        "must be finite and >= 0", o->weld_tol, o->min_area_rel);
+        sm_report_error(r, "repair options out of range: weld_tol = %g must be in [0, 1] and "
+                        "min_area_rel = %g finite and >= 0", o->weld_tol, o->min_area_rel);
         st = SM_EINVAL;
         goto cleanup;
     }

@@ -8,7 +8,7 @@
 
 typedef struct sm_repair_opts {
     double weld_tol;       /* duplicate-vertex tolerance relative to the bbox diagonal,
-                              default 1e-9 (0 = exact duplicates only) */
+                              in [0, 1], default 1e-9 (0 = exact duplicates only) */
     double min_area_rel;   /* triangles with area below min_area_rel * diag^2 are degenerate,
                               default 1e-14 */
     int allow_open;        /* 1: boundary edges give a warning, 0: SM_EOPEN (default 0) */
@@ -20,7 +20,8 @@ typedef struct sm_repair_stats {
     size_t welded_vertices;      /* vertices merged into another within weld_tol */
     size_t unused_vertices;      /* vertices referenced by no triangle, removed */
     size_t degenerate_triangles; /* zero-area or repeated-index triangles, removed */
-    size_t duplicate_triangles;  /* same vertex set as an earlier triangle, removed */
+    size_t duplicate_triangles;  /* same vertex set as an earlier triangle, removed (both
+                                    sides of an internal double wall included) */
     size_t flipped_triangles;    /* reoriented to agree with their neighbours */
     size_t components;           /* edge-connected components */
     size_t inverted_components;  /* components flipped because they enclosed negative volume */
@@ -35,7 +36,18 @@ void sm_repair_opts_default(sm_repair_opts *o);
  * empty -> SM_EEMPTY; NaN/Inf -> SM_ENONFINITE; index >= nv -> SM_EINDEX; then weld
  * duplicates, drop degenerate and duplicate triangles, drop unused vertices, classify edges,
  * orient each component consistently, orient outward by enclosed volume (a component inside
- * an odd number of others is a cavity and faces inward). stats may be NULL. */
+ * an odd number of others is a cavity and faces inward). stats may be NULL; o may be NULL
+ * (defaults). Bounds and tolerances use the referenced vertices only.
+ * On success the vertices are the surviving ones in input order and the triangles the
+ * surviving ones in input order. On any error m is unchanged and r names the first offender
+ * in input numbering: SM_EEMPTY, SM_ENONFINITE, SM_EINDEX, SM_ELIMIT (more than 2^32 - 2
+ * vertices or (2^32 - 2) / 3 triangles, or overflowing coordinates), SM_EINVAL (bad options,
+ * or several components with !allow_components), SM_EDEGENERATE (nothing left),
+ * SM_ENONMANIFOLD (checked before boundary edges), SM_EOPEN, SM_ENONORIENTABLE, SM_ENOMEM.
+ * Warning codes: welded_vertices, degenerate_triangles, duplicate_triangles, double_walls,
+ * unused_vertices, nonmanifold_edges, boundary_edges, flipped_triangles, components,
+ * inverted_components. Non-manifold edges (when allowed) do not join components; only
+ * closed components count as containers when deciding what is a cavity. */
 sm_status sm_repair(sm_mesh *m, const sm_repair_opts *o, sm_repair_stats *stats,
                     sm_report *r);
 

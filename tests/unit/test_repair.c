@@ -67,7 +67,8 @@ static void sphere_into(sm_mesh *m, size_t v0, size_t t0, const double *c, doubl
     }
     for (int i = 1; i < nlat - 1; i++)
         for (int j = 0; j < nlon; j++) {
-            uint32_t a = RING(i, j), b = RING(i, j + 1), cc = RING(i + 1, j), d = RING(i + 1, j + 1);
+            uint32_t a = RING(i, j), b = RING(i, j + 1), cc = RING(i + 1, j);
+            uint32_t d = RING(i + 1, j + 1);
             uint32_t q[6] = {a, cc, b, b, cc, d};
             memcpy(m->t + 3 * t, q, sizeof q);
             t += 2;
@@ -201,6 +202,15 @@ static void test_bad_options(void)
     o.min_area_rel = NAN;
     CHECK_EQ(run(m, &o, &st, &r), SM_EINVAL);
     CHECK(strstr(r.error, "min_area_rel = nan") != NULL);
+    sm_repair_opts_default(&o);
+    o.weld_tol = 2.0;
+    CHECK_EQ(run(m, &o, &st, &r), SM_EINVAL);
+    CHECK_STR(r.error, "repair options out of range: weld_tol = 2 must be in [0, 1] and "
+                       "min_area_rel = 1e-14 finite and >= 0");
+    o.weld_tol = 1.0; /* legal: everything within the diagonal welds into one vertex */
+    CHECK_EQ(run(m, &o, &st, &r), SM_EDEGENERATE);
+    CHECK(st.welded_vertices >= 6); /* vertex 7 sits at exactly the tolerance */
+    CHECK_EQ(st.degenerate_triangles, 12);
     sm_mesh_destroy(m);
 }
 
