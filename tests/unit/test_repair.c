@@ -1027,6 +1027,97 @@ static void test_large_sphere(void)
     sm_mesh_destroy(m);
 }
 
+/* ---- randomized defects --------------------------------------------------------------- */
+
+static uint32_t rnd(uint32_t *seed)
+{
+    *seed = *seed * 1664525u + 1013904223u;
+    return *seed >> 8;
+}
+
+/* Random damage to a small sphere (flips, copies either way round, deletions, soup-split
+ * vertices, unused vertices) or fully random triangles over a few vertices. With everything
+ * allowed the repair must succeed or refuse with a structural status, and on success the
+ * output must be clean: a second repair changes nothing. */
+static void test_random_defects(void)
+{
+    uint32_t seed = 2024;
+    int ok = 0, closed = 0;
+    for (int it = 0; it < 400; it++) {
+        sm_repair_opts o;
+        sm_report r;
+        sm_repair_stats st, st2;
+        sm_mesh *s = sphere_mesh(1.0, 5, 8, 0), *m, *again = NULL;
+        size_t nt = 0, nv = s->nv + 3 * s->nt + 4;
+        sm_status res;
+        m = mesh_new(nv, 3 * s->nt);
+        memcpy(m->v, s->v, s->nv * 3 * sizeof(double));
+        for (size_t i = s->nv; i < nv; i++) /* spare vertices: unused or soup copies */
+            for (int k = 0; k < 3; k++)
+                m->v[3 * i + (size_t)k] = (double)(rnd(&seed) % 1000) / 300.0;
+        if (it % 4 == 3) {
+            for (size_t t = 0; t < 2 * s->nt; t++, nt++)
+                for (int k = 0; k < 3; k++)
+                    m->t[3 * nt + (size_t)k] = rnd(&seed) % 7;
+        } else {
+            for (size_t t = 0; t < s->nt; t++) {
+                uint32_t q[3];
+                uint32_t dice = rnd(&seed) % (it % 2 ? 20 : 400);
+                memcpy(q, s->t + 3 * t, sizeof q);
+                if (dice == 0)
+                    continue; /* hole */
+                for (int k = 0; k < 3 && dice == 1; k++) { /* soup copy of its corners */
+                    size_t c = s->nv + 3 * t + (size_t)k;
+                    memcpy(m->v + 3 * c, s->v + 3 * (size_t)q[k], 3 * sizeof(double));
+                    q[k] = (uint32_t)c;
+                }
+                if (dice == 2 || dice == 3) {
+                    uint32_t x = q[1];
+                    q[1] = q[2];
+                    q[2] = x;
+                }
+                memcpy(m->t + 3 * nt++, q, sizeof q);
+                if (dice == 4 || dice == 5) { /* a copy, rotated, either way round */
+                    uint32_t c2[3] = {q[1], dice == 4 ? q[2] : q[0], dice == 4 ? q[0] : q[2]};
+                    memcpy(m->t + 3 * nt++, c2, sizeof c2);
+                }
+            }
+        }
+        m->nt = nt;
+        sm_repair_opts_default(&o);
+        o.allow_open = o.allow_nonmanifold = o.allow_components = 1;
+        res = run(m, &o, &st, &r);
+        if (res != SM_OK) {
+            if (res != SM_EDEGENERATE && res != SM_ENONORIENTABLE && res != SM_EEMPTY)
+                fprintf(stderr, "  iteration %d: %s: %s\n", it, sm_status_name(res), r.error);
+            CHECK(res == SM_EDEGENERATE || res == SM_ENONORIENTABLE || res == SM_EEMPTY);
+            CHECK(r.error[0] != 0);
+        } else {
+            ok++;
+            for (size_t i = 0; i < 3 * m->nt; i++)
+                CHECK(m->t[i] < m->nv);
+            REQUIRE(sm_mesh_clone(m, &again) == SM_OK);
+            CHECK_EQ(run(again, &o, &st2, &r), SM_OK);
+            CHECK(same_mesh(again, m));
+            CHECK_EQ(st2.welded_vertices + st2.unused_vertices + st2.degenerate_triangles +
+                         st2.duplicate_triangles + st2.flipped_triangles +
+                         st2.inverted_components, 0);
+            CHECK_EQ(st2.components, st.components);
+            CHECK_EQ(st2.boundary_edges, st.boundary_edges);
+            CHECK_EQ(st2.nonmanifold_edges, st.nonmanifold_edges);
+            if (st.closed && st.components == 1) {
+                CHECK(consistently_closed(m));
+                CHECK(sm_mesh_volume(m) > 0.0);
+                closed++;
+            }
+            sm_mesh_destroy(again);
+        }
+        sm_mesh_destroy(m);
+        sm_mesh_destroy(s);
+    }
+    CHECK(ok > 250 && closed > 50);
+}
+
 /* ---- fault injection ----------------------------------------------------------------- */
 
 /* A small mesh with most defects at once: a jittered cube soup with a duplicate, a double
@@ -1115,4 +1206,4 @@ TEST_MAIN("repair", T(test_empty), T(test_nonfinite), T(test_index), T(test_bad_
           T(test_inside_out_sphere), T(test_hollow_ball), T(test_two_cubes),
           T(test_nesting_degenerate_rays), T(test_many_components), T(test_moebius),
           T(test_klein_bottle), T(test_bunny), T(test_data_meshes), T(test_large_sphere),
-          T(test_messy_mesh), T(test_fault_injection))
+          T(test_random_defects), T(test_messy_mesh), T(test_fault_injection))
