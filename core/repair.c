@@ -919,7 +919,7 @@ sm_status sm_repair(sm_mesh *m, const sm_repair_opts *o, sm_repair_stats *stats,
     if (!c.vmap || !c.tri || !c.tid)
         goto cleanup;
     memset(c.vmap, 0xff, m->nv * sizeof *c.vmap);
-if ((st = bounds(&c)) != SM_OK || (st = weld(&c)) != SM_OK ||
+    if ((st = bounds(&c)) != SM_OK || (st = weld(&c)) != SM_OK ||
         (st = drop_degenerate(&c)) != SM_OK || (st = drop_duplicates(&c)) != SM_OK ||
         (st = drop_unused(&c)) != SM_OK || (st = classify_edges(&c)) != SM_OK ||
         (st = orient(&c)) != SM_OK || (st = orient_outward(&c)) != SM_OK)
