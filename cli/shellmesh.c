@@ -146,7 +146,7 @@ static int exit_for(sm_status st)
     case SM_EINVAL: return EXIT_USAGE;
     case SM_EIO: case SM_EPARSE: case SM_EFORMAT: case SM_ELIMIT: return EXIT_INPUT;
     case SM_EEMPTY: case SM_ENONFINITE: case SM_EINDEX: case SM_EDEGENERATE:
-    case SM_ENONMANIFOLD: case SM_EOPEN: return EXIT_REFUSED;
+    case SM_ENONMANIFOLD: case SM_EOPEN: case SM_ENONORIENTABLE: return EXIT_REFUSED;
     case SM_ECANCELED: return EXIT_CANCELED;
     default: return EXIT_INTERNAL;
     }
