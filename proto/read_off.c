@@ -133,7 +133,8 @@ sm_status sm__read_off(const void *buf, size_t n, const sm_read_limits *lim, sm_
         double x[3];
         st = SM_EPARSE;
         if (!sm__off_line(&t, &ls, &le)) {
-            sm_report_error(r, "OFF: input ends after %zu of %zu vertices", i, nv);
+            sm_report_error(r, "OFF line %zu: input ends after %zu of %zu vertices", t.line, i,
+                                nv);
             goto done;
         }
         p = ls;
@@ -160,7 +161,8 @@ sm_status sm__read_off(const void *buf, size_t n, const sm_read_limits *lim, sm_
         uint32_t first = 0, prev = 0;
         st = SM_EPARSE;
         if (!sm__off_line(&t, &ls, &le)) {
-            sm_report_error(r, "OFF: input ends after %zu of %zu faces", f, nf);
+            sm_report_error(r, "OFF line %zu: input ends after %zu of %zu faces", t.line, f,
+                                nf);
             goto done;
         }
         p = ls;

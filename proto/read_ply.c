@@ -244,6 +244,16 @@ static sm_status sm__ply_check(sm__ply *P, const sm_read_limits *lim, size_t res
                 return SM_ELIMIT;
             }
         }
+        if (e->kind == SM_PLY_FACE && e->count > 0) {
+            int got = 0;
+            for (int k = 0; k < e->nprops; k++)
+                got |= e->props[k].role == SM_PLY_INDICES;
+            if (!got) {
+                sm_report_error(P->r, "PLY line %zu: face element has no vertex_indices or "
+                                      "vertex_index list", e->header_line);
+                return SM_EPARSE;
+            }
+        }
         if (e->kind == SM_PLY_FACE && lim && lim->max_triangles &&
             e->count > lim->max_triangles) {
             sm_report_error(P->r,

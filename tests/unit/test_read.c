@@ -458,6 +458,12 @@ static void ply_hostile_headers(void)
              SM_EPARSE);
     CHECK_EQ(parse_str("ply\nformat ascii 1.0\nelement vertex 1\n", SM_MESH_PLY, &m, &r),
              SM_EPARSE);
+    CHECK_EQ(parse_str("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+                       "property float y\nproperty float z\nelement face 1\n"
+                       "property list uchar int indices\nend_header\n0 0 0\n3 0 0 0\n",
+                       SM_MESH_PLY, &m, &r),
+             SM_EPARSE);
+    CHECK(strstr(r.error, "line 7") && strstr(r.error, "vertex_indices"));
 }
 
 static void ply_prefixes(void)
