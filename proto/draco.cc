@@ -639,6 +639,15 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     st = SM_EINTERNAL;
     if (rd == 1 && h.magic == kWireMagic && h.code == SM__CHILD_OK) {
         st = sm__check_counts(h.nv, h.nt, n, lim, r);
+        // The child held both arrays under its limit: larger claims are not believed.
+        if (st == SM_OK && (h.nv > sb.max_memory / 12 || h.nt > sb.max_memory / 12 ||
+                            12 * (h.nv + h.nt) > sb.max_memory)) {
+            sm_report_error(r, "Draco sandbox: child reported %llu vertices and %llu "
+                               "triangles, more than its %lu MiB could hold",
+                            (unsigned long long)h.nv, (unsigned long long)h.nt,
+                            (unsigned long)(sb.max_memory / kMiB));
+            st = SM_EPARSE;
+        }
         if (st == SM_OK) {
             st = sm_mesh_create((size_t)h.nv, (size_t)h.nt, &m);
             if (st != SM_OK)

@@ -13,16 +13,22 @@
  * for n bytes and within lim; otherwise SM_EPARSE / SM_ELIMIT with the reason. */
 sm_status sm_draco_prefilter(const void *buf, size_t n, const sm_read_limits *lim,
                              sm_report *r);
-/* Decodes in this process (trusted input only). Triangles use position-value indices. */
+/* Decodes in this process (trusted input only). Triangles use position-value indices, so
+ * normal / UV seams stay closed; vertex numbering is the decoder's. Errors as
+ * sm_read_mesh_memory(), plus SM_ENONFINITE for NaN / Inf positions. */
 sm_status sm_draco_decode(const void *buf, size_t n, const sm_read_limits *lim,
                           sm_mesh **out, sm_report *r);
 
 typedef struct sm_draco_sandbox {
-    size_t max_memory;     /* RLIMIT_AS for the child, bytes; default 1 GiB */
-    unsigned cpu_seconds;  /* RLIMIT_CPU for the child; default 10 */
+    size_t max_memory;     /* address space the child may add to what is mapped at fork
+                              (its RLIMIT_AS = mapped + max_memory), bytes; 0 = 1 GiB */
+    unsigned cpu_seconds;  /* RLIMIT_CPU for the child; 0 = 10. The parent also kills it
+                              after 2 * cpu_seconds + 5 s of wall-clock time. */
 } sm_draco_sandbox;
 
-/* prefilter + decode in a forked child + validation. sb may be NULL for defaults. */
+/* prefilter + decode in a forked child + validation. sb may be NULL for defaults. A child
+ * over its memory or CPU limit gives SM_ELIMIT, a crashed child SM_EPARSE, each with a
+ * message naming the limit. Safe to call from any thread of a multi-threaded process. */
 sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_read_limits *lim,
                                const sm_draco_sandbox *sb, sm_mesh **out, sm_report *r);
 
