@@ -14,6 +14,7 @@ typedef struct sm__mb {
     uint32_t *t;
     size_t nv, nt, capv, capt;
     size_t maxv, maxt;   /* 0 = unlimited */
+    char over;           /* which limit the last SM_ELIMIT hit: 'v' or 't' */
 } sm__mb;
 
 void sm__mb_init(sm__mb *b, const sm_read_limits *lim);

@@ -56,8 +56,6 @@ static sm_status sm__vhash_add(sm__vhash *h, sm__mb *b, const double p[3], uint3
 {
     size_t j;
     sm_status st;
-    if (b->nv >= UINT32_MAX)
-        return SM_ELIMIT;
     if (2 * (b->nv + 1) > h->cap) {
         if (h->cap > SIZE_MAX / 4)
             return SM_ENOMEM;

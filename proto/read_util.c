@@ -68,8 +68,10 @@ sm_status sm__mb_reserve(sm__mb *b, size_t nv, size_t nt)
 sm_status sm__mb_vertex(sm__mb *b, double x, double y, double z)
 {
     double *p;
-    if (b->maxv && b->nv >= b->maxv)
+    if ((b->maxv && b->nv >= b->maxv) || b->nv >= UINT32_MAX) {
+        b->over = 'v';
         return SM_ELIMIT;
+    }
     if (b->nv >= b->capv) {
         sm_status st = sm__mb_grow_v(b, b->nv + 1);
         if (st != SM_OK)
@@ -85,8 +87,10 @@ sm_status sm__mb_vertex(sm__mb *b, double x, double y, double z)
 sm_status sm__mb_tri(sm__mb *b, uint32_t a, uint32_t c, uint32_t d)
 {
     uint32_t *p;
-    if (b->maxt && b->nt >= b->maxt)
+    if (b->maxt && b->nt >= b->maxt) {
+        b->over = 't';
         return SM_ELIMIT;
+    }
     if (b->nt >= b->capt) {
         sm_status st = sm__mb_grow_t(b, b->nt + 1);
         if (st != SM_OK)
@@ -151,8 +155,10 @@ sm_status sm__mb_fail(const sm__mb *b, sm_status st, sm_report *r, const char *f
     va_start(ap, fmt);
     vsnprintf(where, sizeof where, fmt, ap);
     va_end(ap);
-    if (st == SM_ELIMIT && b->maxv && b->nv >= b->maxv)
+    if (st == SM_ELIMIT && b->over == 'v' && b->maxv && b->nv >= b->maxv)
         sm_report_error(r, "%s: more than %zu vertices (max_vertices limit)", where, b->maxv);
+    else if (st == SM_ELIMIT && b->over == 'v')
+        sm_report_error(r, "%s: more than %u vertices (32-bit indices)", where, UINT32_MAX);
     else if (st == SM_ELIMIT)
         sm_report_error(r, "%s: more than %zu triangles (max_triangles limit)", where, b->maxt);
     else if (st == SM_ENOMEM)

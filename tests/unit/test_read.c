@@ -255,6 +255,12 @@ static void off_hostile_counts(void)
     CHECK_EQ(parse(cube_off, strlen(cube_off), SM_MESH_OFF, &(sm_read_limits){0, 0, 11}, &m,
                    &r),
              SM_ELIMIT);
+    CHECK(strstr(r.error, "11 triangles") && strstr(r.error, "max_triangles"));
+    /* Exactly at the vertex limit, over the triangle limit: the message names triangles. */
+    CHECK_EQ(parse(cube_obj, strlen(cube_obj), SM_MESH_OBJ, &(sm_read_limits){0, 8, 5}, &m,
+                   &r),
+             SM_ELIMIT);
+    CHECK(strstr(r.error, "5 triangles") != NULL);
     CHECK_EQ(parse(cube_off, strlen(cube_off), SM_MESH_OFF, &lim, &m, &r), SM_OK);
     sm_mesh_destroy(m);
 }
