@@ -506,7 +506,82 @@ static int is_overlap_px(void *ud, int x, int y)
     return p->r->cover[k] >= 2 || (p->r->cover[k] == 1 && !p->r->inside[k]);
 }
 
-static void draw_panel(sm_image *img, const panel *p, const sm_preview_opts *o)
+/* Overlaps a few pixels large would go unseen: every connected group of overlap pixels
+ * smaller than SMALL_OVERLAP_PX gets a magenta ring around it (at most MAX_RINGS). */
+#define SMALL_OVERLAP_PX 150
+#define MAX_RINGS 256
+
+static void draw_ring(sm_image *img, const clip *cl, double cx, double cy, double rad, rgb c)
+{
+    const int n = 40;
+    for (int k = 0; k < n; k++) {
+        double a0 = 2.0 * M_PI * k / n, a1 = 2.0 * M_PI * (k + 1) / n;
+        draw_line(img, cl, cx + rad * cos(a0), cy + rad * sin(a0), cx + rad * cos(a1),
+                  cy + rad * sin(a1), 2.0, c, 1.0, NULL);
+    }
+}
+
+static sm_status ring_small_overlaps(sm_image *img, const panel *p)
+{
+    size_t n = (size_t)p->g.w * (size_t)p->g.h, *stack = NULL;
+    uint8_t *seen = NULL;
+    int rings = 0;
+    clip cl = {0, 0, img->w, img->h};
+    sm_status st = SM_OK;
+    if (p->r->overlaps + p->r->strays == 0)
+        return SM_OK;
+    seen = sm_calloc_array(n, 1);
+    stack = sm_malloc_array(n, sizeof *stack);
+    if (!seen || !stack) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    for (size_t k0 = 0; k0 < n && rings < MAX_RINGS; k0++) {
+        size_t top = 0, count = 0;
+        double sx = 0, sy = 0;
+        int x0 = p->g.w, x1 = -1, y0 = p->g.h, y1 = -1;
+        if (seen[k0] || !(p->r->cover[k0] >= 2 || (p->r->cover[k0] == 1 && !p->r->inside[k0])))
+            continue;
+        seen[k0] = 1;
+        stack[top++] = k0;
+        while (top > 0) {
+            size_t k = stack[--top];
+            int i = (int)(k % (size_t)p->g.w), j = (int)(k / (size_t)p->g.w);
+            static const int d[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+            count++;
+            sx += i;
+            sy += j;
+            if (i < x0) x0 = i;
+            if (i > x1) x1 = i;
+            if (j < y0) y0 = j;
+            if (j > y1) y1 = j;
+            for (int e = 0; e < 4; e++) {
+                int a = i + d[e][0], b = j + d[e][1];
+                size_t q;
+                if (a < 0 || b < 0 || a >= p->g.w || b >= p->g.h)
+                    continue;
+                q = (size_t)b * (size_t)p->g.w + (size_t)a;
+                if (seen[q] || !(p->r->cover[q] >= 2 || (p->r->cover[q] == 1 && !p->r->inside[q])))
+                    continue;
+                seen[q] = 1;
+                stack[top++] = q;
+            }
+        }
+        if (count < SMALL_OVERLAP_PX) {
+            double cx = p->x0 + sx / (double)count + 0.5;
+            double cy = p->y0 + p->g.h - 1 - sy / (double)count + 0.5;
+            double rad = 0.5 * hypot(x1 - x0 + 1, y1 - y0 + 1) + 6.0;
+            draw_ring(img, &cl, cx, cy, rad < 10.0 ? 10.0 : rad, c_overlap);
+            rings++;
+        }
+    }
+done:
+    sm_free(seen);
+    sm_free(stack);
+    return st;
+}
+
+static sm_status draw_panel(sm_image *img, const panel *p, const sm_preview_opts *o)
 {
     const sm_slice_raster *r = p->r;
     clip cl = {p->x0, p->y0, p->x0 + p->g.w, p->y0 + p->g.h};
@@ -554,6 +629,7 @@ static void draw_panel(sm_image *img, const panel *p, const sm_preview_opts *o)
             draw_line(img, &wide, ax, ay, bx, by, 2.0, c_black, 1.0, NULL);
         }
     }
+    return ring_small_overlaps(img, p);
 }
 
 /* Legend items flow left to right and wrap; returns the height used (or needed, with
@@ -753,7 +829,9 @@ sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,
         goto done;
     }
     for (int k = 0; k < np; k++) {
-        draw_panel(img, &pn[k], o);
+        st_ = draw_panel(img, &pn[k], o);
+        if (st_ != SM_OK)
+            goto done;
         if (o->legend)
             draw_cut_label(img, &pn[k], diag, o->offset, margin, sc);
     }

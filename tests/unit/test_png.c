@@ -431,6 +431,46 @@ static void render_overlap_and_xyz(void)
     sm_tetmesh_destroy(t2);
 }
 
+/* An overlap a few pixels large gets a magenta ring that makes it visible: two copies of a
+ * small tet at the centre of the unit square (its section about 9 px across), beside a big
+ * tet that only sets the picture's extent. */
+static void render_small_overlap_ringed(void)
+{
+    static const double pts[] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1,
+                                 0.5, 0.5, 0.4, 0.6, 0.5, 0.4, 0.5, 0.6, 0.4, 0.5, 0.5, 0.6,
+                                 1, 1, 1};
+    static const uint32_t tets[] = {0, 1, 2, 3, 4, 5, 6, 7, 4, 5, 6, 7};
+    sm_tetmesh *t = NULL;
+    sm_preview_opts o;
+    sm_preview_stats st;
+    sm_image *img = NULL;
+    size_t magenta = 0, far = 0;
+    REQUIRE(sm_tetmesh_create(9, 3, &t) == SM_OK);
+    memcpy(t->p, pts, sizeof pts);
+    memcpy(t->tet, tets, sizeof tets);
+    t->layer[0] = t->layer[1] = t->layer[2] = 0;
+    t->nlayers = 1;
+    sm_preview_opts_default(&o);
+    o.size = 200;
+    o.legend = 0;
+    REQUIRE(sm_preview_render(NULL, t, &o, &img, &st, NULL) == SM_OK);
+    CHECK(st.overlaps > 20 && st.overlaps < 80);
+    for (int y = 0; y < img->h; y++)
+        for (int x = 0; x < img->w; x++) {
+            const uint8_t *p = PX(img->rgb, img->w, x, y);
+            if (p[0] == 210 && p[1] == 0 && p[2] == 190) {
+                magenta++;
+                /* the section spans about (100..110, 90..100) */
+                far += hypot(x - 105.0, y - 95.0) > 9.0;
+            }
+        }
+    /* a ring of radius about 13 px, 2 px wide, anti-aliased: some 80 pixels of full colour */
+    CHECK(magenta > 60);
+    CHECK(far > 50);
+    sm_image_destroy(img);
+    sm_tetmesh_destroy(t);
+}
+
 static void preview_sink_and_file(void)
 {
     sm_tetmesh *t = make_cells(4, keep_ring);
@@ -546,4 +586,5 @@ static void out_of_memory(void)
 
 TEST_MAIN("png", T(png_round_trip), T(png_sink_failure_and_chunks), T(parse_cut_specs),
           T(render_known_pixels), T(render_layers_and_legend), T(render_overlap_and_xyz),
+          T(render_small_overlap_ringed),
           T(preview_sink_and_file), T(bad_input), T(out_of_memory))
