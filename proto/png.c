@@ -467,8 +467,9 @@ static void panel_to_image(const panel *p, double u, double v, double *x, double
     *y = p->y0 + p->g.h - (v - p->g.v0) / p->g.px;
 }
 
-/* Typical section size in pixels: the median of sqrt(area). Outlines are toned down when
- * sections get so small that they would hide the fill. */
+/* Typical section width in pixels: the median of 4 area / perimeter (the side of a square,
+ * about twice the thickness of a sliver). Outlines fade out as sections get so thin that
+ * they would hide the fill. */
 static double median_section_px(const panel *p)
 {
     size_t n = p->s->npoly, k = 0;
@@ -478,8 +479,14 @@ static double median_section_px(const panel *p)
     a = sm_malloc_array(n, sizeof *a);
     if (!a)
         return 10.0;
-    for (size_t i = 0; i < n; i++)
-        a[k++] = sqrt(fabs(sm_slice_poly_area(p->s, i))) / p->g.px;
+    for (size_t i = 0; i < n; i++) {
+        const double *xy = p->s->xy + 2 * p->s->off[i];
+        size_t m = p->s->off[i + 1] - p->s->off[i];
+        double per = 0.0;
+        for (size_t e = 0; e < m; e++)
+            per += hypot(xy[2 * ((e + 1) % m)] - xy[2 * e], xy[2 * ((e + 1) % m) + 1] - xy[2 * e + 1]);
+        a[k++] = per > 0.0 ? 4.0 * fabs(sm_slice_poly_area(p->s, i)) / per / p->g.px : 0.0;
+    }
     for (size_t i = 1; i < n; i++) {   /* insertion sort is fine for a few thousand */
         double x = a[i];
         size_t j = i;
@@ -506,8 +513,9 @@ static int is_overlap_px(void *ud, int x, int y)
     return p->r->cover[k] >= 2 || (p->r->cover[k] == 1 && !p->r->inside[k]);
 }
 
-/* Overlaps a few pixels large would go unseen: every connected group of overlap pixels
- * smaller than SMALL_OVERLAP_PX gets a magenta ring around it (at most MAX_RINGS). */
+/* Overlaps a few pixels large would go unseen: a connected group of overlap pixels smaller
+ * than SMALL_OVERLAP_PX gets a magenta ring around it (at most MAX_RINGS), unless a larger
+ * group is close by. */
 #define SMALL_OVERLAP_PX 150
 #define MAX_RINGS 256
 
@@ -521,63 +529,114 @@ static void draw_ring(sm_image *img, const clip *cl, double cx, double cy, doubl
     }
 }
 
+static int overlap_at(const panel *p, size_t k)
+{
+    return p->r->cover[k] >= 2 || (p->r->cover[k] == 1 && !p->r->inside[k]);
+}
+
+/* A group of overlap pixels: 4-connected, its size, centre and bbox in grid pixels. */
+typedef struct ogroup {
+    size_t count;
+    double sx, sy;
+    int x0, x1, y0, y1;
+} ogroup;
+
 static sm_status ring_small_overlaps(sm_image *img, const panel *p)
 {
-    size_t n = (size_t)p->g.w * (size_t)p->g.h, *stack = NULL;
-    uint8_t *seen = NULL;
+    static const int d[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+    size_t n = (size_t)p->g.w * (size_t)p->g.h, *stack = NULL, ngroups = 0, cap = 64;
+    int32_t *label = NULL;
+    ogroup *gr = NULL;
+    double ring[MAX_RINGS][3];
     int rings = 0;
     clip cl = {0, 0, img->w, img->h};
     sm_status st = SM_OK;
     if (p->r->overlaps + p->r->strays == 0)
         return SM_OK;
-    seen = sm_calloc_array(n, 1);
+    label = sm_malloc_array(n, sizeof *label);
     stack = sm_malloc_array(n, sizeof *stack);
-    if (!seen || !stack) {
+    gr = sm_malloc_array(cap, sizeof *gr);
+    if (!label || !stack || !gr) {
         st = SM_ENOMEM;
         goto done;
     }
-    for (size_t k0 = 0; k0 < n && rings < MAX_RINGS; k0++) {
-        size_t top = 0, count = 0;
-        double sx = 0, sy = 0;
-        int x0 = p->g.w, x1 = -1, y0 = p->g.h, y1 = -1;
-        if (seen[k0] || !(p->r->cover[k0] >= 2 || (p->r->cover[k0] == 1 && !p->r->inside[k0])))
+    memset(label, 0xff, n * sizeof *label);
+    for (size_t k0 = 0; k0 < n; k0++) {
+        size_t top = 0;
+        ogroup g = {0, 0, 0, p->g.w, -1, p->g.h, -1};
+        if (label[k0] >= 0 || !overlap_at(p, k0))
             continue;
-        seen[k0] = 1;
+        if (ngroups == cap || ngroups >= INT32_MAX) {
+            ogroup *more = ngroups < INT32_MAX ? sm_realloc_array(gr, 2 * cap, sizeof *gr) : NULL;
+            if (!more) {
+                st = SM_ENOMEM;
+                goto done;
+            }
+            gr = more;
+            cap *= 2;
+        }
+        label[k0] = (int32_t)ngroups;
         stack[top++] = k0;
         while (top > 0) {
             size_t k = stack[--top];
             int i = (int)(k % (size_t)p->g.w), j = (int)(k / (size_t)p->g.w);
-            static const int d[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
-            count++;
-            sx += i;
-            sy += j;
-            if (i < x0) x0 = i;
-            if (i > x1) x1 = i;
-            if (j < y0) y0 = j;
-            if (j > y1) y1 = j;
+            g.count++;
+            g.sx += i;
+            g.sy += j;
+            if (i < g.x0) g.x0 = i;
+            if (i > g.x1) g.x1 = i;
+            if (j < g.y0) g.y0 = j;
+            if (j > g.y1) g.y1 = j;
             for (int e = 0; e < 4; e++) {
                 int a = i + d[e][0], b = j + d[e][1];
                 size_t q;
                 if (a < 0 || b < 0 || a >= p->g.w || b >= p->g.h)
                     continue;
                 q = (size_t)b * (size_t)p->g.w + (size_t)a;
-                if (seen[q] || !(p->r->cover[q] >= 2 || (p->r->cover[q] == 1 && !p->r->inside[q])))
+                if (label[q] >= 0 || !overlap_at(p, q))
                     continue;
-                seen[q] = 1;
+                label[q] = (int32_t)ngroups;
                 stack[top++] = q;
             }
         }
-        if (count < SMALL_OVERLAP_PX) {
-            double cx = p->x0 + sx / (double)count + 0.5;
-            double cy = p->y0 + p->g.h - 1 - sy / (double)count + 0.5;
-            double rad = 0.5 * hypot(x1 - x0 + 1, y1 - y0 + 1) + 6.0;
-            draw_ring(img, &cl, cx, cy, rad < 10.0 ? 10.0 : rad, c_overlap);
-            rings++;
-        }
+        gr[ngroups++] = g;
+    }
+    /* a small group gets a ring unless a large group is within reach (it is seen already)
+     * or a ring is already drawn around it */
+    for (size_t q = 0; q < ngroups && rings < MAX_RINGS; q++) {
+        const ogroup *g = &gr[q];
+        double ci = g->sx / (double)g->count, cj = g->sy / (double)g->count;
+        double rad = 0.5 * hypot(g->x1 - g->x0 + 1, g->y1 - g->y0 + 1) + 6.0, cx, cy;
+        int near = 0, reach;
+        if (g->count >= SMALL_OVERLAP_PX)
+            continue;
+        if (rad < 10.0)
+            rad = 10.0;
+        reach = (int)(2.0 * rad);
+        for (int j = (int)cj - reach; j <= (int)cj + reach && !near; j++)
+            for (int i = (int)ci - reach; i <= (int)ci + reach && !near; i++) {
+                size_t k;
+                if (i < 0 || j < 0 || i >= p->g.w || j >= p->g.h)
+                    continue;
+                k = (size_t)j * (size_t)p->g.w + (size_t)i;
+                near = label[k] >= 0 && gr[label[k]].count >= SMALL_OVERLAP_PX;
+            }
+        cx = p->x0 + ci + 0.5;
+        cy = p->y0 + p->g.h - 1 - cj + 0.5;
+        for (int k = 0; k < rings && !near; k++)
+            near = hypot(cx - ring[k][0], cy - ring[k][1]) < ring[k][2];
+        if (near)
+            continue;
+        draw_ring(img, &cl, cx, cy, rad, c_overlap);
+        ring[rings][0] = cx;
+        ring[rings][1] = cy;
+        ring[rings][2] = rad;
+        rings++;
     }
 done:
-    sm_free(seen);
+    sm_free(label);
     sm_free(stack);
+    sm_free(gr);
     return st;
 }
 
@@ -601,8 +660,8 @@ static sm_status draw_panel(sm_image *img, const panel *p, const sm_preview_opts
     if (o->tet_edges && p->s->npoly > 0) {
         double med = median_section_px(p);
         line_recolor rc = {is_overlap_px, (void *)p, c_overlap_edge};
-        double alpha = med >= 12.0 ? 1.0 : med <= 3.0 ? 0.25 : 0.25 + 0.75 * (med - 3.0) / 9.0;
-        for (size_t k = 0; k < p->s->npoly; k++) {
+        double alpha = med >= 10.0 ? 1.0 : med <= 3.0 ? 0.0 : 0.35 + 0.65 * (med - 3.0) / 7.0;
+        for (size_t k = 0; alpha > 0.0 && k < p->s->npoly; k++) {
             size_t a = p->s->off[k], n = p->s->off[k + 1] - a;
             rgb c = darker(layer_fill(p->s->layer[k]), 0.55);
             for (size_t e = 0; e < n; e++) {
