@@ -184,6 +184,24 @@ static sm_status cut_tri(slice_build *b, const double *p[3], uint32_t t)
             edge_point(s, p[lone], p[i], ab + 2 * n++);
     if (ab[0] == ab[2] && ab[1] == ab[3])
         return SM_OK;
+    {
+        /* orient with the inside (against the normal, projected on the plane) on the left */
+        double e1[3], e2[3], nrm[3], du = ab[2] - ab[0], dv = ab[3] - ab[1];
+        for (int c = 0; c < 3; c++) {
+            e1[c] = p[1][c] - p[0][c];
+            e2[c] = p[2][c] - p[0][c];
+        }
+        nrm[0] = e1[1] * e2[2] - e1[2] * e2[1];
+        nrm[1] = e1[2] * e2[0] - e1[0] * e2[2];
+        nrm[2] = e1[0] * e2[1] - e1[1] * e2[0];
+        if (du * -nrm[s->va] - dv * -nrm[s->ua] < 0.0) {
+            double x = ab[0], y = ab[1];
+            ab[0] = ab[2];
+            ab[1] = ab[3];
+            ab[2] = x;
+            ab[3] = y;
+        }
+    }
     return push_seg(b, ab, t);
 }
 

@@ -26,7 +26,9 @@ typedef struct sm_slice {
     double *xy;
     int32_t *layer;    /* npoly: layer of the tet (0 when the tet mesh has none) */
     uint32_t *tet;     /* npoly: tet index */
-    /* surface sections: segment k from (seg[4k], seg[4k+1]) to (seg[4k+2], seg[4k+3]) */
+    /* surface sections: segment k from (seg[4k], seg[4k+1]) to (seg[4k+2], seg[4k+3]),
+     * oriented with the inside of an outward surface on its left, so that the sum of
+     * (x1 y2 - x2 y1) / 2 over the segments is the enclosed section area */
     size_t nseg;
     double *seg;
     uint32_t *tri;     /* nseg: surface triangle index */

@@ -4,6 +4,7 @@
 #include "core/alloc.h"
 #include "core/mesh.h"
 #include "core/slice.h"
+#include "proto/read.h"
 
 /* ---- meshes --------------------------------------------------------------------------- */
 
@@ -417,7 +418,81 @@ static void overlapping_tets_count_two(void)
     sm_tetmesh_destroy(m);
 }
 
+/* ---- the shared meshes -------------------------------------------------------------------- */
+
+static sm_mesh *load(const char *name)
+{
+    char path[512];
+    sm_mesh *m = NULL;
+    snprintf(path, sizeof path, "%s/%s", sm_test_data_dir(), name);
+    REQUIRE(sm_read_mesh_file(path, NULL, &m, NULL) == SM_OK);
+    return m;
+}
+
+static double seg_area(const sm_slice *s)
+{
+    double a = 0.0;
+    for (size_t k = 0; k < s->nseg; k++) {
+        const double *q = s->seg + 4 * k;
+        a += 0.5 * (q[0] * q[3] - q[2] * q[1]);
+    }
+    return a;
+}
+
+/* Every mesh, every axis, two offsets: the oriented segments enclose a positive area, and
+ * the parity raster finds that area to within the pixels along the outline. */
+static void shared_meshes_inside_area(void)
+{
+    static const char *names[] = {"box.obj", "cylinder.obj", "pointy.obj", "sphere.obj",
+                                  "torus.obj", "tube.obj", "bunny.obj"};
+    static const double fr[] = {0.5, 0.37};
+    for (size_t n = 0; n < sizeof names / sizeof names[0]; n++) {
+        sm_mesh *m = load(names[n]);
+        double lo[3], hi[3];
+        sm_mesh_bbox(m, lo, hi);
+        for (int axis = 0; axis < 3; axis++)
+            for (size_t f = 0; f < 2; f++) {
+                sm_slice *s = NULL;
+                sm_slice_raster *r = NULL;
+                int ua = axis == 0 ? 1 : 0, va = axis == 2 ? 1 : 2;
+                double px = fmax(hi[ua] - lo[ua], hi[va] - lo[va]) / 400.0, area, len = 0.0;
+                sm_slice_grid g = {lo[ua] - 2 * px, lo[va] - 2 * px, px,
+                                   (int)((hi[ua] - lo[ua]) / px) + 4,
+                                   (int)((hi[va] - lo[va]) / px) + 4};
+                REQUIRE(sm_slice_create(m, NULL, axis, lo[axis] + fr[f] * (hi[axis] - lo[axis]),
+                                        &s) == SM_OK);
+                REQUIRE(sm_slice_rasterize(s, &g, &r) == SM_OK);
+                area = seg_area(s);
+                for (size_t k = 0; k < s->nseg; k++)
+                    len += hypot(s->seg[4 * k + 2] - s->seg[4 * k], s->seg[4 * k + 3] - s->seg[4 * k + 1]);
+                CHECK(area > 0.0);
+                CHECK_NEAR((double)r->voids * px * px, area, 0.5 * len * px + 4 * px * px);
+                CHECK_EQ(r->filled + r->overlaps + r->strays, 0);
+                sm_slice_raster_destroy(r);
+                sm_slice_destroy(s);
+            }
+        sm_mesh_destroy(m);
+    }
+}
+
+/* The torus cut through its axis: two discs of radius r, r = half the extent along z. */
+static void torus_section_is_two_discs(void)
+{
+    sm_mesh *m = load("torus.obj");
+    sm_slice *s = NULL;
+    double lo[3], hi[3], r, a;
+    sm_mesh_bbox(m, lo, hi);
+    r = 0.5 * (hi[2] - lo[2]);
+    REQUIRE(sm_slice_create(m, NULL, 1, 0.5 * (lo[1] + hi[1]), &s) == SM_OK);
+    a = seg_area(s);
+    CHECK(a < 2 * M_PI * r * r);
+    CHECK(a > 0.97 * 2 * M_PI * r * r);
+    sm_slice_destroy(s);
+    sm_mesh_destroy(m);
+}
+
 TEST_MAIN("slice", T(single_tet_triangle), T(single_tet_quad), T(cube_sections_sum_to_one),
           T(surface_segments_close), T(bad_arguments), T(out_of_memory), T(scan_triangle_area),
           T(cube_raster_covered_once), T(cube_raster_void),
-          T(overlapping_tets_count_two))
+          T(overlapping_tets_count_two), T(shared_meshes_inside_area),
+          T(torus_section_is_two_discs))
