@@ -402,8 +402,8 @@ static sm_status check_input(const sm_mesh *s, const sm_tetmesh *t, const sm_pre
         sm_report_error(r, "preview: offset must be a fraction in [0, 1]");
         return SM_EINVAL;
     }
-    if (o->size < 64 || o->size > 8192) {
-        sm_report_error(r, "preview: size must be 64..8192 pixels");
+    if (o->size < 64 || o->size > 4096) {
+        sm_report_error(r, "preview: size must be 64..4096 pixels");
         return SM_EINVAL;
     }
     if ((!s || s->nt == 0) && (!t || t->ntet == 0)) {

@@ -30,7 +30,7 @@ typedef struct sm_preview_opts {
     int axis;        /* 0 = x, 1 = y, 2 = z (default), or SM_PREVIEW_XYZ */
     double offset;   /* plane position as a fraction 0..1 of the bbox along the axis (0.5);
                       * for SM_PREVIEW_XYZ the same fraction on every axis */
-    int size;        /* pixels on the image's long side, 64..8192 (800) */
+    int size;        /* pixels on the image's long side, 64..4096 (800) */
     int legend;      /* 1: cut labels and the colour legend (default 1) */
     int tet_edges;   /* 1: outline every tet section thinly (default 1) */
 } sm_preview_opts;
