@@ -4,6 +4,7 @@
 #include "core/pipeline.h"
 #include "proto/diag_json.h"
 #include "proto/params.h"
+#include "proto/png.h"
 #include "proto/read.h"
 #include "proto/write.h"
 #include <errno.h>
@@ -110,6 +111,11 @@ static void usage(FILE *f)
         "  -d, --diagnostics FILE write the diagnostics JSON object to FILE ('-' = stdout)\n"
         "      --inner FILE       write the innermost extruded surface (.obj .ply .drc)\n"
         "      --traces FILE      write each vertex's extrusion trace as OBJ polylines\n"
+        "      --preview FILE     write a cut-view PNG: tet sections coloured by layer, surface\n"
+        "                         outline, voids (pink, hatched) and overlaps (magenta)\n"
+        "      --cut SPEC         preview plane: x|y|z[:fraction of the bbox] or xyz[:fraction]\n"
+        "                         for three cuts side by side (z:0.5)\n"
+        "      --preview-size N   preview pixels on the long side, 64..4096 (800)\n"
         "      --ascii            ASCII variant of the output format where there is one\n"
         "  -t, --threads T        worker threads (default: all cores)\n"
         "  -q, --quiet            no progress output\n"
@@ -171,8 +177,12 @@ int main(int argc, char **argv)
         {"ascii", no_argument, 0, 10},           {"threads", required_argument, 0, 't'},
         {"quiet", no_argument, 0, 'q'},          {"help", no_argument, 0, 'h'},
         {"no-repair", no_argument, 0, 11},
+        {"preview", required_argument, 0, 12},   {"cut", required_argument, 0, 13},
+        {"preview-size", required_argument, 0, 14},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
+    const char *preview_path = NULL;
+    sm_preview_opts popts;
     int ascii = 0, quiet = 0, c, rc = EXIT_OK;
     sm_params params;
     sm_tet_format fmt;
@@ -185,6 +195,7 @@ int main(int argc, char **argv)
     char *json = NULL;
 
     sm_params_default(&params);
+    sm_preview_opts_default(&popts);
     sm_report_init(&rep);
     while ((c = getopt_long(argc, argv, "o:m:r:l:d:t:qh", opts, NULL)) != -1) {
         const char *name = NULL;
@@ -205,6 +216,23 @@ int main(int argc, char **argv)
         case 9: traces_path = optarg; params.keep_traces = 1; break;
         case 10: ascii = 1; break;
         case 11: params.fix_overlaps = 0; break;
+        case 12: preview_path = optarg; break;
+        case 13:
+            if (sm_preview_parse_cut(optarg, &popts, &rep) != SM_OK) {
+                fprintf(stderr, "shellmesh: --cut: %s\n", rep.error);
+                return EXIT_USAGE;
+            }
+            break;
+        case 14: {
+            char *end = NULL;
+            long v = strtol(optarg, &end, 10);
+            if (end == optarg || *end || v < 64 || v > 4096) {
+                fprintf(stderr, "shellmesh: --preview-size: must be an integer in 64..4096\n");
+                return EXIT_USAGE;
+            }
+            popts.size = (int)v;
+            break;
+        }
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;
@@ -286,6 +314,17 @@ int main(int argc, char **argv)
         fprintf(stderr, "shellmesh: %s: %s\n", traces_path, strerror(errno));
         rc = EXIT_OUTPUT;
         goto done;
+    }
+    if (preview_path) {
+        double t0 = now_s();
+        st = sm_preview_write_png_file(res->surface, res->tets, &popts, preview_path, &rep);
+        sm_diag_add_time(&res->diag, "preview", now_s() - t0);
+        if (st != SM_OK) {
+            fprintf(stderr, "shellmesh: %s: %s\n", preview_path,
+                    rep.error[0] ? rep.error : sm_status_str(st));
+            rc = st == SM_ENOMEM ? EXIT_INTERNAL : EXIT_OUTPUT;
+            goto done;
+        }
     }
     if (diag_path) {
         FILE *f;
