@@ -467,37 +467,48 @@ static void panel_to_image(const panel *p, double u, double v, double *x, double
     *y = p->y0 + p->g.h - (v - p->g.v0) / p->g.px;
 }
 
-/* Typical section width in pixels: the median of 4 area / perimeter (the side of a square,
- * about twice the thickness of a sliver). Outlines fade out as sections get so thin that
- * they would hide the fill. */
+/* Typical section width in pixels: 4 area / perimeter (the side of a square, about twice
+ * the thickness of a sliver), as the area-weighted median, so that slivers (from planes
+ * through vertex rings) do not count for more than the area they cover. Outlines fade out
+ * as sections get so thin that they would hide the fill. */
+typedef struct width_area {
+    double w, a;
+} width_area;
+
+static int cmp_width(const void *x, const void *y)
+{
+    double a = ((const width_area *)x)->w, b = ((const width_area *)y)->w;
+    return (a > b) - (a < b);
+}
+
 static double median_section_px(const panel *p)
 {
-    size_t n = p->s->npoly, k = 0;
-    double *a, med;
+    size_t n = p->s->npoly;
+    width_area *wa;
+    double total = 0.0, acc = 0.0, med = 0.0;
     if (n == 0)
         return 0.0;
-    a = sm_malloc_array(n, sizeof *a);
-    if (!a)
+    wa = sm_malloc_array(n, sizeof *wa);
+    if (!wa)
         return 10.0;
     for (size_t i = 0; i < n; i++) {
         const double *xy = p->s->xy + 2 * p->s->off[i];
         size_t m = p->s->off[i + 1] - p->s->off[i];
-        double per = 0.0;
+        double per = 0.0, a = fabs(sm_slice_poly_area(p->s, i));
         for (size_t e = 0; e < m; e++)
             per += hypot(xy[2 * ((e + 1) % m)] - xy[2 * e], xy[2 * ((e + 1) % m) + 1] - xy[2 * e + 1]);
-        a[k++] = per > 0.0 ? 4.0 * fabs(sm_slice_poly_area(p->s, i)) / per / p->g.px : 0.0;
+        wa[i].w = per > 0.0 ? 4.0 * a / per / p->g.px : 0.0;
+        wa[i].a = a;
+        total += a;
     }
-    for (size_t i = 1; i < n; i++) {   /* insertion sort is fine for a few thousand */
-        double x = a[i];
-        size_t j = i;
-        while (j > 0 && a[j - 1] > x) {
-            a[j] = a[j - 1];
-            j--;
-        }
-        a[j] = x;
+    qsort(wa, n, sizeof *wa, cmp_width);
+    for (size_t i = 0; i < n; i++) {
+        acc += wa[i].a;
+        med = wa[i].w;
+        if (acc >= 0.5 * total)
+            break;
     }
-    med = a[n / 2];
-    sm_free(a);
+    sm_free(wa);
     return med;
 }
 
@@ -660,7 +671,7 @@ static sm_status draw_panel(sm_image *img, const panel *p, const sm_preview_opts
     if (o->tet_edges && p->s->npoly > 0) {
         double med = median_section_px(p);
         line_recolor rc = {is_overlap_px, (void *)p, c_overlap_edge};
-        double alpha = med >= 10.0 ? 1.0 : med <= 3.0 ? 0.0 : 0.35 + 0.65 * (med - 3.0) / 7.0;
+        double alpha = med >= 8.0 ? 1.0 : med <= 2.0 ? 0.0 : 0.3 + 0.7 * (med - 2.0) / 6.0;
         for (size_t k = 0; alpha > 0.0 && k < p->s->npoly; k++) {
             size_t a = p->s->off[k], n = p->s->off[k + 1] - a;
             rgb c = darker(layer_fill(p->s->layer[k]), 0.55);
