@@ -180,17 +180,54 @@ typedef struct line_recolor {
     rgb c;
 } line_recolor;
 
+/* Clips segment (ax, ay)-(bx, by) to the clip rectangle grown by pad (Liang-Barsky), so
+ * that points far outside the picture (a stray tet) cost nothing; 0 when nothing is left. */
+static int clip_segment(const clip *cl, double pad, double *ax, double *ay, double *bx,
+                        double *by)
+{
+    double t0 = 0.0, t1 = 1.0, dx = *bx - *ax, dy = *by - *ay;
+    double p[4] = {-dx, dx, -dy, dy};
+    double q[4] = {*ax - (cl->x0 - pad), (cl->x1 + pad) - *ax, *ay - (cl->y0 - pad),
+                   (cl->y1 + pad) - *ay};
+    if (!isfinite(dx) || !isfinite(dy))
+        return 0;
+    for (int k = 0; k < 4; k++) {
+        if (p[k] == 0.0) {
+            if (q[k] < 0.0)
+                return 0;
+        } else {
+            double t = q[k] / p[k];
+            if (p[k] < 0.0) {
+                if (t > t1) return 0;
+                if (t > t0) t0 = t;
+            } else {
+                if (t < t0) return 0;
+                if (t < t1) t1 = t;
+            }
+        }
+    }
+    *bx = *ax + t1 * dx;
+    *by = *ay + t1 * dy;
+    *ax = *ax + t0 * dx;
+    *ay = *ay + t0 * dy;
+    return 1;
+}
+
 /* Anti-aliased segment of width wd between (ax, ay) and (bx, by) in continuous image
  * coordinates (pixel (x, y) spans [x, x + 1) x [y, y + 1)), opacity alpha, clipped. Each pixel
  * is painted once, with coverage from its centre's distance to the segment. */
 static void draw_line(sm_image *img, const clip *cl, double ax, double ay, double bx,
                       double by, double wd, rgb c, double alpha, const line_recolor *rc)
 {
-    double dx = bx - ax, dy = by - ay, len2 = dx * dx + dy * dy, r = 0.5 * wd;
-    int steep = fabs(dy) > fabs(dx);
+    double dx, dy, len2, r = 0.5 * wd;
+    int steep;
     double lo, hi, reach;
-    if (!isfinite(len2))
+    if (!clip_segment(cl, r + 2.0, &ax, &ay, &bx, &by))
         return;
+    dx = bx - ax;
+    dy = by - ay;
+    len2 = dx * dx + dy * dy;
+    steep = fabs(dy) > fabs(dx);
     /* iterate along the major axis; across it, far enough for any centre within r + 1 */
     lo = steep ? fmin(ay, by) : fmin(ax, bx);
     hi = steep ? fmax(ay, by) : fmax(ax, bx);
@@ -435,10 +472,16 @@ static sm_status check_input(const sm_mesh *s, const sm_tetmesh *t, const sm_pre
     return SM_OK;
 }
 
-static void bbox_of(const sm_mesh *s, const sm_tetmesh *t, double lo[3], double hi[3])
+/* The surface's bbox (the tets' without a surface), grown to take in tets that stick out of
+ * it, by at most a tenth of the diagonal on each side (a stray point far away must not
+ * shrink the picture to nothing). */
+static void bbox_of(const sm_mesh *s, const sm_tetmesh *t, int grow, double lo[3],
+                    double hi[3])
 {
-    const double *p = s && s->nt > 0 ? s->v : t->p;
-    size_t n = s && s->nt > 0 ? s->nv : t->np;
+    int surf = s && s->nt > 0;
+    const double *p = surf ? s->v : t->p;
+    size_t n = surf ? s->nv : t->np;
+    double glo[3], ghi[3], d = 0.0;
     for (int c = 0; c < 3; c++) {
         lo[c] = n ? p[c] : 0.0;
         hi[c] = n ? p[c] : 0.0;
@@ -448,6 +491,21 @@ static void bbox_of(const sm_mesh *s, const sm_tetmesh *t, double lo[3], double 
             double x = p[3 * i + (size_t)c];
             if (x < lo[c]) lo[c] = x;
             if (x > hi[c]) hi[c] = x;
+        }
+    if (!grow || !surf || !t)
+        return;
+    for (int c = 0; c < 3; c++)
+        d += (hi[c] - lo[c]) * (hi[c] - lo[c]);
+    d = 0.1 * sqrt(d);
+    for (int c = 0; c < 3; c++) {
+        glo[c] = lo[c] - d;
+        ghi[c] = hi[c] + d;
+    }
+    for (size_t i = 0; i < t->np; i++)
+        for (int c = 0; c < 3; c++) {
+            double x = t->p[3 * i + (size_t)c];
+            if (x < lo[c]) lo[c] = x < glo[c] ? glo[c] : x;
+            if (x > hi[c]) hi[c] = x > ghi[c] ? ghi[c] : x;
         }
 }
 
@@ -715,11 +773,12 @@ static int draw_legend(sm_image *img, int x0, int y0, int width, int sc, int nla
         rgb fill;
         int w;
         if (item < shown) {
-            if (nlayers > PALETTE_N && item == shown - 1)
-                snprintf(label, sizeof label, "layer %d, %d, ...", item + 1, item + 1 + PALETTE_N);
-            else
-                snprintf(label, sizeof label, item == 0 && nlayers > 1 ? "layer %d (outer)" :
-                         "layer %d", item + 1);
+            /* beyond PALETTE_N layers the colours repeat: "layer 1, 9, 17" */
+            int len = snprintf(label, sizeof label, "layer %d", item + 1);
+            for (int l = item + PALETTE_N; l < nlayers && len < 40; l += PALETTE_N)
+                len += snprintf(label + len, sizeof label - (size_t)len, ", %d", l + 1);
+            if (item == 0 && nlayers > 1 && len < 48)
+                snprintf(label + len, sizeof label - (size_t)len, " (outer)");
             fill = palette[item];
         } else if (item == shown) {
             snprintf(label, sizeof label, "void %.1f %%", 100.0 * (double)st->voids / inside);
@@ -791,7 +850,7 @@ sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,
     panel pn[3];
     sm_preview_stats stats;
     sm_image *img = NULL;
-    double lo[3], hi[3], ext[3], diag = 0.0, sumw = 0.0, maxh = 0.0, scale;
+    double lo[3], hi[3], cut_lo[3], cut_hi[3], ext[3], diag = 0.0, sumw = 0.0, maxh = 0.0, scale;
     int np, margin, sc, label_h, legend_h, avail_w, avail_h, w, h, nlayers;
     sm_status st_ = SM_OK;
     *out = NULL;
@@ -800,7 +859,8 @@ sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,
     st_ = check_input(surface, tets, o, r);
     if (st_ != SM_OK)
         return st_;
-    bbox_of(surface, tets, lo, hi);
+    bbox_of(surface, tets, 0, cut_lo, cut_hi);
+    bbox_of(surface, tets, 1, lo, hi);
     for (int c = 0; c < 3; c++) {
         if (!isfinite(lo[c]) || !isfinite(hi[c])) {
             sm_report_error(r, "preview: non-finite coordinates");
@@ -827,7 +887,7 @@ sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,
     for (int k = 0; k < np; k++) {
         panel *p = &pn[k];
         p->axis = np == 3 ? k : o->axis;
-        p->offset = lo[p->axis] + o->offset * ext[p->axis];
+        p->offset = cut_lo[p->axis] + o->offset * (cut_hi[p->axis] - cut_lo[p->axis]);
         st_ = sm_slice_create(surface, tets, p->axis, p->offset, &p->s);
         if (st_ != SM_OK)
             goto done;

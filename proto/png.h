@@ -52,8 +52,10 @@ typedef struct sm_preview_stats {
 
 /* Draws the cut view. Colours: layer k fill from an 8-hue palette (repeating), section
  * outlines in a darker shade of it, the surface outline black (2 px), voids light pink with
- * red hatching, overlaps and strays magenta. The bbox is the surface's (the tets' when the
- * surface is NULL or empty); either mesh may be NULL but not both. Sets *out = NULL first;
+ * red hatching, overlaps and strays magenta, overlap groups under 150 px ringed. The bbox
+ * is the surface's (the tets' when the surface is NULL or empty), grown by up to a tenth of
+ * its diagonal per side to show tets that stick out; either mesh may be NULL but not both.
+ * The offset fraction refers to the surface's own bbox. Sets *out = NULL first;
  * st may be NULL. SM_EINVAL for bad options (named in r), out-of-range indices or non-finite
  * coordinates; SM_ENOMEM. */
 sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,

@@ -471,6 +471,44 @@ static void render_small_overlap_ringed(void)
     sm_tetmesh_destroy(t);
 }
 
+/* A tet reaching far outside the picture (1e12 units) is clipped, not walked pixel by pixel,
+ * and counts as a stray where it leaves the surface; 20 layers label their repeated colours. */
+static void render_far_tet_and_many_layers(void)
+{
+    sm_tetmesh *t = make_cells(4, keep_ring), *t2 = NULL;
+    sm_mesh *s = unit_cube_surface();
+    sm_preview_opts o;
+    sm_preview_stats st;
+    sm_image *img = NULL;
+    size_t np = t->np + 1;
+    REQUIRE(sm_tetmesh_create(np, t->ntet + 1, &t2) == SM_OK);
+    memcpy(t2->p, t->p, 3 * t->np * sizeof *t->p);
+    t2->p[3 * t->np] = 1e12;
+    t2->p[3 * t->np + 1] = 0.5;
+    t2->p[3 * t->np + 2] = 0.5;
+    memcpy(t2->tet, t->tet, 4 * t->ntet * sizeof *t->tet);
+    /* a tet on an x = 1 boundary face of cell (3, 1, 1) and the far point */
+    {
+        uint32_t n1 = 5, a = 4 + n1 * (1 + n1 * 1), b = 4 + n1 * (2 + n1 * 1),
+                 c = 4 + n1 * (1 + n1 * 2);
+        uint32_t v[4] = {a, b, c, (uint32_t)t->np};
+        memcpy(t2->tet + 4 * t->ntet, v, sizeof v);
+    }
+    for (size_t k = 0; k < t2->ntet; k++)
+        t2->layer[k] = (int32_t)(k % 20);
+    t2->nlayers = 20;
+    sm_preview_opts_default(&o);
+    o.axis = 2;
+    o.offset = 0.3;
+    REQUIRE(sm_preview_render(s, t2, &o, &img, &st, NULL) == SM_OK);
+    CHECK(st.strays > 1000);
+    CHECK(img->w == 800 || img->h == 800);
+    sm_image_destroy(img);
+    sm_mesh_destroy(s);
+    sm_tetmesh_destroy(t);
+    sm_tetmesh_destroy(t2);
+}
+
 static void preview_sink_and_file(void)
 {
     sm_tetmesh *t = make_cells(4, keep_ring);
@@ -587,4 +625,5 @@ static void out_of_memory(void)
 TEST_MAIN("png", T(png_round_trip), T(png_sink_failure_and_chunks), T(parse_cut_specs),
           T(render_known_pixels), T(render_layers_and_legend), T(render_overlap_and_xyz),
           T(render_small_overlap_ringed),
+          T(render_far_tet_and_many_layers),
           T(preview_sink_and_file), T(bad_input), T(out_of_memory))
