@@ -9,7 +9,7 @@ fail=0
 expect() { # expect CODE PATTERN -- command...
     code=$1; pat=$2; shift 3
     "$@" >"$tmp/out" 2>"$tmp/err"; rc=$?
-    if [ "$rc" -ne "$code" ] || ! grep -q -- "$pat" "$tmp/err"; then
+    if [ "$rc" -ne "$code" ] || { [ -n "$pat" ] && ! grep -q -- "$pat" "$tmp/err"; }; then
         echo "ERROR: '$*' gave $rc (want $code), stderr:"; cat "$tmp/err"; fail=1
     fi
 }
