@@ -1,0 +1,180 @@
+/* shellmesh: diagnostics as JSON (see diag_json.h). Counts are written as JSON numbers
+ * (exact below 2^53); NaN and infinities become null. */
+#include "diag_json.h"
+#include <cJSON.h>
+#include <string.h>
+#include "../core/alloc.h"
+#include "params.h"
+
+/* Adds a number, or null when it is not finite; returns 0 on allocation failure. */
+static int add_num(cJSON *o, const char *k, double v)
+{
+    cJSON *it = (v == v && v - v == 0) ? cJSON_CreateNumber(v) : cJSON_CreateNull();
+    return it && cJSON_AddItemToObject(o, k, it);
+}
+
+static cJSON *size_array(const size_t *v, size_t n)
+{
+    cJSON *a = cJSON_CreateArray();
+    for (size_t i = 0; a && i < n; i++) {
+        cJSON *it = cJSON_CreateNumber((double)v[i]);
+        if (!it || !cJSON_AddItemToArray(a, it)) {
+            cJSON_Delete(it);
+            cJSON_Delete(a);
+            return NULL;
+        }
+    }
+    return a;
+}
+
+static int add_obj(cJSON *o, const char *k, cJSON *child)
+{
+    if (!child)
+        return 0;
+    if (!cJSON_AddItemToObject(o, k, child)) {
+        cJSON_Delete(child);
+        return 0;
+    }
+    return 1;
+}
+
+static cJSON *repair_json(const sm_repair_stats *s)
+{
+    cJSON *o = cJSON_CreateObject();
+    int ok = o != NULL;
+    ok = ok && add_num(o, "welded_vertices", (double)s->welded_vertices);
+    ok = ok && add_num(o, "unused_vertices", (double)s->unused_vertices);
+    ok = ok && add_num(o, "degenerate_triangles", (double)s->degenerate_triangles);
+    ok = ok && add_num(o, "duplicate_triangles", (double)s->duplicate_triangles);
+    ok = ok && add_num(o, "flipped_triangles", (double)s->flipped_triangles);
+    ok = ok && add_num(o, "components", (double)s->components);
+    ok = ok && add_num(o, "inverted_components", (double)s->inverted_components);
+    ok = ok && add_num(o, "boundary_edges", (double)s->boundary_edges);
+    ok = ok && add_num(o, "nonmanifold_edges", (double)s->nonmanifold_edges);
+    ok = ok && cJSON_AddBoolToObject(o, "closed", s->closed != 0);
+    if (!ok) {
+        cJSON_Delete(o);
+        return NULL;
+    }
+    return o;
+}
+
+static cJSON *warnings_json(const sm_report *rep)
+{
+    cJSON *a = cJSON_CreateArray();
+    size_t n = rep ? rep->nwarnings : 0;
+    if (n > SM_REPORT_MAX_WARNINGS)
+        n = SM_REPORT_MAX_WARNINGS;
+    for (size_t i = 0; a && i < n; i++) {
+        const sm_warning *w = &rep->warnings[i];
+        cJSON *o = cJSON_CreateObject();
+        int ok = o && cJSON_AddItemToArray(a, o);
+        if (!ok)
+            cJSON_Delete(o);
+        ok = ok && cJSON_AddStringToObject(o, "code", w->code);
+        ok = ok && add_num(o, "count", (double)w->count);
+        ok = ok && add_num(o, "first", (double)w->first);
+        ok = ok && cJSON_AddStringToObject(o, "message", w->message);
+        if (!ok) {
+            cJSON_Delete(a);
+            return NULL;
+        }
+    }
+    return a;
+}
+
+cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_params *p,
+                      sm_tet_format fmt)
+{
+    const sm_diag *d = &res->diag;
+    cJSON *o = cJSON_CreateObject(), *sub;
+    int nl = d->layers < 0 ? 0 : d->layers > SM_DIAG_MAX_LAYERS ? SM_DIAG_MAX_LAYERS : d->layers;
+    int ns = d->nstages < 0 ? 0 : d->nstages > SM_DIAG_MAX_STAGES ? SM_DIAG_MAX_STAGES : d->nstages;
+    double total = 0;
+    int ok = o != NULL;
+
+    ok = ok && add_num(o, "surface_vertices", (double)d->surface_vertices);
+    ok = ok && add_num(o, "surface_triangles", (double)d->surface_triangles);
+    ok = ok && add_num(o, "points", (double)d->points);
+    ok = ok && add_num(o, "tets", (double)d->tets);
+    ok = ok && add_obj(o, "tets_per_layer", size_array(d->tets_per_layer, (size_t)nl));
+    ok = ok && add_num(o, "inverted_tets", (double)d->inverted_tets);
+    ok = ok && add_num(o, "surface_volume", d->surface_volume);
+    ok = ok && add_num(o, "tet_volume", d->tet_volume);
+    ok = ok && add_num(o, "fill", d->fill);
+    ok = ok && add_num(o, "overlap", d->overlap);
+    ok = ok && add_num(o, "void", d->void_share);
+    ok = ok && add_num(o, "min_dihedral_deg", d->min_dihedral_deg);
+    ok = ok && add_num(o, "mean_dihedral_deg", d->mean_dihedral_deg);
+    ok = ok && add_num(o, "max_dihedral_deg", d->max_dihedral_deg);
+    ok = ok && add_obj(o, "dihedral_histogram", size_array(d->dihedral_hist, SM_DIAG_HIST_BINS));
+
+    ok = ok && add_obj(o, "radius_ratio", sub = cJSON_CreateObject());
+    ok = ok && add_num(sub, "min", d->min_radius_ratio);
+    ok = ok && add_num(sub, "mean", d->mean_radius_ratio);
+    ok = ok && add_num(sub, "below_0_1", (double)d->radius_ratio_below_01);
+
+    ok = ok && add_obj(o, "extrusion", sub = cJSON_CreateObject());
+    ok = ok && add_num(sub, "min", d->min_extrusion);
+    ok = ok && add_num(sub, "mean", d->mean_extrusion);
+    ok = ok && add_num(sub, "max", d->max_extrusion);
+    ok = ok && add_num(sub, "zero", (double)d->zero_extrusions);
+    ok = ok && add_num(sub, "shortened", (double)d->shortened_vertices);
+
+    ok = ok && add_obj(o, "weld", sub = cJSON_CreateObject());
+    ok = ok && add_num(sub, "merged_points", (double)d->welded_points);
+    ok = ok && add_num(sub, "dropped_tets", (double)d->dropped_tets);
+
+    ok = ok && add_num(o, "boundary_faces_missing", (double)d->boundary_faces_missing);
+
+    ok = ok && add_obj(o, "sampling", sub = cJSON_CreateObject());
+    ok = ok && add_num(sub, "samples_inside", (double)d->samples_inside);
+    ok = ok && add_num(sub, "spacing", d->sample_spacing);
+    ok = ok && add_num(sub, "error_bound", d->fill_error_bound);
+
+    ok = ok && add_obj(o, "repair", repair_json(&res->repair));
+    ok = ok && add_obj(o, "warnings", warnings_json(rep));
+    if (ok && rep && rep->dropped)
+        ok = add_num(o, "warnings_dropped", (double)rep->dropped);
+
+    ok = ok && add_obj(o, "seconds", sub = cJSON_CreateObject());
+    for (int i = 0; ok && i < ns; i++) {
+        char name[sizeof d->stages[i].name + 1];
+        memcpy(name, d->stages[i].name, sizeof d->stages[i].name);
+        name[sizeof d->stages[i].name] = '\0';
+        ok = add_num(sub, name, d->stages[i].seconds);
+        total += d->stages[i].seconds;
+    }
+    ok = ok && add_num(sub, "total", total);
+
+    if (ok && p) {
+        const char *m = sm_method_name(p->method);
+        ok = cJSON_AddStringToObject(o, "method", m ? m : "unknown") != NULL;
+        ok = ok && add_obj(o, "params", sm__params_cjson(p, fmt));
+    }
+    if (!ok) {
+        cJSON_Delete(o);
+        return NULL;
+    }
+    return o;
+}
+
+sm_status sm_diag_to_json(const sm_result *res, const sm_report *rep, const sm_params *p,
+                          sm_tet_format fmt, int pretty, char **out)
+{
+    cJSON *o = sm__diag_cjson(res, rep, p, fmt);
+    char *s = NULL;
+    size_t n;
+    *out = NULL;
+    if (o)
+        s = pretty ? cJSON_Print(o) : cJSON_PrintUnformatted(o);
+    cJSON_Delete(o);
+    if (!s)
+        return SM_ENOMEM;
+    n = strlen(s) + 1;
+    *out = sm_malloc_array(n, 1);
+    if (*out)
+        memcpy(*out, s, n);
+    cJSON_free(s);
+    return *out ? SM_OK : SM_ENOMEM;
+}

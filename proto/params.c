@@ -1,0 +1,343 @@
+/* shellmesh: request parameters as JSON and as name=value text (see params.h).
+ * One table describes every parameter: its name, kind, range and where it lives in sm_params,
+ * so JSON, query strings, checks and help text agree. */
+#include "params.h"
+#include <cJSON.h>
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "../core/alloc.h"
+
+typedef enum { K_INT, K_NUM, K_METHOD, K_SPACING, K_FORMAT } kind;
+
+typedef struct pdef {
+    const char *name;
+    kind k;
+    double lo, hi;
+    int lo_open;          /* 1: lo itself is excluded */
+    size_t off;           /* offset of the int/double field in sm_params */
+} pdef;
+
+#define OFF(f) offsetof(sm_params, f)
+static const pdef defs[] = {
+    {"method", K_METHOD, 0, 0, 0, 0},
+    {"resolution", K_INT, 8, 512, 0, OFF(resolution)},
+    {"rho", K_NUM, 0, 1, 0, OFF(rho)},
+    {"layers", K_INT, 1, SM_DIAG_MAX_LAYERS, 0, OFF(layers)},
+    {"spacing", K_SPACING, 0, 0, 0, 0},
+    {"ratio", K_NUM, 0, 100, 1, OFF(ratio)},
+    {"max_length", K_NUM, 0, 1, 1, OFF(max_length)},
+    {"weld_tol", K_NUM, 0, 100, 0, OFF(weld_tol)},
+    {"diag_samples", K_INT, 8, 1024, 0, OFF(diag_samples)},
+    {"format", K_FORMAT, 0, 0, 0, 0},
+};
+#define NDEFS (sizeof defs / sizeof defs[0])
+
+static const struct {
+    const char *name;
+    sm_tet_format f;
+} formats[] = {
+    {"msh", SM_TET_MSH}, {"msh-ascii", SM_TET_MSH_ASCII}, {"vtu", SM_TET_VTU},
+    {"vtk", SM_TET_VTK}, {"mesh", SM_TET_MEDIT}, {"node", SM_TET_NODE}, {"ele", SM_TET_ELE},
+};
+#define NFORMATS (sizeof formats / sizeof formats[0])
+
+static pthread_mutex_t parse_mu = PTHREAD_MUTEX_INITIALIZER;
+
+cJSON *sm__json_parse(const char *json, size_t n, size_t *error_offset)
+{
+    const char *end = NULL;
+    cJSON *root;
+    pthread_mutex_lock(&parse_mu);
+    root = cJSON_ParseWithLengthOpts(json, n, &end, 0);
+    if (!root && error_offset) {
+        const char *e = cJSON_GetErrorPtr();
+        *error_offset = (e && e >= json && e <= json + n) ? (size_t)(e - json) : 0;
+    }
+    pthread_mutex_unlock(&parse_mu);
+    /* Trailing non-space bytes after the value are an error too. */
+    if (root && end) {
+        while (end < json + n && (*end == ' ' || *end == '\t' || *end == '\r' || *end == '\n'))
+            end++;
+        if (end < json + n) {
+            if (error_offset)
+                *error_offset = (size_t)(end - json);
+            cJSON_Delete(root);
+            root = NULL;
+        }
+    }
+    return root;
+}
+
+const char *sm__tet_format_name(sm_tet_format f)
+{
+    for (size_t i = 0; i < NFORMATS; i++)
+        if (formats[i].f == f)
+            return formats[i].name;
+    return "unknown";
+}
+
+static const pdef *find_def(const char *name)
+{
+    for (size_t i = 0; i < NDEFS; i++)
+        if (strcmp(defs[i].name, name) == 0)
+            return &defs[i];
+    return NULL;
+}
+
+static void range_text(const pdef *d, char *buf, size_t n)
+{
+    switch (d->k) {
+    case K_INT:
+        snprintf(buf, n, "an integer in %g..%g", d->lo, d->hi);
+        break;
+    case K_NUM:
+        snprintf(buf, n, "a number in %s%g, %g]", d->lo_open ? "(" : "[", d->lo, d->hi);
+        break;
+    case K_METHOD:
+        snprintf(buf, n, "one of \"sdf\"");
+        break;
+    case K_SPACING:
+        snprintf(buf, n, "one of \"uniform\", \"geometric\"");
+        break;
+    case K_FORMAT:
+        snprintf(buf, n, "one of \"msh\", \"msh-ascii\", \"vtu\", \"vtk\", \"mesh\", \"node\", "
+                         "\"ele\"");
+        break;
+    }
+}
+
+static sm_status bad(const pdef *d, const char *got, sm_report *r)
+{
+    char range[128];
+    range_text(d, range, sizeof range);
+    sm_report_error(r, "parameter '%s' must be %s (got %.64s)", d->name, range, got);
+    return SM_EINVAL;
+}
+
+static int in_range(const pdef *d, double v)
+{
+    if (!isfinite(v) || v > d->hi)
+        return 0;
+    return d->lo_open ? v > d->lo : v >= d->lo;
+}
+
+/* Stores a numeric value after its range check; got is its text for the message. */
+static sm_status set_number(const pdef *d, double v, const char *got, sm_params *p,
+                            sm_report *r)
+{
+    if (!in_range(d, v) || (d->k == K_INT && v != floor(v)))
+        return bad(d, got, r);
+    if (d->k == K_INT)
+        *(int *)(void *)((char *)p + d->off) = (int)v;
+    else
+        *(double *)(void *)((char *)p + d->off) = v;
+    return SM_OK;
+}
+
+static sm_status set_word(const pdef *d, const char *s, sm_params *p, sm_tet_format *fmt,
+                          sm_report *r)
+{
+    char got[80];
+    snprintf(got, sizeof got, "\"%.64s\"", s);
+    if (d->k == K_METHOD) {
+        sm_method m;
+        if (sm_method_from_name(s, &m) != 0)
+            return bad(d, got, r);
+        p->method = m;
+        return SM_OK;
+    }
+    if (d->k == K_SPACING) {
+        if (strcmp(s, "uniform") == 0)
+            p->spacing = SM_SPACING_UNIFORM;
+        else if (strcmp(s, "geometric") == 0)
+            p->spacing = SM_SPACING_GEOMETRIC;
+        else
+            return bad(d, got, r);
+        return SM_OK;
+    }
+    for (size_t i = 0; i < NFORMATS; i++) {
+        if (strcmp(formats[i].name, s) == 0) {
+            *fmt = formats[i].f;
+            return SM_OK;
+        }
+    }
+    return bad(d, got, r);
+}
+
+static const pdef *lookup(const char *name, const sm_tet_format *fmt, sm_report *r)
+{
+    const pdef *d = find_def(name);
+    if (!d || (d->k == K_FORMAT && !fmt)) {
+        sm_report_error(r, "unknown parameter '%.64s' (known: method, resolution, rho, layers, "
+                           "spacing, ratio, max_length, weld_tol, diag_samples%s)",
+                        name, fmt ? ", format" : "");
+        return NULL;
+    }
+    return d;
+}
+
+sm_status sm_params_set(sm_params *p, sm_tet_format *fmt, const char *name, const char *value,
+                        sm_report *r)
+{
+    const pdef *d = lookup(name, fmt, r);
+    char *end = NULL;
+    double v;
+    if (!d)
+        return SM_EINVAL;
+    if (d->k == K_METHOD || d->k == K_SPACING || d->k == K_FORMAT)
+        return set_word(d, value, p, fmt, r);
+    errno = 0;
+    v = strtod(value, &end);
+    if (value[0] == '\0' || value[0] == ' ' || *end != '\0' || errno == ERANGE) {
+        char got[80];
+        snprintf(got, sizeof got, "\"%.64s\"", value);
+        return bad(d, got, r);
+    }
+    return set_number(d, v, value, p, r);
+}
+
+static sm_status set_json(const pdef *d, const cJSON *it, sm_params *p, sm_tet_format *fmt,
+                          sm_report *r)
+{
+    char got[80];
+    if (d->k == K_METHOD || d->k == K_SPACING || d->k == K_FORMAT) {
+        if (cJSON_IsString(it))
+            return set_word(d, it->valuestring, p, fmt, r);
+    } else if (cJSON_IsNumber(it)) {
+        snprintf(got, sizeof got, "%.17g", it->valuedouble);
+        return set_number(d, it->valuedouble, got, p, r);
+    }
+    snprintf(got, sizeof got, "%s",
+             cJSON_IsString(it)   ? "a string"
+             : cJSON_IsNumber(it) ? "a number"
+             : cJSON_IsBool(it)   ? "a boolean"
+             : cJSON_IsNull(it)   ? "null"
+             : cJSON_IsArray(it)  ? "an array"
+                                  : "an object");
+    return bad(d, got, r);
+}
+
+sm_status sm_params_from_json(const char *json, size_t n, sm_params *p, sm_tet_format *fmt,
+                              sm_report *r)
+{
+    sm_status st = SM_OK;
+    size_t eoff = 0;
+    const cJSON *it;
+    cJSON *root = sm__json_parse(json, n, &eoff);
+    if (!root) {
+        sm_report_error(r, "params: malformed JSON at byte %zu", eoff);
+        return SM_EPARSE;
+    }
+    if (!cJSON_IsObject(root)) {
+        sm_report_error(r, "params: expected a JSON object");
+        st = SM_EPARSE;
+        goto done;
+    }
+    for (it = root->child; it; it = it->next) {
+        const pdef *d = lookup(it->string ? it->string : "", fmt, r);
+        if (!d) {
+            st = SM_EINVAL;
+            goto done;
+        }
+        for (const cJSON *prev = root->child; prev != it; prev = prev->next) {
+            if (strcmp(prev->string, it->string) == 0) {
+                sm_report_error(r, "parameter '%s' is given twice", d->name);
+                st = SM_EINVAL;
+                goto done;
+            }
+        }
+        st = set_json(d, it, p, fmt, r);
+        if (st != SM_OK)
+            goto done;
+    }
+done:
+    cJSON_Delete(root);
+    return st;
+}
+
+sm_status sm_params_check(const sm_params *p, sm_report *r)
+{
+    char got[64];
+    if ((int)p->method != SM_METHOD_SDF) {
+        snprintf(got, sizeof got, "%d", (int)p->method);
+        return bad(find_def("method"), got, r);
+    }
+    if (p->spacing != SM_SPACING_UNIFORM && p->spacing != SM_SPACING_GEOMETRIC) {
+        snprintf(got, sizeof got, "%d", (int)p->spacing);
+        return bad(find_def("spacing"), got, r);
+    }
+    for (size_t i = 0; i < NDEFS; i++) {
+        const pdef *d = &defs[i];
+        double v;
+        if (d->k == K_INT)
+            v = *(const int *)(const void *)((const char *)p + d->off);
+        else if (d->k == K_NUM)
+            v = *(const double *)(const void *)((const char *)p + d->off);
+        else
+            continue;
+        if (!in_range(d, v)) {
+            snprintf(got, sizeof got, "%.17g", v);
+            return bad(d, got, r);
+        }
+    }
+    return SM_OK;
+}
+
+const char *sm_params_help(void)
+{
+    return "  method        \"sdf\" (sdf)\n"
+           "  resolution    SDF cells along the longest side, integer 8..512 (128)\n"
+           "  rho           normal test threshold, cosine of the accepted angle, [0, 1] (0.9)\n"
+           "  layers        prism layers, integer 1..64 (1)\n"
+           "  spacing       \"uniform\" or \"geometric\" (uniform)\n"
+           "  ratio         geometric spacing ratio, (0, 100] (1.5)\n"
+           "  max_length    longest extrusion relative to the bbox diagonal, (0, 1] (0.5)\n"
+           "  weld_tol      weld tolerance in grid cells, [0, 100], 0 = off (1)\n"
+           "  diag_samples  fill/overlap sampling cells, integer 8..1024 (128)\n"
+           "  format        msh msh-ascii vtu vtk mesh node ele (msh)\n";
+}
+
+cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
+{
+    cJSON *o = cJSON_CreateObject();
+    const char *m = sm_method_name(p->method);
+    int ok = o != NULL;
+    ok = ok && cJSON_AddStringToObject(o, "method", m ? m : "unknown");
+    ok = ok && cJSON_AddNumberToObject(o, "resolution", p->resolution);
+    ok = ok && cJSON_AddNumberToObject(o, "rho", p->rho);
+    ok = ok && cJSON_AddNumberToObject(o, "layers", p->layers);
+    ok = ok && cJSON_AddStringToObject(o, "spacing", p->spacing == SM_SPACING_GEOMETRIC
+                                                         ? "geometric" : "uniform");
+    ok = ok && cJSON_AddNumberToObject(o, "ratio", p->ratio);
+    ok = ok && cJSON_AddNumberToObject(o, "max_length", p->max_length);
+    ok = ok && cJSON_AddNumberToObject(o, "weld_tol", p->weld_tol);
+    ok = ok && cJSON_AddNumberToObject(o, "diag_samples", p->diag_samples);
+    if (fmt != SM_TET_UNKNOWN)
+        ok = ok && cJSON_AddStringToObject(o, "format", sm__tet_format_name(fmt));
+    if (!ok) {
+        cJSON_Delete(o);
+        return NULL;
+    }
+    return o;
+}
+
+sm_status sm_params_to_json(const sm_params *p, sm_tet_format fmt, char **out)
+{
+    cJSON *o = sm__params_cjson(p, fmt);
+    char *s = o ? cJSON_PrintUnformatted(o) : NULL;
+    size_t n;
+    *out = NULL;
+    cJSON_Delete(o);
+    if (!s)
+        return SM_ENOMEM;
+    n = strlen(s) + 1;
+    *out = sm_malloc_array(n, 1);
+    if (*out)
+        memcpy(*out, s, n);
+    cJSON_free(s);
+    return *out ? SM_OK : SM_ENOMEM;
+}

@@ -1,0 +1,38 @@
+/* shelld: daemon settings from defaults, then environment variables (SHELLD_*), then
+ * command-line flags (--name value or --name=value). */
+#ifndef SM_CONFIG_H
+#define SM_CONFIG_H
+#include <stddef.h>
+#include "log.h"
+
+typedef struct sm_config {
+    char host[256];
+    int port;
+    int workers;               /* job worker threads, default = online cores */
+    int queue;                 /* queued jobs waiting for a worker */
+    size_t max_upload;         /* request body bytes */
+    size_t max_vertices;       /* decoded mesh vertices (triangles: 4x) */
+    double job_timeout;        /* seconds a job may run */
+    double result_ttl;         /* seconds a finished job is kept */
+    size_t max_results_bytes;  /* memory for finished results, oldest evicted first */
+    char token[256];           /* bearer token, "" = no authentication */
+    sm_log_level log_level;
+    int threads;               /* OpenMP threads per job, 0 = max(1, cores / workers) */
+    int conn_timeout;          /* idle connection timeout, seconds */
+    double heartbeat;          /* SSE heartbeat comment interval, seconds */
+    double drain_timeout;      /* on SIGTERM: seconds running jobs may take to finish */
+    size_t decode_memory;      /* RLIMIT_AS of the Draco decoding child, bytes */
+    unsigned decode_cpu;       /* RLIMIT_CPU of the Draco decoding child, seconds */
+    int max_streams;           /* concurrent result downloads */
+} sm_config;
+
+void sm_config_default(sm_config *c);
+/* Applies SHELLD_* environment variables, then argv. Returns 0 on success, 1 when --help
+ * was asked (the caller prints sm_config_help()), -1 on a bad value with the reason in err. */
+int sm_config_parse(sm_config *c, int argc, char **argv, char *err, size_t errn);
+/* The --help text. */
+const char *sm_config_help(void);
+/* Parses "123", "64K", "16M", "1G" (binary multiples) into *out; -1 on error. */
+int sm_config_parse_size(const char *s, size_t *out);
+
+#endif

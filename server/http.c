@@ -1,0 +1,989 @@
+/* shelld: libmicrohttpd glue and routes (see http.h, openapi.yaml). The access handler is
+ * called several times per request: once after the headers (all checks that need no body
+ * happen here, so 4xx answers go out before any upload), once per body chunk, and once
+ * after the body; suspended requests (POST ?wait=true) are called again when resumed. */
+#include "http.h"
+#include <microhttpd.h>
+#include <netdb.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+#include <sys/socket.h>
+#include <unistd.h>
+#include "../core/alloc.h"
+#include "../proto/draco.h"
+#include "../proto/params.h"
+#include "framing.h"
+#include "log.h"
+#include "multipart.h"
+#include "rstream.h"
+#include "worker.h"
+
+#define SSE_BLOCK 4096
+#define RESULT_BLOCK (64 * 1024)
+#define RESULT_RING (256 * 1024)
+
+struct sm_http {
+    struct MHD_Daemon *d;
+    const sm_config *cfg;
+    sm_store *store;
+    sm_jobq *q;
+    sm_metrics *m;
+    atomic_int draining;
+    atomic_int sse, downloads, waits;
+};
+
+typedef enum route {
+    R_NONE, R_ROOT, R_SHELL, R_JOB, R_EVENTS, R_RESULT, R_HEALTHZ, R_READYZ, R_METRICS
+} route;
+
+typedef struct request {
+    sm_http *h;
+    struct MHD_Connection *conn;
+    route route;
+    char id[SM_ID_LEN + 1];
+    char path[96];
+    /* POST /shell */
+    int uploading;
+    unsigned char *body;
+    size_t len, cap;
+    int multipart;
+    char boundary[SM_MP_MAX_BOUNDARY + 1];
+    int wait, waiting;
+    sm_params params;
+    sm_tet_format fmt;
+    sm_job *job;
+    sm_waiter waiter;
+    int watching;
+} request;
+
+/* ---- responses ------------------------------------------------------------------------- */
+
+static enum MHD_Result queue(request *rq, unsigned status, struct MHD_Response *r)
+{
+    enum MHD_Result ok;
+    if (!r)
+        return MHD_NO;
+    ok = MHD_queue_response(rq->conn, status, r);
+    MHD_destroy_response(r);
+    return ok;
+}
+
+static struct MHD_Response *buffer_response(sm_http *h, const char *ctype, const char *body,
+                                            size_t n)
+{
+    struct MHD_Response *r =
+        MHD_create_response_from_buffer(n, (void *)(uintptr_t)body, MHD_RESPMEM_MUST_COPY);
+    if (r) {
+        MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_TYPE, ctype);
+        MHD_add_response_header(r, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
+        atomic_fetch_add(&h->m->bytes_out, n);
+    }
+    return r;
+}
+
+static enum MHD_Result send_json(request *rq, unsigned status, const char *json)
+{
+    return queue(rq, status, buffer_response(rq->h, "application/json", json, strlen(json)));
+}
+
+static const char *allow_for(route r)
+{
+    switch (r) {
+    case R_SHELL: return "POST";
+    case R_JOB: return "GET, HEAD, DELETE";
+    default: return "GET, HEAD";
+    }
+}
+
+static enum MHD_Result send_problem(request *rq, sm_problem p, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+static enum MHD_Result send_problem(request *rq, sm_problem p, const char *fmt, ...)
+{
+    char detail[768];
+    char *body;
+    va_list ap;
+    struct MHD_Response *r;
+    va_start(ap, fmt);
+    vsnprintf(detail, sizeof detail, fmt, ap);
+    va_end(ap);
+    sm_metrics_reject(rq->h->m, p);
+    SM_LOGI(rq->id[0] ? rq->id : NULL, "%d %s: %s", sm_problem_status(p), rq->path, detail);
+    body = sm_problem_json(p, detail, rq->path, NULL);
+    if (!body)
+        return MHD_NO;
+    r = buffer_response(rq->h, "application/problem+json", body, strlen(body));
+    sm_free(body);
+    if (!r)
+        return MHD_NO;
+    if (p == SM_PB_UNAUTHORIZED)
+        MHD_add_response_header(r, MHD_HTTP_HEADER_WWW_AUTHENTICATE, "Bearer realm=\"shelld\"");
+    if (p == SM_PB_QUEUE_FULL)
+        MHD_add_response_header(r, MHD_HTTP_HEADER_RETRY_AFTER, "5");
+    if (p == SM_PB_TOO_MANY)
+        MHD_add_response_header(r, MHD_HTTP_HEADER_RETRY_AFTER, "2");
+    if (p == SM_PB_DRAINING)
+        MHD_add_response_header(r, MHD_HTTP_HEADER_RETRY_AFTER, "30");
+    if (p == SM_PB_METHOD)
+        MHD_add_response_header(r, MHD_HTTP_HEADER_ALLOW, allow_for(rq->route));
+    return queue(rq, (unsigned)sm_problem_status(p), r);
+}
+
+/* A job's stored problem (failed or canceled) with its own status. */
+static enum MHD_Result send_job_error(request *rq, sm_job *job)
+{
+    struct MHD_Response *r;
+    sm_problem kind;
+    char *copy;
+    sm_store_lock(rq->h->store);
+    kind = job->error_kind;
+    copy = job->error_json ? strdup(job->error_json) : NULL;
+    sm_store_unlock(rq->h->store);
+    if (!copy)
+        return send_problem(rq, SM_PB_INTERNAL, "the job ended without a result");
+    sm_metrics_reject(rq->h->m, kind);
+    r = buffer_response(rq->h, "application/problem+json", copy, strlen(copy));
+    free(copy);
+    return queue(rq, (unsigned)sm_problem_status(kind), r);
+}
+
+/* ---- streamed result --------------------------------------------------------------------- */
+
+typedef struct download {
+    sm_http *h;
+    sm_job *job;
+    sm_rstream *rs;
+    struct MHD_Connection *conn;
+} download;
+
+static void dl_suspend(void *arg)
+{
+    MHD_suspend_connection(arg);
+}
+
+static void dl_wake(void *ud)
+{
+    download *d = ud;
+    MHD_resume_connection(d->conn);
+}
+
+static void dl_finalize(void *ud, size_t sent, sm_status st)
+{
+    download *d = ud;
+    atomic_fetch_add(&d->h->m->bytes_out, sent);
+    if (st != SM_OK)
+        SM_LOGI(d->job->id, "result download ended early after %zu bytes (%s)", sent,
+                sm_status_str(st));
+    else
+        SM_LOGI(d->job->id, "result sent, %zu bytes", sent);
+    sm_job_unref(d->h->store, d->job);
+    atomic_fetch_sub(&d->h->downloads, 1);
+    sm_free(d);
+}
+
+static ssize_t dl_read(void *cls, uint64_t pos, char *buf, size_t max)
+{
+    download *d = cls;
+    ssize_t n = sm_rstream_read(d->rs, buf, max, dl_suspend, d->conn);
+    (void)pos;
+    if (n == -1)
+        return MHD_CONTENT_READER_END_OF_STREAM;
+    if (n == -2)
+        return MHD_CONTENT_READER_END_WITH_ERROR;
+    return n;
+}
+
+static void dl_free(void *cls)
+{
+    download *d = cls;
+    sm_rstream_release(d->rs);
+}
+
+static const char *format_ext(sm_tet_format f)
+{
+    switch (f) {
+    case SM_TET_VTU: return "vtu";
+    case SM_TET_VTK: return "vtk";
+    case SM_TET_MEDIT: return "mesh";
+    case SM_TET_NODE: return "node";
+    case SM_TET_ELE: return "ele";
+    default: return "msh";
+    }
+}
+
+static enum MHD_Result send_result(request *rq, sm_job *job, sm_tet_format f, unsigned status)
+{
+    sm_http *h = rq->h;
+    sm_rstream_hooks hooks;
+    download *d;
+    struct MHD_Response *r;
+    char hdr[160];
+    sm_status st;
+    if (atomic_fetch_add(&h->downloads, 1) >= h->cfg->max_streams) {
+        atomic_fetch_sub(&h->downloads, 1);
+        return send_problem(rq, SM_PB_TOO_MANY, "%d result downloads are already open "
+                            "(--max-streams); retry shortly", h->cfg->max_streams);
+    }
+    d = sm_calloc_array(1, sizeof *d);
+    if (!d) {
+        atomic_fetch_sub(&h->downloads, 1);
+        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
+    }
+    d->h = h;
+    d->job = job;
+    d->conn = rq->conn;
+    sm_job_ref(h->store, job);
+    hooks.wake = dl_wake;
+    hooks.finalize = dl_finalize;
+    hooks.ud = d;
+    /* job->result is immutable once succeeded; the reference keeps it alive. */
+    st = sm_rstream_start(job->result->tets, f, RESULT_RING, &hooks, &d->rs);
+    if (st != SM_OK) {
+        sm_job_unref(h->store, job);
+        sm_free(d);
+        atomic_fetch_sub(&h->downloads, 1);
+        return send_problem(rq, SM_PB_INTERNAL, "cannot start the result writer: %s",
+                            sm_status_str(st));
+    }
+    r = MHD_create_response_from_callback(MHD_SIZE_UNKNOWN, RESULT_BLOCK, dl_read, d, dl_free);
+    if (!r) {
+        sm_rstream_release(d->rs);   /* finalize frees d once the writer stops */
+        return MHD_NO;
+    }
+    MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_TYPE, sm_tet_format_mime(f));
+    snprintf(hdr, sizeof hdr, "attachment; filename=\"%s.%s\"", job->id, format_ext(f));
+    MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_DISPOSITION, hdr);
+    snprintf(hdr, sizeof hdr, "/jobs/%s", job->id);
+    MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, hdr);
+    MHD_add_response_header(r, "X-Job-Id", job->id);
+    MHD_add_response_header(r, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
+    return queue(rq, status, r);
+}
+
+/* ---- SSE ------------------------------------------------------------------------------- */
+
+typedef struct sse {
+    sm_http *h;
+    sm_job *job;
+    size_t index, offset;
+    sm_waiter w;
+    struct MHD_Connection *conn;
+} sse;
+
+static void sse_wake(sm_waiter *w)
+{
+    sse *e = w->ud;
+    MHD_resume_connection(e->conn);
+}
+
+static ssize_t sse_read(void *cls, uint64_t pos, char *buf, size_t max)
+{
+    static const char hb[] = ": heartbeat\n\n";
+    sse *e = cls;
+    sm_store *s = e->h->store;
+    size_t n;
+    (void)pos;
+    sm_store_lock(s);
+    n = sm_evlog_read(&e->job->events, &e->index, &e->offset, buf, max);
+    if (n == 0 && e->w.hb_due && max >= sizeof hb - 1) {
+        memcpy(buf, hb, sizeof hb - 1);
+        n = sizeof hb - 1;
+    }
+    if (n > 0) {
+        e->w.hb_due = 0;
+        e->w.last_write = sm_util_mono();
+        sm_store_unlock(s);
+        atomic_fetch_add(&e->h->m->bytes_out, n);
+        return (ssize_t)n;
+    }
+    if (e->job->state >= SM_JOB_SUCCEEDED || s->closing) {
+        sm_store_unlock(s);
+        return MHD_CONTENT_READER_END_OF_STREAM;
+    }
+    e->w.armed = 1;
+    MHD_suspend_connection(e->conn);
+    sm_store_unlock(s);
+    return 0;
+}
+
+static void sse_free(void *cls)
+{
+    sse *e = cls;
+    sm_store_unwatch(e->h->store, &e->w);
+    sm_job_unref(e->h->store, e->job);
+    atomic_fetch_sub(&e->h->sse, 1);
+    sm_free(e);
+}
+
+static enum MHD_Result send_events(request *rq, sm_job *job)
+{
+    sm_http *h = rq->h;
+    const char *last = MHD_lookup_connection_value(rq->conn, MHD_HEADER_KIND, "Last-Event-ID");
+    struct MHD_Response *r;
+    sse *e;
+    if (atomic_fetch_add(&h->sse, 1) >= h->cfg->max_streams) {
+        atomic_fetch_sub(&h->sse, 1);
+        return send_problem(rq, SM_PB_TOO_MANY, "%d event streams are already open "
+                            "(--max-streams); retry shortly", h->cfg->max_streams);
+    }
+    e = sm_calloc_array(1, sizeof *e);
+    if (!e) {
+        atomic_fetch_sub(&h->sse, 1);
+        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
+    }
+    e->h = h;
+    e->job = job;
+    e->conn = rq->conn;
+    e->w.wake = sse_wake;
+    e->w.ud = e;
+    e->w.job = job;
+    e->w.heartbeat = 1;
+    e->w.last_write = sm_util_mono();
+    sm_job_ref(h->store, job);
+    sm_store_lock(h->store);
+    e->index = sm_evlog_resume_index(last, job->events.n);
+    sm_store_unlock(h->store);
+    sm_store_watch(h->store, &e->w);
+    r = MHD_create_response_from_callback(MHD_SIZE_UNKNOWN, SSE_BLOCK, sse_read, e, sse_free);
+    if (!r) {
+        sse_free(e);
+        return MHD_NO;
+    }
+    MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_TYPE, "text/event-stream");
+    MHD_add_response_header(r, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
+    MHD_add_response_header(r, "X-Accel-Buffering", "no");
+    return queue(rq, MHD_HTTP_OK, r);
+}
+
+/* ---- request parsing helpers ----------------------------------------------------------- */
+
+static route parse_route(const char *url, char *id)
+{
+    id[0] = '\0';
+    if (strcmp(url, "/") == 0)
+        return R_ROOT;
+    if (strcmp(url, "/shell") == 0)
+        return R_SHELL;
+    if (strcmp(url, "/healthz") == 0)
+        return R_HEALTHZ;
+    if (strcmp(url, "/readyz") == 0)
+        return R_READYZ;
+    if (strcmp(url, "/metrics") == 0)
+        return R_METRICS;
+    if (strncmp(url, "/jobs/", 6) == 0) {
+        const char *p = url + 6, *slash = strchr(p, '/');
+        size_t n = slash ? (size_t)(slash - p) : strlen(p);
+        if (n == 0 || n > SM_ID_LEN)
+            return n == 0 ? R_NONE : R_JOB;   /* too long: a job that cannot exist */
+        memcpy(id, p, n);
+        id[n] = '\0';
+        if (!slash)
+            return R_JOB;
+        if (strcmp(slash, "/events") == 0)
+            return R_EVENTS;
+        if (strcmp(slash, "/result") == 0)
+            return R_RESULT;
+    }
+    return R_NONE;
+}
+
+static enum MHD_Result collect_framing(void *cls, enum MHD_ValueKind kind, const char *key,
+                                       const char *value)
+{
+    sm_framing *f = cls;
+    (void)kind;
+    if (strcasecmp(key, "Content-Length") == 0) {
+        if (f->n_content_length < 4)
+            f->content_length[f->n_content_length] = value ? value : "";
+        f->n_content_length++;
+    } else if (strcasecmp(key, "Transfer-Encoding") == 0) {
+        if (f->n_transfer_encoding < 4)
+            f->transfer_encoding[f->n_transfer_encoding] = value ? value : "";
+        f->n_transfer_encoding++;
+    }
+    return MHD_YES;
+}
+
+static int authorized(request *rq)
+{
+    const char *tok = rq->h->cfg->token, *a;
+    if (!tok[0])
+        return 1;
+    a = MHD_lookup_connection_value(rq->conn, MHD_HEADER_KIND, MHD_HTTP_HEADER_AUTHORIZATION);
+    if (!a || strncasecmp(a, "Bearer ", 7) != 0)
+        return 0;
+    a += 7;
+    while (*a == ' ')
+        a++;
+    return sm_util_ct_equal(a, strlen(a), tok, strlen(tok));
+}
+
+typedef struct query_ctx {
+    request *rq;
+    int allow_params, allow_wait;
+    int bad;
+    sm_report rep;
+} query_ctx;
+
+static enum MHD_Result each_query(void *cls, enum MHD_ValueKind kind, const char *key,
+                                  const char *value)
+{
+    query_ctx *qc = cls;
+    (void)kind;
+    if (qc->bad)
+        return MHD_NO;
+    if (!value)
+        value = "";
+    if (strcmp(key, "wait") == 0 && qc->allow_wait) {
+        if (strcmp(value, "true") == 0 || strcmp(value, "1") == 0 || value[0] == '\0')
+            qc->rq->wait = 1;
+        else if (strcmp(value, "false") == 0 || strcmp(value, "0") == 0)
+            qc->rq->wait = 0;
+        else {
+            sm_report_error(&qc->rep, "parameter 'wait' must be true or false (got \"%.64s\")",
+                            value);
+            qc->bad = 1;
+        }
+        return qc->bad ? MHD_NO : MHD_YES;
+    }
+    if (!qc->allow_params && strcmp(key, "format") != 0) {
+        sm_report_error(&qc->rep, "unknown query parameter '%.64s'", key);
+        qc->bad = 1;
+        return MHD_NO;
+    }
+    if (sm_params_set(&qc->rq->params, &qc->rq->fmt, key, value, &qc->rep) != SM_OK) {
+        qc->bad = 1;
+        return MHD_NO;
+    }
+    return MHD_YES;
+}
+
+static int media_is(const char *ct, const char *type)
+{
+    size_t n = strlen(type);
+    while (ct && (*ct == ' ' || *ct == '\t'))
+        ct++;
+    return ct && strncasecmp(ct, type, n) == 0 &&
+           (ct[n] == '\0' || ct[n] == ';' || ct[n] == ' ' || ct[n] == '\t');
+}
+
+/* ---- routes ---------------------------------------------------------------------------- */
+
+static enum MHD_Result get_root(request *rq)
+{
+    return send_json(rq, MHD_HTTP_OK,
+        "{\"service\":\"shelld\",\"description\":\"shell meshing: POST a Draco surface mesh, "
+        "get a tetrahedral shell\",\"openapi\":\"openapi.yaml in the source tree\","
+        "\"routes\":{\"submit\":\"POST /shell\",\"status\":\"GET /jobs/{id}\","
+        "\"events\":\"GET /jobs/{id}/events\",\"result\":\"GET /jobs/{id}/result\","
+        "\"cancel\":\"DELETE /jobs/{id}\",\"health\":\"GET /healthz\","
+        "\"ready\":\"GET /readyz\",\"metrics\":\"GET /metrics\"}}");
+}
+
+static enum MHD_Result get_readyz(request *rq)
+{
+    sm_http *h = rq->h;
+    char buf[256];
+    size_t queued = 0, running = 0;
+    if (atomic_load(&h->draining))
+        return send_problem(rq, SM_PB_DRAINING, "the server is draining and accepts no jobs");
+    sm_jobq_stats(h->q, &queued, &running);
+    snprintf(buf, sizeof buf, "{\"status\":\"ready\",\"queued\":%zu,\"running\":%zu,"
+             "\"workers\":%d,\"queue_capacity\":%d}", queued, running, h->cfg->workers,
+             h->cfg->queue);
+    return send_json(rq, MHD_HTTP_OK, buf);
+}
+
+static enum MHD_Result get_metrics(request *rq)
+{
+    sm_http *h = rq->h;
+    sm_metrics_gauges g;
+    size_t need, cap = 16384;
+    char *buf;
+    struct MHD_Response *r;
+    memset(&g, 0, sizeof g);
+    sm_store_stats(h->store, g.jobs, &g.result_bytes);
+    sm_jobq_stats(h->q, &g.queue_depth, &g.workers_busy);
+    g.queue_capacity = (size_t)h->cfg->queue;
+    g.workers = (size_t)h->cfg->workers;
+    g.result_bytes_cap = h->cfg->max_results_bytes;
+    g.streams = (size_t)atomic_load(&h->downloads) + (size_t)atomic_load(&h->sse);
+    g.draining = atomic_load(&h->draining);
+    for (;;) {
+        buf = sm_malloc_array(cap, 1);
+        if (!buf)
+            return send_problem(rq, SM_PB_INTERNAL, "out of memory");
+        need = sm_metrics_render(h->m, &g, buf, cap);
+        if (need < cap)
+            break;
+        sm_free(buf);
+        cap = need + 1;
+    }
+    r = buffer_response(h, "text/plain; version=0.0.4; charset=utf-8", buf, need);
+    sm_free(buf);
+    return queue(rq, MHD_HTTP_OK, r);
+}
+
+static sm_job *find_job(request *rq)
+{
+    return rq->id[0] ? sm_store_get(rq->h->store, rq->id) : NULL;
+}
+
+static enum MHD_Result not_found_job(request *rq)
+{
+    return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.40s': unknown, deleted, evicted or "
+                        "expired (finished jobs are kept %.0f s)", rq->id,
+                        rq->h->cfg->result_ttl);
+}
+
+static enum MHD_Result get_job(request *rq, sm_job *job, unsigned status)
+{
+    char *json = sm_job_json(rq->h->store, job);
+    enum MHD_Result ok;
+    struct MHD_Response *r;
+    char loc[64];
+    if (!json)
+        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
+    r = buffer_response(rq->h, "application/json", json, strlen(json));
+    sm_free(json);
+    if (r && status == MHD_HTTP_ACCEPTED) {
+        snprintf(loc, sizeof loc, "/jobs/%s", job->id);
+        MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, loc);
+    }
+    ok = queue(rq, status, r);
+    return ok;
+}
+
+static enum MHD_Result delete_job(request *rq, sm_job *job)
+{
+    sm_http *h = rq->h;
+    sm_job_state st = sm_job_state_get(h->store, job);
+    struct MHD_Response *r;
+    if (st == SM_JOB_QUEUED && sm_jobq_remove(h->q, job)) {
+        SM_LOGI(job->id, "canceled while queued");
+        sm_job_canceled(h->store, job, SM_CANCEL_CLIENT);
+        sm_job_unref(h->store, job);   /* the queue's reference */
+        return get_job(rq, job, MHD_HTTP_OK);
+    }
+    if (st == SM_JOB_QUEUED || st == SM_JOB_RUNNING) {
+        SM_LOGI(job->id, "cancel requested");
+        sm_job_request_cancel(job, SM_CANCEL_CLIENT);
+        return get_job(rq, job, MHD_HTTP_ACCEPTED);
+    }
+    SM_LOGI(job->id, "deleted (%s)", sm_job_state_name(st));
+    sm_store_remove(h->store, job);
+    r = MHD_create_response_from_buffer(0, NULL, MHD_RESPMEM_PERSISTENT);
+    return queue(rq, MHD_HTTP_NO_CONTENT, r);
+}
+
+static enum MHD_Result get_result(request *rq, sm_job *job)
+{
+    sm_tet_format f = job->format;
+    sm_job_state st = sm_job_state_get(rq->h->store, job);
+    query_ctx qc;
+    memset(&qc, 0, sizeof qc);
+    qc.rq = rq;
+    rq->fmt = f;
+    sm_params_default(&rq->params);
+    MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_query, &qc);
+    if (qc.bad)
+        return send_problem(rq, SM_PB_PARAMS, "%s", qc.rep.error);
+    f = rq->fmt;
+    if (st != SM_JOB_SUCCEEDED)
+        return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s%s; the result exists once it "
+                            "has succeeded", job->id, sm_job_state_name(st),
+                            st == SM_JOB_FAILED || st == SM_JOB_CANCELED
+                                ? " (see GET /jobs/{id} for the error)" : "");
+    return send_result(rq, job, f, MHD_HTTP_OK);
+}
+
+/* POST /shell, after the headers: everything that can be refused without the body. */
+static enum MHD_Result begin_upload(request *rq)
+{
+    sm_http *h = rq->h;
+    const char *ct = MHD_lookup_connection_value(rq->conn, MHD_HEADER_KIND,
+                                                 MHD_HTTP_HEADER_CONTENT_TYPE);
+    sm_framing fr;
+    char detail[256];
+    size_t len = 0, queued = 0;
+    sm_report rep;
+    query_ctx qc;
+    int code;
+    if (atomic_load(&h->draining))
+        return send_problem(rq, SM_PB_DRAINING, "the server is shutting down and accepts no "
+                            "new jobs");
+    memset(&fr, 0, sizeof fr);
+    MHD_get_connection_values(rq->conn, MHD_HEADER_KIND, collect_framing, &fr);
+    code = sm_framing_check(&fr, 1, h->cfg->max_upload, &len, detail, sizeof detail);
+    if (code == 411)
+        return send_problem(rq, SM_PB_LENGTH, "%s", detail);
+    if (code == 413)
+        return send_problem(rq, SM_PB_TOO_LARGE, "%s (--max-upload)", detail);
+    if (code != 0)
+        return send_problem(rq, SM_PB_BAD_FRAMING, "%s", detail);
+    if (sm_multipart_is_form(ct)) {
+        sm_report_init(&rep);
+        if (sm_multipart_boundary(ct, rq->boundary, &rep) != SM_OK)
+            return send_problem(rq, SM_PB_MALFORMED_MULTIPART, "%s", rep.error);
+        rq->multipart = 1;
+    } else if (!media_is(ct, "application/x-draco") &&
+               !media_is(ct, "application/octet-stream")) {
+        return send_problem(rq, SM_PB_MEDIA, "Content-Type '%.80s' is not accepted: send "
+                            "multipart/form-data (parts 'mesh' and 'params') or "
+                            "application/x-draco", ct ? ct : "(none)");
+    }
+    sm_params_default(&rq->params);
+    rq->fmt = SM_TET_MSH;
+    memset(&qc, 0, sizeof qc);
+    qc.rq = rq;
+    qc.allow_params = 1;
+    qc.allow_wait = 1;
+    MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_query, &qc);
+    if (qc.bad)
+        return send_problem(rq, SM_PB_PARAMS, "%s", qc.rep.error);
+    sm_jobq_stats(h->q, &queued, NULL);
+    if (queued >= (size_t)h->cfg->queue)
+        return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting (--queue %d); retry "
+                            "later", queued, h->cfg->queue);
+    rq->body = sm_malloc_array(len, 1);
+    if (!rq->body)
+        return send_problem(rq, SM_PB_INTERNAL, "out of memory for a %zu-byte upload", len);
+    rq->cap = len;
+    rq->uploading = 1;
+    return MHD_YES;
+}
+
+static void wait_wake(sm_waiter *w)
+{
+    request *rq = w->ud;
+    MHD_resume_connection(rq->conn);
+}
+
+/* POST /shell?wait=true: answer once the job is final (called again after each wake). */
+static enum MHD_Result wait_step(request *rq)
+{
+    sm_store *s = rq->h->store;
+    sm_job *job = rq->job;
+    sm_job_state st;
+    int closing;
+    sm_store_lock(s);
+    st = job->state;
+    closing = s->closing;
+    if (st < SM_JOB_SUCCEEDED && !closing) {
+        rq->waiter.armed = 1;
+        MHD_suspend_connection(rq->conn);
+        sm_store_unlock(s);
+        return MHD_YES;
+    }
+    sm_store_unlock(s);
+    if (rq->watching) {
+        sm_store_unwatch(s, &rq->waiter);
+        rq->watching = 0;
+    }
+    if (st == SM_JOB_SUCCEEDED)
+        return send_result(rq, job, job->format, MHD_HTTP_OK);
+    if (st == SM_JOB_FAILED || st == SM_JOB_CANCELED)
+        return send_job_error(rq, job);
+    return send_problem(rq, SM_PB_DRAINING, "the server shut down before job %s finished",
+                        job->id);
+}
+
+/* POST /shell after the whole body arrived. */
+static enum MHD_Result finish_upload(request *rq)
+{
+    sm_http *h = rq->h;
+    sm_report rep;
+    sm_read_limits lim;
+    unsigned char *mesh = rq->body;
+    size_t n = rq->len, pos = 0;
+    sm_job *job = NULL;
+    sm_status st;
+    rq->uploading = 0;
+    atomic_fetch_add(&h->m->bytes_in, rq->len);
+    sm_report_init(&rep);
+    if (rq->multipart) {
+        sm_mp_part parts[8];
+        size_t np = 0;
+        const sm_mp_part *mp = NULL, *pp = NULL;
+        st = sm_multipart_parse(rq->body, rq->len, rq->boundary, parts, 8, &np, &rep);
+        if (st != SM_OK)
+            return send_problem(rq, SM_PB_MALFORMED_MULTIPART, "%s", rep.error);
+        for (size_t i = 0; i < np; i++) {
+            const sm_mp_part **slot = strcmp(parts[i].name, "mesh") == 0     ? &mp
+                                      : strcmp(parts[i].name, "params") == 0 ? &pp
+                                                                             : NULL;
+            if (!slot)
+                return send_problem(rq, SM_PB_PARAMS, "unknown form field '%s' (expected "
+                                    "'mesh' and optionally 'params')", parts[i].name);
+            if (*slot)
+                return send_problem(rq, SM_PB_PARAMS, "form field '%s' is given twice",
+                                    parts[i].name);
+            *slot = &parts[i];
+        }
+        if (!mp)
+            return send_problem(rq, SM_PB_PARAMS, "form field 'mesh' (the Draco file) is "
+                                "missing");
+        if (pp) {
+            st = sm_params_from_json((const char *)pp->data, pp->len, &rq->params, &rq->fmt,
+                                     &rep);
+            if (st == SM_EPARSE)
+                return send_problem(rq, SM_PB_MALFORMED_JSON, "%s", rep.error);
+            if (st != SM_OK)
+                return send_problem(rq, SM_PB_PARAMS, "%s", rep.error);
+        }
+        /* Keep only the mesh bytes: move them to the front of the body buffer. */
+        pos = (size_t)(mp->data - rq->body);
+        n = mp->len;
+        memmove(rq->body, rq->body + pos, n);
+        mesh = sm_realloc_array(rq->body, n ? n : 1, 1);
+        if (mesh)
+            rq->body = mesh;
+        mesh = rq->body;
+    }
+    if (n == 0)
+        return send_problem(rq, SM_PB_MESH, "the mesh is empty");
+    if (sm_params_check(&rq->params, &rep) != SM_OK ||
+        sm_params_validate(&rq->params, &rep) != SM_OK)
+        return send_problem(rq, SM_PB_PARAMS, "%s", rep.error);
+    sm_worker_limits(h->cfg, &lim);
+    st = sm_draco_prefilter(mesh, n, &lim, &rep);
+    if (st != SM_OK)
+        return send_problem(rq, SM_PB_MESH, "not an acceptable Draco triangle mesh: %s%s",
+                            rep.error[0] ? rep.error : sm_status_str(st),
+                            st == SM_ELIMIT ? " (server limit --max-vertices)" : "");
+    st = sm_job_create(&rq->params, rq->fmt, rq->body, n, &job);
+    rq->body = NULL;
+    if (st != SM_OK)
+        return send_problem(rq, SM_PB_INTERNAL, "cannot create the job: %s", sm_status_str(st));
+    sm_store_insert(h->store, job);
+    sm_job_ref(h->store, job);   /* the queue's reference */
+    st = sm_jobq_push(h->q, job, &pos);
+    if (st != SM_OK) {
+        sm_store_remove(h->store, job);
+        sm_job_unref(h->store, job);
+        sm_job_unref(h->store, job);
+        if (st == SM_ELIMIT)
+            return send_problem(rq, SM_PB_QUEUE_FULL, "the job queue is full (--queue %d); "
+                                "retry later", h->cfg->queue);
+        return send_problem(rq, SM_PB_DRAINING, "the server is shutting down");
+    }
+    atomic_fetch_add(&h->m->submitted, 1);
+    rq->job = job;
+    memcpy(rq->id, job->id, sizeof rq->id);
+    SM_LOGI(job->id, "queued at position %zu: %zu bytes, resolution %d, layers %d, format %s%s",
+            pos, n, rq->params.resolution, rq->params.layers, sm__tet_format_name(rq->fmt),
+            rq->wait ? ", wait" : "");
+    if (!rq->wait)
+        return get_job(rq, job, MHD_HTTP_ACCEPTED);
+    rq->waiter.wake = wait_wake;
+    rq->waiter.ud = rq;
+    rq->waiter.job = job;
+    sm_store_watch(h->store, &rq->waiter);
+    rq->watching = 1;
+    rq->waiting = 1;
+    atomic_fetch_add(&h->waits, 1);
+    return wait_step(rq);
+}
+
+static enum MHD_Result first_call(request *rq, const char *url, const char *method)
+{
+    sm_http *h = rq->h;
+    sm_framing fr;
+    char detail[256];
+    size_t len;
+    int get = strcmp(method, "GET") == 0 || strcmp(method, "HEAD") == 0;
+    sm_job *job;
+    enum MHD_Result ok;
+    snprintf(rq->path, sizeof rq->path, "%s", url);
+    SM_LOGD(NULL, "%s %s", method, url);
+    memset(&fr, 0, sizeof fr);
+    MHD_get_connection_values(rq->conn, MHD_HEADER_KIND, collect_framing, &fr);
+    if (sm_framing_check(&fr, 0, (size_t)-1, &len, detail, sizeof detail) == 400)
+        return send_problem(rq, SM_PB_BAD_FRAMING, "%s", detail);
+    rq->route = parse_route(url, rq->id);
+    if (rq->route == R_NONE)
+        return send_problem(rq, SM_PB_NOT_FOUND, "no route %.64s (see GET / or openapi.yaml)",
+                            url);
+    if (rq->route != R_HEALTHZ && !authorized(rq))
+        return send_problem(rq, SM_PB_UNAUTHORIZED, "this server needs 'Authorization: "
+                            "Bearer <token>'");
+    if (rq->route == R_SHELL) {
+        if (strcmp(method, "POST") != 0)
+            return send_problem(rq, SM_PB_METHOD, "%s /shell: use POST", method);
+        return begin_upload(rq);
+    }
+    if (!get && !(rq->route == R_JOB && strcmp(method, "DELETE") == 0))
+        return send_problem(rq, SM_PB_METHOD, "%s is not allowed on %s (allowed: %s)", method,
+                            url, allow_for(rq->route));
+    switch (rq->route) {
+    case R_ROOT: return get_root(rq);
+    case R_HEALTHZ: return send_json(rq, MHD_HTTP_OK, "{\"status\":\"ok\"}");
+    case R_READYZ: return get_readyz(rq);
+    case R_METRICS: return get_metrics(rq);
+    default: break;
+    }
+    job = find_job(rq);
+    if (!job)
+        return not_found_job(rq);
+    if (rq->route == R_JOB)
+        ok = get ? get_job(rq, job, MHD_HTTP_OK) : delete_job(rq, job);
+    else if (rq->route == R_EVENTS)
+        ok = send_events(rq, job);
+    else
+        ok = get_result(rq, job);
+    sm_job_unref(h->store, job);
+    return ok;
+}
+
+static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url,
+                                  const char *method, const char *version, const char *data,
+                                  size_t *size, void **con_cls)
+{
+    sm_http *h = cls;
+    request *rq = *con_cls;
+    (void)version;
+    if (!rq) {
+        rq = sm_calloc_array(1, sizeof *rq);
+        if (!rq)
+            return MHD_NO;
+        rq->h = h;
+        rq->conn = c;
+        *con_cls = rq;
+        atomic_fetch_add(&h->m->requests, 1);
+        return first_call(rq, url, method);
+    }
+    if (rq->uploading) {
+        if (*size > 0) {
+            size_t k = *size < rq->cap - rq->len ? *size : rq->cap - rq->len;
+            memcpy(rq->body + rq->len, data, k);
+            rq->len += k;
+            *size = 0;
+            return MHD_YES;
+        }
+        return finish_upload(rq);
+    }
+    if (rq->waiting)
+        return wait_step(rq);
+    if (*size > 0) {   /* a body on a route that needs none: ignore it */
+        *size = 0;
+        return MHD_YES;
+    }
+    return send_problem(rq, SM_PB_INTERNAL, "request in an unexpected state");
+}
+
+static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls,
+                         enum MHD_RequestTerminationCode toe)
+{
+    sm_http *h = cls;
+    request *rq = *con_cls;
+    (void)c;
+    if (!rq)
+        return;
+    if (toe != MHD_REQUEST_TERMINATED_COMPLETED_OK && rq->uploading)
+        SM_LOGI(NULL, "upload aborted after %zu of %zu bytes", rq->len, rq->cap);
+    if (rq->watching)
+        sm_store_unwatch(h->store, &rq->waiter);
+    if (rq->waiting)
+        atomic_fetch_sub(&h->waits, 1);
+    sm_job_unref(h->store, rq->job);
+    sm_free(rq->body);
+    sm_free(rq);
+    *con_cls = NULL;
+}
+
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wformat-nonliteral"
+static void mhd_log(void *cls, const char *fm, va_list ap)
+{
+    char buf[512];
+    (void)cls;
+    vsnprintf(buf, sizeof buf, fm, ap);
+    SM_LOGW(NULL, "libmicrohttpd: %s", buf);
+}
+#pragma GCC diagnostic pop
+
+sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_metrics *m,
+                        sm_http **out, int *port, char *err, size_t errn)
+{
+    struct addrinfo hints, *ai = NULL;
+    struct sockaddr_storage addr;
+    char portstr[16];
+    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL |
+                     MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG;
+    long cores = sysconf(_SC_NPROCESSORS_ONLN);
+    unsigned pool = cores < 2 ? 2 : cores > 8 ? 8 : (unsigned)cores;
+    const union MHD_DaemonInfo *info;
+    sm_http *h;
+    int rc;
+    *out = NULL;
+    memset(&hints, 0, sizeof hints);
+    hints.ai_family = AF_UNSPEC;
+    hints.ai_socktype = SOCK_STREAM;
+    hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
+    snprintf(portstr, sizeof portstr, "%d", cfg->port);
+    rc = getaddrinfo(cfg->host, portstr, &hints, &ai);
+    if (rc != 0 || !ai) {
+        snprintf(err, errn, "cannot resolve --host '%s': %s", cfg->host, gai_strerror(rc));
+        if (ai)
+            freeaddrinfo(ai);
+        return SM_EINVAL;
+    }
+    memset(&addr, 0, sizeof addr);
+    memcpy(&addr, ai->ai_addr, ai->ai_addrlen);
+    if (ai->ai_family == AF_INET6)
+        flags |= MHD_USE_IPv6;
+    freeaddrinfo(ai);
+    h = sm_calloc_array(1, sizeof *h);
+    if (!h)
+        return SM_ENOMEM;
+    h->cfg = cfg;
+    h->store = store;
+    h->q = q;
+    h->m = m;
+    h->d = MHD_start_daemon(flags, (uint16_t)cfg->port, NULL, NULL, on_request, h,
+                            MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&addr,
+                            MHD_OPTION_THREAD_POOL_SIZE, pool,
+                            MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->conn_timeout,
+                            MHD_OPTION_CONNECTION_LIMIT, (unsigned)1024,
+                            MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+                            MHD_OPTION_EXTERNAL_LOGGER, mhd_log, h,
+                            MHD_OPTION_END);
+    if (!h->d) {
+        snprintf(err, errn, "cannot listen on %s:%d (address in use or not permitted?)",
+                 cfg->host, cfg->port);
+        sm_free(h);
+        return SM_EIO;
+    }
+    info = MHD_get_daemon_info(h->d, MHD_DAEMON_INFO_BIND_PORT);
+    *port = info ? (int)info->port : cfg->port;
+    *out = h;
+    return SM_OK;
+}
+
+void sm_http_drain(sm_http *h)
+{
+    atomic_store(&h->draining, 1);
+}
+
+void sm_http_quiesce(sm_http *h)
+{
+    MHD_socket s = MHD_quiesce_daemon(h->d);
+    if (s != MHD_INVALID_SOCKET)
+        close(s);
+}
+
+size_t sm_http_active(sm_http *h)
+{
+    return (size_t)atomic_load(&h->sse) + (size_t)atomic_load(&h->downloads) +
+           (size_t)atomic_load(&h->waits);
+}
+
+void sm_http_stop(sm_http *h)
+{
+    if (!h)
+        return;
+    MHD_stop_daemon(h->d);
+    sm_free(h);
+}

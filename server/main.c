@@ -1,0 +1,142 @@
+/* shelld: the shell-meshing HTTP daemon. main() parses the settings, starts the worker pool
+ * and the HTTP server, then runs the one-second tick (deadlines, TTL, SSE heartbeats) and
+ * waits for SIGTERM/SIGINT to drain: refuse new jobs, cancel queued ones, let running jobs
+ * finish (bounded by --drain-timeout), end streams, stop, exit 0. */
+#include <errno.h>
+#include <signal.h>
+#include <stdio.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+#include "../core/pipeline.h"
+#include "../proto/params.h"
+#include "config.h"
+#include "http.h"
+#include "jobq.h"
+#include "jobs.h"
+#include "log.h"
+#include "metrics.h"
+#include "worker.h"
+
+typedef struct cancel_ctx {
+    sm_store *store;
+} cancel_ctx;
+
+/* Cancels every running job (the drain deadline passed). */
+static void cancel_running(sm_store *s)
+{
+    sm_store_lock(s);
+    for (sm_job *j = s->head; j; j = j->next)
+        if (j->state == SM_JOB_RUNNING)
+            sm_job_request_cancel(j, SM_CANCEL_SHUTDOWN);
+    sm_store_unlock(s);
+}
+
+int main(int argc, char **argv)
+{
+    sm_config cfg;
+    sm_metrics metrics;
+    sm_store store;
+    sm_worker_ctx wctx;
+    sm_jobq *q = NULL;
+    sm_http *http = NULL;
+    sigset_t set;
+    char err[512];
+    int rc, port = 0, sig = 0;
+    long cores = sysconf(_SC_NPROCESSORS_ONLN);
+    sm_status st;
+    double t;
+
+    sm_config_default(&cfg);
+    rc = sm_config_parse(&cfg, argc, argv, err, sizeof err);
+    if (rc == 1) {
+        fputs(sm_config_help(), stdout);
+        fputs("\nJob parameters (JSON part 'params' or query string of POST /shell):\n",
+              stdout);
+        fputs(sm_params_help(), stdout);
+        return 0;
+    }
+    if (rc != 0) {
+        fprintf(stderr, "shelld: %s\n", err);
+        return 2;
+    }
+    sm_log_set_level(cfg.log_level);
+
+    /* Signals are taken synchronously by this thread; every other thread inherits the mask. */
+    sigemptyset(&set);
+    sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGINT);
+    pthread_sigmask(SIG_BLOCK, &set, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    sm_metrics_init(&metrics);
+    if (sm_store_init(&store, cfg.max_results_bytes, cfg.result_ttl, cfg.job_timeout,
+                      &metrics) != SM_OK) {
+        fprintf(stderr, "shelld: cannot initialise the job store\n");
+        return 1;
+    }
+    wctx.store = &store;
+    wctx.cfg = &cfg;
+    wctx.threads = cfg.threads > 0 ? cfg.threads
+                                   : (int)(cores / cfg.workers > 1 ? cores / cfg.workers : 1);
+    st = sm_jobq_create(cfg.workers, (size_t)cfg.queue, sm_worker_run, &wctx, &q);
+    if (st != SM_OK) {
+        fprintf(stderr, "shelld: cannot start %d workers: %s\n", cfg.workers, sm_status_str(st));
+        return 1;
+    }
+    st = sm_http_start(&cfg, &store, q, &metrics, &http, &port, err, sizeof err);
+    if (st != SM_OK) {
+        fprintf(stderr, "shelld: %s\n", err);
+        sm_jobq_destroy(q);
+        return 1;
+    }
+    SM_LOGI(NULL, "listening on http://%s%s%s:%d workers=%d threads/job=%d queue=%d "
+            "max-upload=%zu auth=%s", strchr(cfg.host, ':') ? "[" : "", cfg.host,
+            strchr(cfg.host, ':') ? "]" : "", port, cfg.workers, wctx.threads, cfg.queue,
+            cfg.max_upload, cfg.token[0] ? "bearer" : "none");
+
+    for (;;) {
+        struct timespec ts = {1, 0};
+        siginfo_t si;
+        sig = sigtimedwait(&set, &si, &ts);
+        if (sig == SIGTERM || sig == SIGINT)
+            break;
+        if (sig < 0 && errno != EAGAIN && errno != EINTR) {
+            SM_LOGE(NULL, "sigtimedwait: %s", strerror(errno));
+            break;
+        }
+        sm_store_tick(&store, sm_util_mono(), cfg.heartbeat);
+    }
+
+    SM_LOGI(NULL, "%s: draining (running jobs may take %.0f s)",
+            sig == SIGINT ? "SIGINT" : "SIGTERM", cfg.drain_timeout);
+    sm_http_drain(http);
+    sm_jobq_close(q, sm_worker_drop, &wctx);
+    t = sm_util_mono() + cfg.drain_timeout;
+    while (!sm_jobq_wait_idle(q, 1.0)) {
+        sm_store_tick(&store, sm_util_mono(), cfg.heartbeat);
+        if (sm_util_mono() >= t) {
+            SM_LOGW(NULL, "drain timeout: canceling running jobs");
+            cancel_running(&store);
+            if (!sm_jobq_wait_idle(q, 10.0))
+                SM_LOGE(NULL, "jobs did not stop after cancel; exiting anyway");
+            break;
+        }
+    }
+    sm_http_quiesce(http);
+    sm_store_close(&store);
+    t = sm_util_mono() + 10.0;
+    while (sm_http_active(http) > 0 && sm_util_mono() < t) {
+        struct timespec nap = {0, 50 * 1000 * 1000};
+        sm_store_close(&store);
+        nanosleep(&nap, NULL);
+    }
+    if (sm_http_active(http) > 0)
+        SM_LOGW(NULL, "%zu streams still open at exit", sm_http_active(http));
+    sm_http_stop(http);
+    sm_jobq_destroy(q);
+    sm_store_destroy(&store);
+    sm_metrics_destroy(&metrics);
+    SM_LOGI(NULL, "stopped");
+    return 0;
+}
