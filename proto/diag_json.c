@@ -127,6 +127,15 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
 
     ok = ok && add_num(o, "boundary_faces_missing", (double)d->boundary_faces_missing);
 
+    ok = ok && add_obj(o, "validation", sub = cJSON_CreateObject());
+    ok = ok && cJSON_AddBoolToObject(sub, "overlap_repair", d->repair_enabled != 0);
+    ok = ok && add_num(sub, "rounds", d->repair_rounds);
+    ok = ok && add_num(sub, "crossings_initial", (double)d->crossings_initial);
+    ok = ok && add_num(sub, "crossings_final", (double)d->crossings_final);
+    ok = ok && add_num(sub, "surface_crossings", (double)d->surface_crossings);
+    ok = ok && add_num(sub, "shortened_vertices", (double)d->repair_shortened);
+    ok = ok && add_num(sub, "raw_tet_volume", d->raw_tet_volume);
+
     ok = ok && add_obj(o, "sampling", sub = cJSON_CreateObject());
     ok = ok && add_num(sub, "samples_inside", (double)d->samples_inside);
     ok = ok && add_num(sub, "spacing", d->sample_spacing);

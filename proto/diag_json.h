@@ -10,7 +10,8 @@ struct cJSON;
 /* Builds the object with keys surface_vertices, surface_triangles, points, tets,
  * tets_per_layer, inverted_tets, surface_volume, tet_volume, fill, overlap, void,
  * min/mean/max_dihedral_deg, dihedral_histogram, radius_ratio, extrusion, weld,
- * boundary_faces_missing, sampling, repair, warnings, seconds, method, params.
+ * boundary_faces_missing, validation (overlap repair), sampling, repair (input surface),
+ * warnings, seconds, method, params.
  * rep (warnings) and p (params; method) may be NULL: then warnings is [] and method/params
  * are omitted. fmt is added to params unless SM_TET_UNKNOWN. pretty: 1 indented, 0 one line.
  * *out is a malloc'ed NUL-terminated string freed with sm_free(); SM_ENOMEM on failure. */

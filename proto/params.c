@@ -11,28 +11,33 @@
 #include <string.h>
 #include "../core/alloc.h"
 
-typedef enum { K_INT, K_NUM, K_METHOD, K_SPACING, K_FORMAT } kind;
+typedef enum { K_INT, K_NUM, K_BOOL, K_METHOD, K_SPACING, K_FORMAT } kind;
 
 typedef struct pdef {
     const char *name;
     kind k;
     double lo, hi;
-    int lo_open;          /* 1: lo itself is excluded */
+    int lo_open, hi_open; /* 1: the bound itself is excluded */
     size_t off;           /* offset of the int/double field in sm_params */
+    int text_only;        /* 1: sm_params_set() only (CLI), not JSON or query strings */
 } pdef;
 
 #define OFF(f) offsetof(sm_params, f)
+/* Ranges match sm_params_validate() (core/pipeline.c). */
 static const pdef defs[] = {
-    {"method", K_METHOD, 0, 0, 0, 0},
-    {"resolution", K_INT, 8, 512, 0, OFF(resolution)},
-    {"rho", K_NUM, 0, 1, 0, OFF(rho)},
-    {"layers", K_INT, 1, SM_DIAG_MAX_LAYERS, 0, OFF(layers)},
-    {"spacing", K_SPACING, 0, 0, 0, 0},
-    {"ratio", K_NUM, 0, 100, 1, OFF(ratio)},
-    {"max_length", K_NUM, 0, 1, 1, OFF(max_length)},
-    {"weld_tol", K_NUM, 0, 100, 0, OFF(weld_tol)},
-    {"diag_samples", K_INT, 8, 1024, 0, OFF(diag_samples)},
-    {"format", K_FORMAT, 0, 0, 0, 0},
+    {"method", K_METHOD, 0, 0, 0, 0, 0, 0},
+    {"resolution", K_INT, 8, 512, 0, 0, OFF(resolution), 0},
+    {"rho", K_NUM, -1, 1, 1, 1, OFF(rho), 0},
+    {"layers", K_INT, 1, SM_DIAG_MAX_LAYERS, 0, 0, OFF(layers), 0},
+    {"spacing", K_SPACING, 0, 0, 0, 0, 0, 0},
+    {"ratio", K_NUM, 0.01, 100, 1, 1, OFF(ratio), 0},
+    {"max_length", K_NUM, 0, 1, 1, 0, OFF(max_length), 0},
+    {"weld_tol", K_NUM, 0, 4, 0, 0, OFF(weld_tol), 0},
+    {"diag_samples", K_INT, 16, 1024, 0, 0, OFF(diag_samples), 0},
+    {"repair", K_BOOL, 0, 1, 0, 0, OFF(fix_overlaps), 0},
+    {"allow_open", K_BOOL, 0, 1, 0, 0, OFF(repair.allow_open), 0},
+    {"format", K_FORMAT, 0, 0, 0, 0, 0, 0},
+    {"threads", K_INT, 0, 256, 0, 0, OFF(threads), 1},
 };
 #define NDEFS (sizeof defs / sizeof defs[0])
 
@@ -95,7 +100,11 @@ static void range_text(const pdef *d, char *buf, size_t n)
         snprintf(buf, n, "an integer in %g..%g", d->lo, d->hi);
         break;
     case K_NUM:
-        snprintf(buf, n, "a number in %s%g, %g]", d->lo_open ? "(" : "[", d->lo, d->hi);
+        snprintf(buf, n, "a number in %s%g, %g%s", d->lo_open ? "(" : "[", d->lo, d->hi,
+                 d->hi_open ? ")" : "]");
+        break;
+    case K_BOOL:
+        snprintf(buf, n, "true or false");
         break;
     case K_METHOD:
         snprintf(buf, n, "one of \"sdf\"");
@@ -120,21 +129,39 @@ static sm_status bad(const pdef *d, const char *got, sm_report *r)
 
 static int in_range(const pdef *d, double v)
 {
-    if (!isfinite(v) || v > d->hi)
+    if (!isfinite(v))
+        return 0;
+    if (d->hi_open ? v >= d->hi : v > d->hi)
         return 0;
     return d->lo_open ? v > d->lo : v >= d->lo;
+}
+
+static int *int_field(sm_params *p, const pdef *d)
+{
+    return (int *)(void *)((char *)p + d->off);
+}
+
+static double *num_field(sm_params *p, const pdef *d)
+{
+    return (double *)(void *)((char *)p + d->off);
+}
+
+static double field_value(const sm_params *p, const pdef *d)
+{
+    const char *f = (const char *)p + d->off;
+    return d->k == K_NUM ? *(const double *)(const void *)f : *(const int *)(const void *)f;
 }
 
 /* Stores a numeric value after its range check; got is its text for the message. */
 static sm_status set_number(const pdef *d, double v, const char *got, sm_params *p,
                             sm_report *r)
 {
-    if (!in_range(d, v) || (d->k == K_INT && v != floor(v)))
+    if (!in_range(d, v) || (d->k != K_NUM && v != floor(v)))
         return bad(d, got, r);
-    if (d->k == K_INT)
-        *(int *)(void *)((char *)p + d->off) = (int)v;
+    if (d->k == K_NUM)
+        *num_field(p, d) = v;
     else
-        *(double *)(void *)((char *)p + d->off) = v;
+        *int_field(p, d) = (int)v;
     return SM_OK;
 }
 
@@ -143,6 +170,15 @@ static sm_status set_word(const pdef *d, const char *s, sm_params *p, sm_tet_for
 {
     char got[80];
     snprintf(got, sizeof got, "\"%.64s\"", s);
+    if (d->k == K_BOOL) {
+        if (strcmp(s, "true") == 0 || strcmp(s, "1") == 0)
+            *int_field(p, d) = 1;
+        else if (strcmp(s, "false") == 0 || strcmp(s, "0") == 0)
+            *int_field(p, d) = 0;
+        else
+            return bad(d, got, r);
+        return SM_OK;
+    }
     if (d->k == K_METHOD) {
         sm_method m;
         if (sm_method_from_name(s, &m) != 0)
@@ -168,13 +204,13 @@ static sm_status set_word(const pdef *d, const char *s, sm_params *p, sm_tet_for
     return bad(d, got, r);
 }
 
-static const pdef *lookup(const char *name, const sm_tet_format *fmt, sm_report *r)
+static const pdef *lookup(const char *name, const sm_tet_format *fmt, int text, sm_report *r)
 {
     const pdef *d = find_def(name);
-    if (!d || (d->k == K_FORMAT && !fmt)) {
+    if (!d || (d->k == K_FORMAT && !fmt) || (d->text_only && !text)) {
         sm_report_error(r, "unknown parameter '%.64s' (known: method, resolution, rho, layers, "
-                           "spacing, ratio, max_length, weld_tol, diag_samples%s)",
-                        name, fmt ? ", format" : "");
+                           "spacing, ratio, max_length, weld_tol, diag_samples, repair, "
+                           "allow_open%s)", name, fmt ? ", format" : "");
         return NULL;
     }
     return d;
@@ -183,12 +219,12 @@ static const pdef *lookup(const char *name, const sm_tet_format *fmt, sm_report 
 sm_status sm_params_set(sm_params *p, sm_tet_format *fmt, const char *name, const char *value,
                         sm_report *r)
 {
-    const pdef *d = lookup(name, fmt, r);
+    const pdef *d = lookup(name, fmt, 1, r);
     char *end = NULL;
     double v;
     if (!d)
         return SM_EINVAL;
-    if (d->k == K_METHOD || d->k == K_SPACING || d->k == K_FORMAT)
+    if (d->k != K_INT && d->k != K_NUM)
         return set_word(d, value, p, fmt, r);
     errno = 0;
     v = strtod(value, &end);
@@ -204,7 +240,12 @@ static sm_status set_json(const pdef *d, const cJSON *it, sm_params *p, sm_tet_f
                           sm_report *r)
 {
     char got[80];
-    if (d->k == K_METHOD || d->k == K_SPACING || d->k == K_FORMAT) {
+    if (d->k == K_BOOL) {
+        if (cJSON_IsBool(it)) {
+            *int_field(p, d) = cJSON_IsTrue(it) ? 1 : 0;
+            return SM_OK;
+        }
+    } else if (d->k == K_METHOD || d->k == K_SPACING || d->k == K_FORMAT) {
         if (cJSON_IsString(it))
             return set_word(d, it->valuestring, p, fmt, r);
     } else if (cJSON_IsNumber(it)) {
@@ -238,7 +279,7 @@ sm_status sm_params_from_json(const char *json, size_t n, sm_params *p, sm_tet_f
         goto done;
     }
     for (it = root->child; it; it = it->next) {
-        const pdef *d = lookup(it->string ? it->string : "", fmt, r);
+        const pdef *d = lookup(it->string ? it->string : "", fmt, 0, r);
         if (!d) {
             st = SM_EINVAL;
             goto done;
@@ -273,12 +314,9 @@ sm_status sm_params_check(const sm_params *p, sm_report *r)
     for (size_t i = 0; i < NDEFS; i++) {
         const pdef *d = &defs[i];
         double v;
-        if (d->k == K_INT)
-            v = *(const int *)(const void *)((const char *)p + d->off);
-        else if (d->k == K_NUM)
-            v = *(const double *)(const void *)((const char *)p + d->off);
-        else
+        if (d->k != K_INT && d->k != K_BOOL && d->k != K_NUM)
             continue;
+        v = field_value(p, d);
         if (!in_range(d, v)) {
             snprintf(got, sizeof got, "%.17g", v);
             return bad(d, got, r);
@@ -291,13 +329,15 @@ const char *sm_params_help(void)
 {
     return "  method        \"sdf\" (sdf)\n"
            "  resolution    SDF cells along the longest side, integer 8..512 (128)\n"
-           "  rho           normal test threshold, cosine of the accepted angle, [0, 1] (0.9)\n"
+           "  rho           normal test threshold, cosine of the accepted angle, (-1, 1) (0.9)\n"
            "  layers        prism layers, integer 1..64 (1)\n"
            "  spacing       \"uniform\" or \"geometric\" (uniform)\n"
-           "  ratio         geometric spacing ratio, (0, 100] (1.5)\n"
+           "  ratio         geometric spacing ratio, (0.01, 100) (1.5)\n"
            "  max_length    longest extrusion relative to the bbox diagonal, (0, 1] (0.5)\n"
-           "  weld_tol      weld tolerance in grid cells, [0, 100], 0 = off (1)\n"
-           "  diag_samples  fill/overlap sampling cells, integer 8..1024 (128)\n"
+           "  weld_tol      weld tolerance in grid cells, [0, 4], 0 = off (1)\n"
+           "  diag_samples  fill/overlap sampling cells, integer 16..1024 (128)\n"
+           "  repair        shorten extrusions until the shell validates, boolean (true)\n"
+           "  allow_open    accept meshes with holes, boolean (false)\n"
            "  format        msh msh-ascii vtu vtk mesh node ele (msh)\n";
 }
 
@@ -316,6 +356,8 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && cJSON_AddNumberToObject(o, "max_length", p->max_length);
     ok = ok && cJSON_AddNumberToObject(o, "weld_tol", p->weld_tol);
     ok = ok && cJSON_AddNumberToObject(o, "diag_samples", p->diag_samples);
+    ok = ok && cJSON_AddBoolToObject(o, "repair", p->fix_overlaps != 0);
+    ok = ok && cJSON_AddBoolToObject(o, "allow_open", p->repair.allow_open != 0);
     if (fmt != SM_TET_UNKNOWN)
         ok = ok && cJSON_AddStringToObject(o, "format", sm__tet_format_name(fmt));
     if (!ok) {

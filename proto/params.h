@@ -1,6 +1,7 @@
 /* shellmesh: request parameters <-> sm_params (core/pipeline.h) and the output format, as
  * JSON objects (daemon, diagnostics) and as name=value strings (query strings, CLI flags).
- * Names: method resolution rho layers spacing ratio max_length weld_tol diag_samples format. */
+ * Names: method resolution rho layers spacing ratio max_length weld_tol diag_samples repair
+ * allow_open format; "threads" only through sm_params_set() (CLI flags, not JSON). */
 #ifndef SM_PARAMS_H
 #define SM_PARAMS_H
 #include <stddef.h>
@@ -17,8 +18,9 @@ struct cJSON;
 sm_status sm_params_from_json(const char *json, size_t n, sm_params *p, sm_tet_format *fmt,
                               sm_report *r);
 
-/* Sets one parameter from its text form ("resolution", "96"); same names, ranges and errors
- * as the JSON form (SM_EINVAL). fmt may be NULL as above. */
+/* Sets one parameter from its text form ("resolution", "96"; booleans true/false/1/0); same
+ * names, ranges and errors as the JSON form (SM_EINVAL), plus "threads" (0..256). fmt may be
+ * NULL as above. */
 sm_status sm_params_set(sm_params *p, sm_tet_format *fmt, const char *name, const char *value,
                         sm_report *r);
 
