@@ -2,6 +2,7 @@
  * (exact below 2^53); NaN and infinities become null. */
 #include "diag_json.h"
 #include <cJSON.h>
+#include <math.h>
 #include <string.h>
 #include "../core/alloc.h"
 #include "params.h"
@@ -151,10 +152,10 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
         char name[sizeof d->stages[i].name + 1];
         memcpy(name, d->stages[i].name, sizeof d->stages[i].name);
         name[sizeof d->stages[i].name] = '\0';
-        ok = add_num(sub, name, d->stages[i].seconds);
+        ok = add_num(sub, name, floor(d->stages[i].seconds * 1e6 + 0.5) / 1e6);
         total += d->stages[i].seconds;
     }
-    ok = ok && add_num(sub, "total", total);
+    ok = ok && add_num(sub, "total", floor(total * 1e6 + 0.5) / 1e6);
 
     if (ok && p) {
         const char *m = sm_method_name(p->method);

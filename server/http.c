@@ -757,10 +757,14 @@ static enum MHD_Result finish_upload(request *rq)
     rq->body = NULL;
     if (st != SM_OK)
         return send_problem(rq, SM_PB_INTERNAL, "cannot create the job: %s", sm_status_str(st));
+    SM_LOGI(job->id, "accepted: %zu bytes, resolution %d, layers %d, format %s%s", n,
+            rq->params.resolution, rq->params.layers, sm__tet_format_name(rq->fmt),
+            rq->wait ? ", wait" : "");
     sm_store_insert(h->store, job);
     sm_job_ref(h->store, job);   /* the queue's reference */
     st = sm_jobq_push(h->q, job, &pos);
     if (st != SM_OK) {
+        SM_LOGI(job->id, "rejected: %s", st == SM_ELIMIT ? "queue full" : "shutting down");
         sm_store_remove(h->store, job);
         sm_job_unref(h->store, job);
         sm_job_unref(h->store, job);
@@ -772,9 +776,6 @@ static enum MHD_Result finish_upload(request *rq)
     atomic_fetch_add(&h->m->submitted, 1);
     rq->job = job;
     memcpy(rq->id, job->id, sizeof rq->id);
-    SM_LOGI(job->id, "queued at position %zu: %zu bytes, resolution %d, layers %d, format %s%s",
-            pos, n, rq->params.resolution, rq->params.layers, sm__tet_format_name(rq->fmt),
-            rq->wait ? ", wait" : "");
     if (!rq->wait)
         return get_job(rq, job, MHD_HTTP_ACCEPTED);
     rq->waiter.wake = wait_wake;
@@ -943,12 +944,12 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
     h->q = q;
     h->m = m;
     h->d = MHD_start_daemon(flags, (uint16_t)cfg->port, NULL, NULL, on_request, h,
+                            MHD_OPTION_EXTERNAL_LOGGER, mhd_log, h,
                             MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&addr,
                             MHD_OPTION_THREAD_POOL_SIZE, pool,
                             MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->conn_timeout,
                             MHD_OPTION_CONNECTION_LIMIT, (unsigned)1024,
                             MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
-                            MHD_OPTION_EXTERNAL_LOGGER, mhd_log, h,
                             MHD_OPTION_END);
     if (!h->d) {
         snprintf(err, errn, "cannot listen on %s:%d (address in use or not permitted?)",

@@ -2,20 +2,29 @@
  * waiters to wake and the jobs to free under the lock and act on them after unlocking. */
 #include "jobs.h"
 #include <cJSON.h>
+#include <math.h>
 #include <stdio.h>
 #include <string.h>
 #include "../core/alloc.h"
 #include "../proto/params.h"
 #include "log.h"
 
-static const char *const stage_order[] = {"repair", "sdf", "extrude", "shell", "weld",
-                                          "diagnostics"};
+/* Stages in the order the worker and core/pipeline.c report them (validate runs inside
+ * shell), for the overall progress estimate. */
+static const char *const stage_order[] = {"decode", "repair", "sdf", "extrude", "shell",
+                                          "validate", "weld", "diagnostics"};
 #define NSTAGES (sizeof stage_order / sizeof stage_order[0])
 
 const char *sm_job_state_name(sm_job_state st)
 {
     static const char *const n[] = {"queued", "running", "succeeded", "failed", "canceled"};
     return (unsigned)st < 5 ? n[st] : "unknown";
+}
+
+/* Seconds rounded to microseconds, so JSON shows 0.012345 rather than 17 digits. */
+static double usec(double s)
+{
+    return floor(s * 1e6 + 0.5) / 1e6;
 }
 
 static unsigned hash_id(const char *id)
@@ -329,7 +338,7 @@ int sm_job_begin(sm_store *s, sm_job *job, int worker)
         if (d) {
             cJSON_AddStringToObject(d, "status", "running");
             cJSON_AddNumberToObject(d, "worker", worker);
-            cJSON_AddNumberToObject(d, "queued_seconds", job->started - job->created);
+            cJSON_AddNumberToObject(d, "queued_seconds", usec(job->started - job->created));
         }
         emit(job, "started", d);
         d = NULL;
@@ -352,6 +361,11 @@ void sm_job_progress(sm_store *s, sm_job *job, const char *stage, double f)
     pthread_mutex_lock(&s->mu);
     snprintf(job->stage, sizeof job->stage, "%s", stage);
     job->fraction = f;
+    for (size_t k = 0; k < NSTAGES; k++) {
+        double o = ((double)k + f) / (double)NSTAGES;
+        if (strcmp(job->stage, stage_order[k]) == 0 && o > job->overall)
+            job->overall = o;
+    }
     changed = strcmp(job->last_progress_stage, job->stage) != 0;
     if (changed || f - job->last_progress_f >= 0.02 || (f == 1 && job->last_progress_f < 1)) {
         cJSON *d = cJSON_CreateObject();
@@ -400,7 +414,7 @@ void sm_job_succeed(sm_store *s, sm_job *job, sm_result *res, char *diag_json)
         emit_raw(job, "diagnostics", diag_json);
     if (d) {
         cJSON_AddStringToObject(d, "status", "succeeded");
-        cJSON_AddNumberToObject(d, "seconds", job->finished - job->started);
+        cJSON_AddNumberToObject(d, "seconds", usec(job->finished - job->started));
         cJSON_AddStringToObject(d, "result", link);
     }
     emit(job, "succeeded", d);
@@ -521,22 +535,20 @@ char *sm_job_json(sm_store *s, sm_job *j)
     else
         cJSON_AddNullToObject(o, "stage");
     cJSON_AddNumberToObject(o, "fraction", j->fraction);
-    for (size_t k = 0; k < NSTAGES; k++)
-        if (strcmp(j->stage, stage_order[k]) == 0)
-            overall = ((double)k + j->fraction) / (double)NSTAGES;
-    if (j->state == SM_JOB_SUCCEEDED)
-        overall = 1;
+    overall = j->state == SM_JOB_SUCCEEDED ? 1 : j->overall;
     cJSON_AddNumberToObject(o, "progress", (double)(int)(overall * 1000 + 0.5) / 1000);
     cJSON_AddBoolToObject(o, "cancel_requested", atomic_load(&j->cancel) != 0);
     add_time(o, "created_at", j, j->created);
     add_time(o, "started_at", j, j->started);
     add_time(o, "finished_at", j, j->finished);
     cJSON_AddNumberToObject(o, "queued_seconds",
-                            (j->started > 0 ? j->started : j->finished > 0 ? j->finished : now) -
-                                j->created);
+                            usec((j->started > 0 ? j->started : j->finished > 0 ? j->finished
+                                                                                : now) -
+                                 j->created));
     cJSON_AddNumberToObject(o, "run_seconds",
-                            j->started > 0 ? (j->finished > 0 ? j->finished : now) - j->started
-                                           : 0);
+                            usec(j->started > 0 ? (j->finished > 0 ? j->finished : now) -
+                                                      j->started
+                                                : 0));
     cJSON_AddNumberToObject(o, "input_bytes", (double)j->input_bytes);
     cJSON_AddStringToObject(o, "format", sm__tet_format_name(j->format));
     cJSON_AddItemToObject(o, "params", sm__params_cjson(&j->params, SM_TET_UNKNOWN));

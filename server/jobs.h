@@ -53,7 +53,8 @@ typedef struct sm_job {
     int refs, listed;
     sm_job_state state;
     char stage[24];
-    double fraction;
+    double fraction;           /* within stage */
+    double overall;            /* whole job, never decreasing */
     double created_wall, created, started, finished;   /* wall clock; monotonic x3 */
     double deadline;
     int worker;

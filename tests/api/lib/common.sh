@@ -1,0 +1,126 @@
+# shellmesh API tests: shared helpers, sourced by tests/api/*.sh (POSIX sh).
+# start_shelld [flags...] starts build/shelld on a free loopback port (--port 0, the bound
+# port is read from its "listening on" log line) and sets URL; the EXIT trap always kills it.
+set -u
+ROOT=$(cd "$(dirname "$0")/../.." && pwd)
+BUILD=${BUILD:-build}
+SHELLD="$ROOT/$BUILD/shelld"
+PY=/usr/bin/python3
+TMP=$(mktemp -d)
+PID=""
+URL=""
+LOG="$TMP/shelld.log"
+
+cleanup() {
+    if [ -n "$PID" ]; then
+        kill -9 "$PID" 2>/dev/null
+        wait "$PID" 2>/dev/null
+    fi
+    rm -rf "$TMP"
+}
+trap cleanup EXIT
+trap 'exit 1' INT TERM
+
+fail() {
+    echo "FAIL: $*"
+    if [ -f "$LOG" ]; then
+        echo "--- shelld log (last 25 lines)"
+        tail -n 25 "$LOG"
+    fi
+    exit 1
+}
+
+note() {
+    echo "ok: $*"
+}
+
+start_shelld() {
+    [ -x "$SHELLD" ] || fail "$SHELLD is not built"
+    : >"$LOG"
+    "$SHELLD" --host 127.0.0.1 --port 0 "$@" 2>>"$LOG" &
+    PID=$!
+    i=0
+    while [ $i -lt 100 ]; do
+        port=$(sed -n 's/.*listening on http:\/\/127\.0\.0\.1:\([0-9]*\).*/\1/p' "$LOG" | head -n 1)
+        if [ -n "$port" ]; then
+            URL="http://127.0.0.1:$port"
+            return 0
+        fi
+        kill -0 "$PID" 2>/dev/null || fail "shelld exited at start-up"
+        sleep 0.1
+        i=$((i + 1))
+    done
+    fail "shelld did not report its port within 10 s"
+}
+
+# Sends SIGTERM and waits (at most $1 seconds, default 60) for exit; sets RC.
+stop_shelld() {
+    lim=${1:-60}
+    kill -TERM "$PID" 2>/dev/null
+    i=0
+    while kill -0 "$PID" 2>/dev/null && [ $i -lt $((lim * 10)) ]; do
+        sleep 0.1
+        i=$((i + 1))
+    done
+    if kill -0 "$PID" 2>/dev/null; then
+        fail "shelld still running $lim s after SIGTERM"
+    fi
+    wait "$PID"
+    RC=$?
+    PID=""
+}
+
+# Sets DRC to the bunny as Draco: tests/data/bunny.drc if present, else encoded (-qp 14).
+bunny_drc() {
+    DRC="$TMP/bunny.drc"
+    if [ -f "$ROOT/tests/data/bunny.drc" ]; then
+        cp "$ROOT/tests/data/bunny.drc" "$DRC"
+    else
+        draco_encoder -i "$ROOT/tests/data/bunny.obj" -o "$DRC" -qp 14 >/dev/null ||
+            fail "draco_encoder failed"
+    fi
+}
+
+# req OUT_PREFIX curl-args...: runs curl (30 s limit); writes OUT_PREFIX.body, .headers;
+# prints the status code.
+req() {
+    out=$1
+    shift
+    curl -s -m 30 -o "$out.body" -D "$out.headers" -w '%{http_code}' "$@"
+}
+
+# header NAME FILE: value of a response header (case-insensitive), CR stripped.
+header() {
+    grep -i "^$1:" "$2" | head -n 1 | sed 's/^[^:]*: *//' | tr -d '\r'
+}
+
+# expect_problem PREFIX STATUS GOT: the answer is problem+json with that status.
+expect_problem() {
+    [ "$3" = "$2" ] || fail "$1: status $3, expected $2: $(cat "$1.body" 2>/dev/null)"
+    ct=$(header Content-Type "$1.headers")
+    [ "$ct" = "application/problem+json" ] || fail "$1: Content-Type '$ct' for status $2"
+    jq -e --argjson s "$2" '.status == $s and (.type | startswith("urn:shellmesh:problem:"))
+        and (.title | length > 0) and (.detail | length > 0)' "$1.body" >/dev/null ||
+        fail "$1: not a problem document: $(cat "$1.body")"
+}
+
+# wait_state ID STATE [SECONDS]: polls GET /jobs/ID until its status is STATE.
+wait_state() {
+    lim=${3:-60}
+    i=0
+    while [ $i -lt $((lim * 5)) ]; do
+        st=$(curl -s -m 5 "$URL/jobs/$1" | jq -r .status)
+        [ "$st" = "$2" ] && return 0
+        case "$st" in succeeded|failed|canceled) [ "$st" != "$2" ] &&
+            fail "job $1 ended $st, expected $2: $(curl -s -m 5 "$URL/jobs/$1")";;
+        esac
+        sleep 0.2
+        i=$((i + 1))
+    done
+    fail "job $1 not $2 after $lim s (last: $st)"
+}
+
+healthy() {
+    [ "$(curl -s -m 5 -o /dev/null -w '%{http_code}' "$URL/healthz")" = 200 ] ||
+        fail "daemon not healthy"
+}
