@@ -1,0 +1,94 @@
+#!/bin/sh
+# shelld jobs: a full queue answers 503 + Retry-After, a queued job is canceled at once, a
+# running job is canceled promptly (its SSE stream ends with "canceled", heartbeats arrive
+# while it runs) and the worker is free again; several jobs at once all succeed.
+. "$(dirname "$0")/lib/common.sh"
+bunny_drc
+start_shelld --workers 1 --queue 1 --heartbeat 1
+
+submit() {   # prefix params -> status
+    req "$TMP/$1" -F "mesh=@$DRC" -F "params=$2" "$URL/shell"
+}
+[ "$(submit a '{"resolution":512,"layers":3}')" = 202 ] || fail "job A"
+A=$(jq -r .id "$TMP/a.body")
+wait_state "$A" running 20
+curl -s -N -m 40 "$URL/jobs/$A/events" >"$TMP/a.sse" &
+SSE=$!
+[ "$(submit b '{"resolution":32}')" = 202 ] || fail "job B"
+B=$(jq -r .id "$TMP/b.body")
+code=$(submit c '{"resolution":32}')
+expect_problem "$TMP/c" 503 "$code"
+[ "$(header Retry-After "$TMP/c.headers")" -gt 0 ] 2>/dev/null || fail "503 without Retry-After"
+jq -e '.type == "urn:shellmesh:problem:queue-full"' "$TMP/c.body" >/dev/null || fail "503 type"
+note "queue full -> 503 with Retry-After $(header Retry-After "$TMP/c.headers")"
+
+# B waits behind A: its stream is quiet, so heartbeat comments keep it alive (--heartbeat 1).
+curl -s -N -m 3 "$URL/jobs/$B/events" >"$TMP/b.sse"
+hb=$(grep -c '^: heartbeat$' "$TMP/b.sse")
+[ "$hb" -ge 1 ] || fail "no heartbeat comment in 3 s on a quiet stream: $(cat "$TMP/b.sse")"
+note "quiet stream: $hb heartbeat comments in 3 s"
+code=$(req "$TMP/db" -X DELETE "$URL/jobs/$B")
+[ "$code" = 200 ] && jq -e '.status == "canceled"' "$TMP/db.body" >/dev/null ||
+    fail "DELETE queued job: $code $(cat "$TMP/db.body")"
+curl -s -m 5 "$URL/jobs/$B/events" | grep '^event:' | tr '\n' ' ' | grep -q 'event: queued event: canceled' ||
+    fail "queued job's events"
+note "DELETE of a queued job -> 200 canceled"
+
+t0=$(date +%s.%N)
+code=$(req "$TMP/da" -X DELETE "$URL/jobs/$A")
+[ "$code" = 202 ] && jq -e '.cancel_requested == true' "$TMP/da.body" >/dev/null ||
+    fail "DELETE running job: $code $(cat "$TMP/da.body")"
+wait_state "$A" canceled 10
+t1=$(date +%s.%N)
+dt=$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.3f", b - a }')
+awk -v d="$dt" 'BEGIN { exit !(d < 2) }' || fail "cancel took $dt s"
+wait "$SSE"
+grep '^event:' "$TMP/a.sse" | tail -n 1 | grep -q canceled || fail "A's stream did not end with canceled"
+note "running job canceled in $dt s; its stream ended with canceled"
+
+code=$(req "$TMP/d" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$URL/shell?wait=true")
+[ "$code" = 200 ] || fail "job after cancel: $code"
+D=$(header X-Job-Id "$TMP/d.headers")
+jq -e '.queued_seconds < 1' "$(req "$TMP/ds" "$URL/jobs/$D" >/dev/null; echo "$TMP/ds.body")" >/dev/null ||
+    fail "the worker was not free after the cancel: $(cat "$TMP/ds.body")"
+note "worker free again: next job started at once"
+req "$TMP/met" "$URL/metrics" >/dev/null
+grep -q '^shelld_rejects_total{reason="queue-full",status="503"} 1$' "$TMP/met.body" || fail "metrics: queue-full reject"
+grep -q '^shelld_jobs_finished_total{outcome="canceled"} 2$' "$TMP/met.body" || fail "metrics: canceled"
+stop_shelld
+[ "$RC" = 0 ] || fail "exit status $RC"
+
+# Several jobs at once on two workers, submitted concurrently.
+start_shelld --workers 2 --queue 8
+pids=""
+for k in 1 2 3 4 5; do
+    (req "$TMP/p$k" -F "mesh=@$DRC" -F "params={\"resolution\":$((40 + 8 * k)),\"layers\":$((1 + k % 2))}" "$URL/shell" >"$TMP/p$k.code") &
+    pids="$pids $!"
+done
+for p in $pids; do wait "$p"; done   # (a bare wait would also wait for shelld)
+for k in 1 2 3 4 5; do
+    [ "$(cat "$TMP/p$k.code")" = 202 ] || fail "concurrent submit $k: $(cat "$TMP/p$k.code")"
+    echo "$(jq -r .id "$TMP/p$k.body")" >>"$TMP/ids"
+done
+[ "$(sort -u "$TMP/ids" | wc -l)" = 5 ] || fail "job ids not distinct"
+# two results fetched while others may still run; all via wait=true too
+(req "$TMP/w1" -F "mesh=@$DRC" -F 'params={"resolution":40}' "$URL/shell?wait=true" >"$TMP/w1.code") &
+p1=$!
+(req "$TMP/w2" -H 'Content-Type: application/x-draco' --data-binary "@$DRC" "$URL/shell?wait=true&resolution=40&format=vtk" >"$TMP/w2.code") &
+p2=$!
+wait "$p1"
+wait "$p2"
+[ "$(cat "$TMP/w1.code")" = 200 ] && [ "$(cat "$TMP/w2.code")" = 200 ] || fail "concurrent wait=true"
+while read -r id; do
+    wait_state "$id" succeeded 60
+    [ "$(req "$TMP/r" "$URL/jobs/$id/result")" = 200 ] || fail "result $id"
+    n=$(jq .diagnostics.tets "$(req "$TMP/s" "$URL/jobs/$id" >/dev/null; echo "$TMP/s.body")")
+    $PY -c "import meshio,sys; m=meshio.read(sys.argv[1], file_format='gmsh'); assert sum(len(c.data) for c in m.cells)==$n" "$TMP/r.body" ||
+        fail "result of $id unreadable"
+done <"$TMP/ids"
+$PY -c "import meshio,sys; meshio.read(sys.argv[1], file_format='vtk')" "$TMP/w2.body" || fail "vtk answer unreadable"
+grep -q "started on worker 0" "$LOG" && grep -q "started on worker 1" "$LOG" || fail "both workers did not run jobs"
+note "5 async + 2 wait=true jobs at once on 2 workers: all succeeded and read back"
+stop_shelld
+[ "$RC" = 0 ] || fail "exit status $RC"
+echo PASS
