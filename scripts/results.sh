@@ -1,29 +1,31 @@
 #!/bin/sh
 # Regenerates the measurement table of docs/RESULTS.md: every method on every test mesh,
-# with the project's own diagnostics. usage: scripts/results.sh [BUILD] > table.md
+# measured by the project's own diagnostics, once raw (--no-repair) and once repaired.
+# usage: scripts/results.sh [BUILD] > table.md   (env: METHODS, RESOLUTION, LAYERS)
 set -eu
 BUILD=${1:-build}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 methods=${METHODS:-sdf}
 res=${RESOLUTION:-128}
-printf '| mesh | method | N | layers | tets | points | fill %% | overlap %% | inverted | min dihedral | mean extrusion / diag | shortened | seconds |\n'
-printf '|---|---|---|---|---|---|---|---|---|---|---|---|---|\n'
+printf '| mesh | method | N | L | tets | fill raw %% | overlap raw %% | crossings raw | fill %% | overlap %% | inverted | surface kept | min dihedral | mean extrusion | shortened | seconds |\n'
+printf '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n'
 for m in box cylinder pointy tube sphere torus bunny; do
     for method in $methods; do
         for layers in ${LAYERS:-1}; do
-            j="$tmp/$m-$method-$layers.json"
-            start=$(date +%s.%N)
+            raw="$tmp/raw.json"; fix="$tmp/fix.json"
             if ! "$BUILD/shellmesh" "tests/data/$m.obj" -o "$tmp/out.vtu" --method "$method" \
-                    --resolution "$res" --layers "$layers" --diagnostics "$j" --quiet; then
-                printf '| %s | %s | %s | %s | failed | | | | | | | | |\n' "$m" "$method" "$res" "$layers"
+                    --resolution "$res" --layers "$layers" --diagnostics "$raw" --quiet --no-repair ||
+               ! "$BUILD/shellmesh" "tests/data/$m.obj" -o "$tmp/out.vtu" --method "$method" \
+                    --resolution "$res" --layers "$layers" --diagnostics "$fix" --quiet; then
+                printf '| %s | %s | %s | %s | failed |||||||||||\n' "$m" "$method" "$res" "$layers"
                 continue
             fi
-            end=$(date +%s.%N)
-            jq -r --arg m "$m" --arg method "$method" --arg n "$res" --arg l "$layers" \
-               --arg t "$(awk "BEGIN{print $end - $start}")" '
+            jq -r -n --slurpfile a "$raw" --slurpfile b "$fix" --arg m "$m" --arg method "$method" \
+               --arg n "$res" --arg l "$layers" '
               def r(x; d): (x * pow(10; d) | round) / pow(10; d);
-              "| \($m) | \($method) | \($n) | \($l) | \(.tets) | \(.points) | \(r(.fill*100;1)) | \(r(.overlap*100;2)) | \(.inverted_tets) | \(r(.min_dihedral_deg;2)) | \(r(.extrusion.mean_relative // 0;4)) | \(.extrusion.shortened // 0) | \(r($t|tonumber;2)) |"' "$j"
+              $a[0] as $r | $b[0] as $f |
+              "| \($m) | \($method) | \($n) | \($l) | \($f.tets) | \(r($r.fill*100;1)) | \(r($r.overlap*100;2)) | \($r.validation.crossings_initial) | \(r($f.fill*100;1)) | \(r($f.overlap*100;2)) | \($f.inverted_tets) | \(if $f.boundary_faces_missing == 0 then "yes" else "no (\($f.boundary_faces_missing))" end) | \(r($f.min_dihedral_deg;2)) | \(r($f.extrusion.mean;3)) | \($f.extrusion.shortened + $f.validation.shortened_vertices) | \(r($f.seconds.total;2)) |"'
         done
     done
 done
