@@ -38,6 +38,7 @@ typedef struct sm_diag {
     double min_extrusion, mean_extrusion, max_extrusion;   /* mesh units */
     size_t zero_extrusions;
     size_t welded_points, dropped_tets, shortened_vertices;
+    size_t slope_limited;       /* lengths reduced by the slope limit */
     /* validation and overlap repair (core/makevalid.h) */
     int repair_enabled, repair_rounds;
     size_t crossings_initial, crossings_final, surface_crossings, repair_shortened;

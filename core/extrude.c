@@ -249,3 +249,40 @@ done:
     sm_free(nsteps);
     return st;
 }
+
+size_t sm_extrusion_limit_slope(const sm_mesh *m, sm_extrusion *e, double slope)
+{
+    size_t changed = 0;
+    unsigned char *hit;
+    if (slope <= 0)
+        return 0;
+    hit = sm_calloc_array(m->nv, 1);
+    /* Bellman-Ford style sweeps over the triangle edges, forward and backward; lengths only
+     * decrease, so it terminates; it converges in a few sweeps on surface meshes. */
+    for (int sweep = 0; sweep < 200; sweep++) {
+        int any = 0;
+        for (size_t pass = 0; pass < 2; pass++)
+            for (size_t i = 0; i < m->nt; i++) {
+                size_t t = pass ? m->nt - 1 - i : i;
+                for (int k = 0; k < 3; k++) {
+                    uint32_t a = m->t[3 * t + (size_t)k], b = m->t[3 * t + (size_t)(k + 1) % 3];
+                    const double *pa = m->v + 3 * (size_t)a, *pb = m->v + 3 * (size_t)b;
+                    double d = sqrt((pa[0] - pb[0]) * (pa[0] - pb[0]) + (pa[1] - pb[1]) * (pa[1] - pb[1]) +
+                                    (pa[2] - pb[2]) * (pa[2] - pb[2])) * slope;
+                    if (e->len[a] > e->len[b] + d) {
+                        e->len[a] = e->len[b] + d;
+                        if (hit && !hit[a]) { hit[a] = 1; changed++; }
+                        any = 1;
+                    } else if (e->len[b] > e->len[a] + d) {
+                        e->len[b] = e->len[a] + d;
+                        if (hit && !hit[b]) { hit[b] = 1; changed++; }
+                        any = 1;
+                    }
+                }
+            }
+        if (!any)
+            break;
+    }
+    sm_free(hit);
+    return changed;
+}

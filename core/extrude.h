@@ -35,4 +35,11 @@ void sm_traces_destroy(sm_traces *t);
 sm_status sm_extrude_sdf(const sm_mesh *m, const sm_grid *g, const sm_extrude_opts *o,
                          const sm_progress *p, sm_extrusion **out, sm_report *r);
 
+
+
+/* Limits how fast the extrusion length may change along the surface: afterwards
+ * len[v] <= len[u] + slope * |u v| for every edge (u, v) (a min-plus relaxation, exact after
+ * convergence). Abrupt length changes between neighbours make flat or inverted prisms.
+ * slope <= 0 does nothing. Returns the number of lengths reduced. */
+size_t sm_extrusion_limit_slope(const sm_mesh *m, sm_extrusion *e, double slope);
 #endif

@@ -12,6 +12,8 @@ typedef struct sm_makevalid_stats {
     size_t shortened_vertices;  /* vertices whose extrusion the overlap repair shortened */
     size_t initial_crossings;   /* crossing boundary-face pairs + wrapped components, raw */
     size_t final_crossings;     /* left after repair (0 unless the input itself intersects) */
+    size_t initial_inverted;    /* inverted or flat tets of the raw shell */
+    size_t final_inverted;
     size_t surface_crossings;   /* crossings within the input surface (cannot be repaired) */
     double raw_volume;          /* tet volume of the raw (unrepaired) shell */
     double final_volume;

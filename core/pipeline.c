@@ -32,6 +32,7 @@ void sm_params_default(sm_params *p)
     p->diag_samples = 128;
     p->keep_traces = 0;
     p->fix_overlaps = 1;
+    p->slope = 1.0;
     sm_repair_opts_default(&p->repair);
 }
 
@@ -82,6 +83,8 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
     SM__RANGE(p->threads >= 0 && p->threads <= 256,
               "threads: %d is out of range (allowed: 0 to 256)", p->threads);
     SM__RANGE(p->fix_overlaps == 0 || p->fix_overlaps == 1, "repair: must be true or false");
+    SM__RANGE(p->slope >= 0.0 && p->slope <= 100.0,
+              "slope: %g is out of range (allowed: 0 to 100; 0 = no limit)", p->slope);
     SM__RANGE(p->diag_samples >= 16 && p->diag_samples <= 1024,
               "diag_samples: %d is out of range (allowed: 16 to 1024)", p->diag_samples);
     return SM_OK;
@@ -184,6 +187,10 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sho.spacing = p->spacing;
     sho.ratio = p->ratio;
     sho.weld_tol = p->weld_tol * grid->h;
+    {
+        size_t limited = sm_extrusion_limit_slope(res->surface, ex, p->slope);
+        res->diag.slope_limited = limited;
+    }
     st = sm_shell_build_valid(res->surface, ex, &sho, p->fix_overlaps, pr, &res->tets, &sst, &mv, r);
     if (st != SM_OK)
         goto done;

@@ -10,44 +10,60 @@ static atomic_ulong sm__exact_calls;
 
 unsigned long sm_predicates_exact_calls(void) { return atomic_load(&sm__exact_calls); }
 
+/* Exact sign: every double is M * 2^E with an integer mantissa M (53 bits); all 12 inputs
+ * are brought to the smallest E as big integers, so differences, products and sums are
+ * exact integer arithmetic (no rationals, no gcd). */
 static int sm__orient3d_exact(const double a[3], const double b[3], const double c[3],
                               const double d[3])
 {
-    mpq_t m[3][3], t, u, det;
-    int s;
+    const double *pts[4] = {a, b, c, d};
+    mpz_t v[4][3], m[3][3], t, u, det;
+    int ex[4][3], emin = 0, first = 1, s;
     atomic_fetch_add(&sm__exact_calls, 1);
-    mpq_inits(t, u, det, NULL);
+    for (int i = 0; i < 4; i++)
+        for (int k = 0; k < 3; k++) {
+            int e = 0;
+            double f = frexp(pts[i][k], &e); /* |f| in [0.5, 1) or 0 */
+            mpz_init_set_d(v[i][k], ldexp(f, 53)); /* exact: 53-bit integer */
+            ex[i][k] = e - 53;
+            if (pts[i][k] != 0.0 && (first || ex[i][k] < emin)) {
+                emin = ex[i][k];
+                first = 0;
+            }
+        }
+    for (int i = 0; i < 4; i++)
+        for (int k = 0; k < 3; k++)
+            if (mpz_sgn(v[i][k]) != 0)
+                mpz_mul_2exp(v[i][k], v[i][k], (mp_bitcnt_t)(ex[i][k] - emin));
+    mpz_inits(t, u, det, NULL);
     for (int i = 0; i < 3; i++)
         for (int k = 0; k < 3; k++) {
-            const double *p = i == 0 ? b : i == 1 ? c : d;
-            mpq_init(m[i][k]);
-            mpq_set_d(m[i][k], p[k]);
-            mpq_set_d(t, a[k]);
-            mpq_sub(m[i][k], m[i][k], t);
+            mpz_init(m[i][k]);
+            mpz_sub(m[i][k], v[i + 1][k], v[0][k]);
         }
-    /* det = m00 (m11 m22 - m12 m21) - m01 (m10 m22 - m12 m20) + m02 (m10 m21 - m11 m20) */
-    mpq_set_ui(det, 0, 1);
-    mpq_mul(t, m[1][1], m[2][2]);
-    mpq_mul(u, m[1][2], m[2][1]);
-    mpq_sub(t, t, u);
-    mpq_mul(t, t, m[0][0]);
-    mpq_add(det, det, t);
-    mpq_mul(t, m[1][0], m[2][2]);
-    mpq_mul(u, m[1][2], m[2][0]);
-    mpq_sub(t, t, u);
-    mpq_mul(t, t, m[0][1]);
-    mpq_sub(det, det, t);
-    mpq_mul(t, m[1][0], m[2][1]);
-    mpq_mul(u, m[1][1], m[2][0]);
-    mpq_sub(t, t, u);
-    mpq_mul(t, t, m[0][2]);
-    mpq_add(det, det, t);
-    s = mpq_sgn(det);
+    mpz_mul(t, m[1][1], m[2][2]);
+    mpz_submul(t, m[1][2], m[2][1]);
+    mpz_mul(det, t, m[0][0]);
+    mpz_mul(t, m[1][0], m[2][2]);
+    mpz_submul(t, m[1][2], m[2][0]);
+    mpz_submul(det, t, m[0][1]);
+    mpz_mul(t, m[1][0], m[2][1]);
+    mpz_submul(t, m[1][1], m[2][0]);
+    mpz_addmul(det, t, m[0][2]);
+    s = mpz_sgn(det);
     for (int i = 0; i < 3; i++)
         for (int k = 0; k < 3; k++)
-            mpq_clear(m[i][k]);
-    mpq_clears(t, u, det, NULL);
+            mpz_clear(m[i][k]);
+    for (int i = 0; i < 4; i++)
+        for (int k = 0; k < 3; k++)
+            mpz_clear(v[i][k]);
+    mpz_clears(t, u, det, NULL);
     return s;
+}
+
+static int sm__same(const double *p, const double *q)
+{
+    return p == q || (p[0] == q[0] && p[1] == q[1] && p[2] == q[2]);
 }
 
 int sm_orient3d(const double a[3], const double b[3], const double c[3], const double d[3])
@@ -70,6 +86,9 @@ int sm_orient3d(const double a[3], const double b[3], const double c[3], const d
         return -1;
     if (!(perm > 0))
         return 0; /* all differences zero: exactly degenerate */
+    if (sm__same(d, a) || sm__same(d, b) || sm__same(d, c) || sm__same(a, b) || sm__same(a, c) ||
+        sm__same(b, c))
+        return 0; /* two equal points: exactly degenerate */
     if (!isfinite(det))
         return 0;
     return sm__orient3d_exact(a, b, c, d);

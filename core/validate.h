@@ -11,6 +11,7 @@
 typedef struct sm_validate_result {
     size_t boundary_faces;     /* faces used by exactly one tet */
     size_t inverted_tets;      /* det <= 0 (exact sign) */
+    size_t flat_tets;          /* positive but flatter than 1e-10 relative (see validate.c) */
     size_t crossing_pairs;     /* pairs of boundary faces whose interiors cross */
     size_t surface_pairs;      /* of which both faces lie on the input surface */
     size_t nonmanifold_faces;  /* faces used by more than two tets */
@@ -20,7 +21,7 @@ typedef struct sm_validate_result {
 } sm_validate_result;
 
 /* Checks m. bad_point (may be NULL) is an array of m->np flags set to 1 for every point of a
- * crossing face or an inverted tet (points of the input surface are never flagged since
+ * crossing face, a wrapped boundary component, or an inverted or flat tet (points of the input surface are never flagged since
  * they cannot move). pairs_out (may be NULL): up to max_pairs (face, face) crossing pairs as
  * indices of tets (tet of face A, tet of face B). */
 sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,

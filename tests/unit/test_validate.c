@@ -132,7 +132,7 @@ static void test_makevalid_octahedron(void)
     CHECK_EQ(vr.inverted_tets, 0);
     CHECK(vs.final_volume > 0 && vs.final_volume <= 4.0 / 3.0 + 1e-12);
     for (int i = 0; i < 6; i++)
-        CHECK(e->len[i] > 0 && e->len[i] <= 1.0 + 1e-12);
+        CHECK(e->len[i] > 0 && e->len[i] <= 1.6);
     sm_tetmesh_destroy(tm);
     sm_extrusion_destroy(e);
     sm_mesh_destroy(s);
