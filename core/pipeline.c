@@ -32,7 +32,7 @@ void sm_params_default(sm_params *p)
     p->diag_samples = 128;
     p->keep_traces = 0;
     p->fix_overlaps = 1;
-    p->slope = 1.0;
+    p->slope = 2.0;
     sm_repair_opts_default(&p->repair);
 }
 

@@ -30,7 +30,7 @@ typedef struct sm_params {
     int threads;         /* 0 = OpenMP default */
     int diag_samples;    /* fill/overlap sampling cells along the longest side (128) */
     int keep_traces;     /* 1: keep every vertex's line-stepping trace in the result */
-    double slope;        /* max extrusion length change per unit of surface distance (1.0);
+    double slope;        /* max extrusion length change per unit of surface distance (2.0);
                             0 = unlimited */
     int fix_overlaps;    /* 1: shorten extrusions until the shell validates (default 1) */
     sm_repair_opts repair;
