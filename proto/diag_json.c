@@ -1,5 +1,5 @@
-/* shellmesh: diagnostics as JSON (see diag_json.h). Counts are written as JSON numbers
- * (exact below 2^53); NaN and infinities become null. */
+/* shellmesh: diagnostics as JSON (see diag_json.h). Numbers read back bit-identical (counts
+ * are exact below 2^53); NaN and infinities become null. */
 #include "diag_json.h"
 #include <cJSON.h>
 #include <math.h>
@@ -10,8 +10,12 @@
 /* Adds a number, or null when it is not finite; returns 0 on allocation failure. */
 static int add_num(cJSON *o, const char *k, double v)
 {
-    cJSON *it = (v == v && v - v == 0) ? cJSON_CreateNumber(v) : cJSON_CreateNull();
-    return it && cJSON_AddItemToObject(o, k, it);
+    cJSON *it = sm__json_number(v);
+    if (!it || !cJSON_AddItemToObject(o, k, it)) {
+        cJSON_Delete(it);
+        return 0;
+    }
+    return 1;
 }
 
 static cJSON *size_array(const size_t *v, size_t n)

@@ -341,6 +341,29 @@ const char *sm_params_help(void)
            "  format        msh msh-ascii vtu vtk mesh node ele (msh)\n";
 }
 
+cJSON *sm__json_number(double v)
+{
+    char buf[40];
+    if (!isfinite(v))
+        return cJSON_CreateNull();
+    for (int prec = 15; prec <= 17; prec++) {
+        snprintf(buf, sizeof buf, "%.*g", prec, v);
+        if (strtod(buf, NULL) == v)
+            break;
+    }
+    return cJSON_CreateRaw(buf);
+}
+
+static int add_number(cJSON *o, const char *k, double v)
+{
+    cJSON *it = sm__json_number(v);
+    if (!it || !cJSON_AddItemToObject(o, k, it)) {
+        cJSON_Delete(it);
+        return 0;
+    }
+    return 1;
+}
+
 cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
 {
     cJSON *o = cJSON_CreateObject();
@@ -348,13 +371,13 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     int ok = o != NULL;
     ok = ok && cJSON_AddStringToObject(o, "method", m ? m : "unknown");
     ok = ok && cJSON_AddNumberToObject(o, "resolution", p->resolution);
-    ok = ok && cJSON_AddNumberToObject(o, "rho", p->rho);
+    ok = ok && add_number(o, "rho", p->rho);
     ok = ok && cJSON_AddNumberToObject(o, "layers", p->layers);
     ok = ok && cJSON_AddStringToObject(o, "spacing", p->spacing == SM_SPACING_GEOMETRIC
                                                          ? "geometric" : "uniform");
-    ok = ok && cJSON_AddNumberToObject(o, "ratio", p->ratio);
-    ok = ok && cJSON_AddNumberToObject(o, "max_length", p->max_length);
-    ok = ok && cJSON_AddNumberToObject(o, "weld_tol", p->weld_tol);
+    ok = ok && add_number(o, "ratio", p->ratio);
+    ok = ok && add_number(o, "max_length", p->max_length);
+    ok = ok && add_number(o, "weld_tol", p->weld_tol);
     ok = ok && cJSON_AddNumberToObject(o, "diag_samples", p->diag_samples);
     ok = ok && cJSON_AddBoolToObject(o, "repair", p->fix_overlaps != 0);
     ok = ok && cJSON_AddBoolToObject(o, "allow_open", p->repair.allow_open != 0);

@@ -38,6 +38,9 @@ sm_status sm_params_to_json(const sm_params *p, sm_tet_format fmt, char **out);
  * allocation failure), and cJSON parsing serialised behind one process-wide mutex (cJSON
  * 1.7.15 writes a global error pointer while parsing; see NOTES.md). */
 struct cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt);
+/* A JSON number that reads back bit-identical (shortest of %.15g..%.17g; cJSON's own printer
+ * may drop the last digit), or null when v is not finite. NULL on allocation failure. */
+struct cJSON *sm__json_number(double v);
 struct cJSON *sm__json_parse(const char *json, size_t n, size_t *error_offset);
 const char *sm__tet_format_name(sm_tet_format f);
 

@@ -1,0 +1,238 @@
+/* Tests of proto/params.c: JSON and text parameters, ranges, messages naming the field. */
+#include <cJSON.h>
+#include <string.h>
+#include "check.h"
+#include "core/alloc.h"
+#include "proto/params.h"
+
+static sm_status from_json(const char *s, sm_params *p, sm_tet_format *f, sm_report *r)
+{
+    sm_params_default(p);
+    *f = SM_TET_MSH;
+    sm_report_init(r);
+    return sm_params_from_json(s, strlen(s), p, f, r);
+}
+
+static void json_sets_every_field(void)
+{
+    sm_params p;
+    sm_tet_format f;
+    sm_report r;
+    const char *s = "{\"method\":\"sdf\",\"resolution\":96,\"rho\":-0.5,\"layers\":3,"
+                    "\"spacing\":\"geometric\",\"ratio\":2.5,\"max_length\":0.25,\"weld_tol\":0,"
+                    "\"diag_samples\":64,\"repair\":false,\"allow_open\":true,\"format\":\"vtu\"}";
+    CHECK_EQ(from_json(s, &p, &f, &r), SM_OK);
+    CHECK_STR(r.error, "");
+    CHECK_EQ(p.method, SM_METHOD_SDF);
+    CHECK_EQ(p.resolution, 96);
+    CHECK_NEAR(p.rho, -0.5, 0);
+    CHECK_EQ(p.layers, 3);
+    CHECK_EQ(p.spacing, SM_SPACING_GEOMETRIC);
+    CHECK_NEAR(p.ratio, 2.5, 0);
+    CHECK_NEAR(p.max_length, 0.25, 0);
+    CHECK_NEAR(p.weld_tol, 0, 0);
+    CHECK_EQ(p.diag_samples, 64);
+    CHECK_EQ(p.fix_overlaps, 0);
+    CHECK_EQ(p.repair.allow_open, 1);
+    CHECK_EQ(f, SM_TET_VTU);
+    CHECK_EQ(sm_params_check(&p, &r), SM_OK);
+    CHECK_EQ(sm_params_validate(&p, &r), SM_OK);
+}
+
+static void empty_object_keeps_defaults(void)
+{
+    sm_params p, d;
+    sm_tet_format f;
+    sm_report r;
+    CHECK_EQ(from_json(" { } \n", &p, &f, &r), SM_OK);
+    sm_params_default(&d);
+    CHECK(memcmp(&p, &d, sizeof p) == 0);
+    CHECK_EQ(f, SM_TET_MSH);
+}
+
+static void out_of_range_names_field_and_range(void)
+{
+    sm_params p;
+    sm_tet_format f;
+    sm_report r;
+    CHECK_EQ(from_json("{\"resolution\":4}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'resolution' must be an integer in 8..512 (got 4)");
+    CHECK_EQ(from_json("{\"resolution\":96.5}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "'resolution'") && strstr(r.error, "96.5"));
+    CHECK_EQ(from_json("{\"rho\":1}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'rho' must be a number in (-1, 1) (got 1)");
+    CHECK_EQ(from_json("{\"max_length\":0}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'max_length' must be a number in (0, 1] (got 0)");
+    CHECK_EQ(from_json("{\"max_length\":1}", &p, &f, &r), SM_OK);
+    CHECK_EQ(from_json("{\"layers\":65}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "1..64") != NULL);
+    CHECK_EQ(from_json("{\"weld_tol\":4.5}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "[0, 4]") != NULL);
+    CHECK_EQ(from_json("{\"diag_samples\":8}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "16..1024") != NULL);
+    CHECK_EQ(from_json("{\"ratio\":0.01}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "(0.01, 100)") != NULL);
+    CHECK_EQ(from_json("{\"resolution\":1e999}", &p, &f, &r), SM_EINVAL);
+}
+
+static void wrong_types_and_words(void)
+{
+    sm_params p;
+    sm_tet_format f;
+    sm_report r;
+    CHECK_EQ(from_json("{\"layers\":\"3\"}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got a string)");
+    CHECK_EQ(from_json("{\"method\":\"voronoi\"}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\" (got \"voronoi\")");
+    CHECK_EQ(from_json("{\"spacing\":null}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "(got null)") != NULL);
+    CHECK_EQ(from_json("{\"repair\":1}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'repair' must be true or false (got a number)");
+    CHECK_EQ(from_json("{\"format\":\"obj\"}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "\"msh-ascii\"") != NULL);
+    CHECK_EQ(from_json("{\"resolution\":[96]}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "an array") != NULL);
+}
+
+static void unknown_duplicate_and_cli_only_keys(void)
+{
+    sm_params p;
+    sm_tet_format f;
+    sm_report r;
+    CHECK_EQ(from_json("{\"layers\":2,\"colour\":1}", &p, &f, &r), SM_EINVAL);
+    CHECK(strncmp(r.error, "unknown parameter 'colour' (known: method,", 41) == 0);
+    CHECK_EQ(from_json("{\"layers\":2,\"layers\":3}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'layers' is given twice");
+    CHECK_EQ(from_json("{\"threads\":2}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "unknown parameter 'threads'") != NULL);
+    /* Without an output format the key "format" is unknown too. */
+    sm_params_default(&p);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_from_json("{\"format\":\"vtu\"}", 16, &p, NULL, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "unknown parameter 'format'") != NULL);
+}
+
+static void malformed_json_is_eparse_with_offset(void)
+{
+    sm_params p;
+    sm_tet_format f;
+    sm_report r;
+    CHECK_EQ(from_json("{\"layers\":2,", &p, &f, &r), SM_EPARSE);
+    CHECK(strncmp(r.error, "params: malformed JSON at byte ", 31) == 0);
+    CHECK_EQ(from_json("[1,2]", &p, &f, &r), SM_EPARSE);
+    CHECK_STR(r.error, "params: expected a JSON object");
+    CHECK_EQ(from_json("{} {}", &p, &f, &r), SM_EPARSE);
+    CHECK_STR(r.error, "params: malformed JSON at byte 3");
+    CHECK_EQ(from_json("", &p, &f, &r), SM_EPARSE);
+    /* Not NUL-terminated: only n bytes are read. */
+    sm_params_default(&p);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_from_json("{\"layers\":2}GARBAGE", 12, &p, &f, &r), SM_OK);
+    CHECK_EQ(p.layers, 2);
+}
+
+static void text_form(void)
+{
+    sm_params p;
+    sm_tet_format f = SM_TET_MSH;
+    sm_report r;
+    sm_params_default(&p);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, &f, "resolution", "1e2", &r), SM_OK);
+    CHECK_EQ(p.resolution, 100);
+    CHECK_EQ(sm_params_set(&p, &f, "rho", "0.25", &r), SM_OK);
+    CHECK_NEAR(p.rho, 0.25, 0);
+    CHECK_EQ(sm_params_set(&p, &f, "repair", "false", &r), SM_OK);
+    CHECK_EQ(p.fix_overlaps, 0);
+    CHECK_EQ(sm_params_set(&p, &f, "allow_open", "1", &r), SM_OK);
+    CHECK_EQ(p.repair.allow_open, 1);
+    CHECK_EQ(sm_params_set(&p, &f, "threads", "4", &r), SM_OK);
+    CHECK_EQ(p.threads, 4);
+    CHECK_EQ(sm_params_set(&p, &f, "format", "msh-ascii", &r), SM_OK);
+    CHECK_EQ(f, SM_TET_MSH_ASCII);
+    CHECK_EQ(sm_params_set(&p, &f, "layers", "12abc", &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got \"12abc\")");
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, &f, "layers", "", &r), SM_EINVAL);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, &f, "rho", "nan", &r), SM_EINVAL);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, &f, "repair", "yes", &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'repair' must be true or false (got \"yes\")");
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, NULL, "format", "vtu", &r), SM_EINVAL);
+    CHECK_EQ(f, SM_TET_MSH_ASCII);
+}
+
+static void json_round_trip(void)
+{
+    sm_params p, q;
+    sm_tet_format f = SM_TET_VTK, g = SM_TET_MSH;
+    sm_report r;
+    char *s = NULL;
+    sm_params_default(&p);
+    p.resolution = 200;
+    p.layers = 5;
+    p.rho = 0.1 + 0.2;   /* not exactly representable: must survive the round trip */
+    p.spacing = SM_SPACING_GEOMETRIC;
+    p.fix_overlaps = 0;
+    REQUIRE(sm_params_to_json(&p, f, &s) == SM_OK);
+    sm_params_default(&q);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_from_json(s, strlen(s), &q, &g, &r), SM_OK);
+    CHECK_EQ(q.resolution, 200);
+    CHECK_EQ(q.layers, 5);
+    CHECK(q.rho == p.rho);
+    CHECK_EQ(q.spacing, SM_SPACING_GEOMETRIC);
+    CHECK_EQ(q.fix_overlaps, 0);
+    CHECK_EQ(g, SM_TET_VTK);
+    CHECK(strstr(s, "\"format\":\"vtk\"") != NULL);
+    sm_free(s);
+    REQUIRE(sm_params_to_json(&p, SM_TET_UNKNOWN, &s) == SM_OK);
+    CHECK(strstr(s, "format") == NULL);
+    sm_free(s);
+}
+
+static void check_catches_bad_structs(void)
+{
+    sm_params p;
+    sm_report r;
+    sm_params_default(&p);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_check(&p, &r), SM_OK);
+    p.layers = 0;
+    CHECK_EQ(sm_params_check(&p, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got 0)");
+    sm_params_default(&p);
+    sm_report_init(&r);
+    p.spacing = (sm_spacing)7;
+    CHECK_EQ(sm_params_check(&p, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "'spacing'") != NULL);
+}
+
+static void format_names_agree_with_writers(void)
+{
+    static const char *const names[] = {"msh", "msh-ascii", "vtu", "vtk", "mesh", "node", "ele"};
+    for (size_t i = 0; i < 7; i++) {
+        sm_tet_format f = sm_tet_format_from_name(names[i]);
+        CHECK(f != SM_TET_UNKNOWN);
+        CHECK_STR(sm__tet_format_name(f), names[i]);
+    }
+    CHECK_STR(sm__tet_format_name(SM_TET_UNKNOWN), "unknown");
+}
+
+static void help_lists_every_json_name(void)
+{
+    const char *h = sm_params_help();
+    static const char *const names[] = {"method", "resolution", "rho", "layers", "spacing",
+                                        "ratio", "max_length", "weld_tol", "diag_samples",
+                                        "repair", "allow_open", "format"};
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
+        CHECK(strstr(h, names[i]) != NULL);
+}
+
+TEST_MAIN("params", T(json_sets_every_field), T(empty_object_keeps_defaults),
+          T(out_of_range_names_field_and_range), T(wrong_types_and_words),
+          T(unknown_duplicate_and_cli_only_keys), T(malformed_json_is_eparse_with_offset),
+          T(text_form), T(json_round_trip), T(check_catches_bad_structs),
+          T(format_names_agree_with_writers), T(help_lists_every_json_name))
