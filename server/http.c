@@ -52,6 +52,7 @@ typedef struct request {
     int multipart;
     char boundary[SM_MP_MAX_BOUNDARY + 1];
     int wait, waiting;
+    int deferred;           /* answered once the request is complete (all but POST /shell) */
     sm_params params;
     sm_tet_format fmt;
     sm_job *job;
@@ -788,15 +789,14 @@ static enum MHD_Result finish_upload(request *rq)
     return wait_step(rq);
 }
 
+/* After the headers. Only POST /shell answers here (a refusal then also skips the upload,
+ * and libmicrohttpd closes the connection); every other request is answered on the next
+ * call, once the request is complete, so its connection stays open for keep-alive. */
 static enum MHD_Result first_call(request *rq, const char *url, const char *method)
 {
-    sm_http *h = rq->h;
     sm_framing fr;
     char detail[256];
     size_t len;
-    int get = strcmp(method, "GET") == 0 || strcmp(method, "HEAD") == 0;
-    sm_job *job;
-    enum MHD_Result ok;
     snprintf(rq->path, sizeof rq->path, "%s", url);
     SM_LOGD(NULL, "%s %s", method, url);
     memset(&fr, 0, sizeof fr);
@@ -804,17 +804,32 @@ static enum MHD_Result first_call(request *rq, const char *url, const char *meth
     if (sm_framing_check(&fr, 0, (size_t)-1, &len, detail, sizeof detail) == 400)
         return send_problem(rq, SM_PB_BAD_FRAMING, "%s", detail);
     rq->route = parse_route(url, rq->id);
+    if (rq->route != R_SHELL) {
+        rq->deferred = 1;
+        return MHD_YES;
+    }
+    if (!authorized(rq))
+        return send_problem(rq, SM_PB_UNAUTHORIZED, "this server needs 'Authorization: "
+                            "Bearer <token>'");
+    if (strcmp(method, "POST") != 0)
+        return send_problem(rq, SM_PB_METHOD, "%s /shell: use POST", method);
+    return begin_upload(rq);
+}
+
+/* Every route but POST /shell, once the request is complete. */
+static enum MHD_Result dispatch(request *rq, const char *url, const char *method)
+{
+    sm_http *h = rq->h;
+    int get = strcmp(method, "GET") == 0 || strcmp(method, "HEAD") == 0;
+    sm_job *job;
+    enum MHD_Result ok;
+    rq->deferred = 0;
     if (rq->route == R_NONE)
         return send_problem(rq, SM_PB_NOT_FOUND, "no route %.64s (see GET / or openapi.yaml)",
                             url);
     if (rq->route != R_HEALTHZ && !authorized(rq))
         return send_problem(rq, SM_PB_UNAUTHORIZED, "this server needs 'Authorization: "
                             "Bearer <token>'");
-    if (rq->route == R_SHELL) {
-        if (strcmp(method, "POST") != 0)
-            return send_problem(rq, SM_PB_METHOD, "%s /shell: use POST", method);
-        return begin_upload(rq);
-    }
     if (!get && !(rq->route == R_JOB && strcmp(method, "DELETE") == 0))
         return send_problem(rq, SM_PB_METHOD, "%s is not allowed on %s (allowed: %s)", method,
                             url, allow_for(rq->route));
@@ -871,6 +886,8 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
         *size = 0;
         return MHD_YES;
     }
+    if (rq->deferred)
+        return dispatch(rq, url, method);
     return send_problem(rq, SM_PB_INTERNAL, "request in an unexpected state");
 }
 

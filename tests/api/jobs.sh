@@ -41,7 +41,9 @@ code=$(req "$TMP/da" -X DELETE "$URL/jobs/$A")
 wait_state "$A" canceled 10
 t1=$(date +%s.%N)
 dt=$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.3f", b - a }')
-awk -v d="$dt" 'BEGIN { exit !(d < 2) }' || fail "cancel took $dt s"
+lim=2   # the core checks the flag inside every stage; sanitizer builds run ~10x slower
+case "$BUILD" in *sanitize*) lim=15;; esac
+awk -v d="$dt" -v l="$lim" 'BEGIN { exit !(d < l) }' || fail "cancel took $dt s (limit $lim s)"
 wait "$SSE"
 grep '^event:' "$TMP/a.sse" | tail -n 1 | grep -q canceled || fail "A's stream did not end with canceled"
 note "running job canceled in $dt s; its stream ended with canceled"
@@ -72,13 +74,14 @@ for k in 1 2 3 4 5; do
 done
 [ "$(sort -u "$TMP/ids" | wc -l)" = 5 ] || fail "job ids not distinct"
 # two results fetched while others may still run; all via wait=true too
-(req "$TMP/w1" -F "mesh=@$DRC" -F 'params={"resolution":40}' "$URL/shell?wait=true" >"$TMP/w1.code") &
+(req "$TMP/w1" -m 180 -F "mesh=@$DRC" -F 'params={"resolution":40}' "$URL/shell?wait=true" >"$TMP/w1.code") &
 p1=$!
-(req "$TMP/w2" -H 'Content-Type: application/x-draco' --data-binary "@$DRC" "$URL/shell?wait=true&resolution=40&format=vtk" >"$TMP/w2.code") &
+(req "$TMP/w2" -m 180 -H 'Content-Type: application/x-draco' --data-binary "@$DRC" "$URL/shell?wait=true&resolution=40&format=vtk" >"$TMP/w2.code") &
 p2=$!
 wait "$p1"
 wait "$p2"
-[ "$(cat "$TMP/w1.code")" = 200 ] && [ "$(cat "$TMP/w2.code")" = 200 ] || fail "concurrent wait=true"
+[ "$(cat "$TMP/w1.code")" = 200 ] && [ "$(cat "$TMP/w2.code")" = 200 ] ||
+    fail "concurrent wait=true: $(cat "$TMP/w1.code") $(cat "$TMP/w2.code")"
 while read -r id; do
     wait_state "$id" succeeded 60
     [ "$(req "$TMP/r" "$URL/jobs/$id/result")" = 200 ] || fail "result $id"

@@ -39,8 +39,11 @@ note "SSE live: $n events in order"
 
 # A late client gets the whole history; Last-Event-ID resumes after that id.
 curl -s -N -m 10 "$URL/jobs/$ID/events" >"$TMP/late.sse"
-grep -v '^:' "$TMP/live.sse" >"$TMP/live.events"   # heartbeat comments are not history
-cmp -s "$TMP/live.events" "$TMP/late.sse" || fail "late SSE history differs"
+# heartbeat comments (": heartbeat" + blank line) are not history
+grep -v -e '^:' -e '^$' "$TMP/live.sse" >"$TMP/live.events"
+grep -v -e '^:' -e '^$' "$TMP/late.sse" >"$TMP/late.events"
+cmp -s "$TMP/live.events" "$TMP/late.events" || fail "late SSE history differs"
+grep -q '^:' "$TMP/late.sse" && fail "heartbeat in a finished job's history"
 curl -s -N -m 10 -H "Last-Event-ID: $((n - 2))" "$URL/jobs/$ID/events" >"$TMP/resume.sse"
 [ "$(grep '^id: ' "$TMP/resume.sse" | sed 's/id: //' | tr '\n' ' ')" = "$((n - 1)) $n " ] ||
     fail "Last-Event-ID resume: $(grep '^id: ' "$TMP/resume.sse" | tr '\n' ' ')"
