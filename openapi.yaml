@@ -1,0 +1,727 @@
+openapi: 3.1.0
+info:
+  title: shelld
+  version: 1.0.0
+  summary: Shell meshing over HTTP
+  description: |
+    `shelld` turns a closed triangle surface mesh (Draco-compressed) into a thick volumetric
+    shell of tetrahedra. Submit a mesh with `POST /shell`, follow the job with
+    `GET /jobs/{id}` or the Server-Sent Events of `GET /jobs/{id}/events`, then download the
+    tet mesh from `GET /jobs/{id}/result`. `POST /shell?wait=true` does it in one request.
+
+    Every error is an RFC 9457 problem document (`application/problem+json`) whose `type`
+    is `urn:shellmesh:problem:<slug>` and whose `detail` says precisely what was wrong
+    (for parameters: the field and its allowed range).
+
+    When the server runs with `--token`, every route except `/healthz` needs
+    `Authorization: Bearer <token>`.
+
+    Framing rules (checked before any body byte is read): several `Content-Length`
+    headers, `Content-Length` together with `Transfer-Encoding`, or a `Transfer-Encoding`
+    other than `chunked` give 400 on every route; `POST /shell` needs a `Content-Length`
+    (411 without one, chunked uploads included) and answers 413 when it exceeds
+    `--max-upload`. A method a route does not support gives 405 with an `Allow` header.
+  license:
+    name: MIT
+    identifier: MIT
+servers:
+  - url: http://127.0.0.1:8080
+    description: "`make run` (defaults)"
+security:
+  - {}
+  - bearer: []
+tags:
+  - name: jobs
+    description: Submitting, following, downloading and canceling meshing jobs
+  - name: operations
+    description: Health, readiness, metrics and the route index
+paths:
+  /:
+    get:
+      tags: [operations]
+      operationId: getIndex
+      summary: Route index
+      responses:
+        "200":
+          description: The routes of this service.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [service, routes]
+                properties:
+                  service: {type: string, const: shelld}
+                  description: {type: string}
+                  openapi: {type: string}
+                  routes:
+                    type: object
+                    additionalProperties: {type: string}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+  /shell:
+    post:
+      tags: [jobs]
+      operationId: submitShell
+      summary: Submit a surface mesh for shell meshing
+      description: |
+        Two forms of body:
+
+        * `multipart/form-data` with a part `mesh` (the Draco bytes) and an optional part
+          `params` (a JSON object with the parameters below, e.g.
+          `curl -F mesh=@bunny.drc -F 'params={"layers":2};type=application/json' .../shell`);
+        * a raw `application/x-draco` (or `application/octet-stream`) body with the
+          parameters in the query string (`.../shell?layers=2&format=vtu`).
+
+        Query parameters apply in both forms; the `params` part is applied after them.
+        Unknown parameter names, form fields other than `mesh`/`params`, or a field given
+        twice are refused (422). The Draco stream's header is checked at once (422 when it
+        is not a Draco triangle mesh or claims implausible sizes); the decoding itself runs
+        in a sandboxed child process in the job, so a mesh that fails to decode makes the
+        job fail with a 422 problem.
+
+        Without `wait` the answer is 202 with the job. With `wait=true` the connection is
+        held until the job ends: 200 with the tet mesh (the job stays reachable through
+        `Location` / `X-Job-Id` for its diagnostics), or the job's problem (422 for a mesh
+        or parameters the core refuses or a job over its time limit, 409 if it was
+        canceled, 500, or 503 if the server shut down meanwhile).
+      parameters:
+        - name: wait
+          in: query
+          description: Hold the request until the job ends and answer with the mesh.
+          schema: {type: boolean, default: false}
+        - {$ref: "#/components/parameters/method"}
+        - {$ref: "#/components/parameters/resolution"}
+        - {$ref: "#/components/parameters/rho"}
+        - {$ref: "#/components/parameters/layers"}
+        - {$ref: "#/components/parameters/spacing"}
+        - {$ref: "#/components/parameters/ratio"}
+        - {$ref: "#/components/parameters/max_length"}
+        - {$ref: "#/components/parameters/weld_tol"}
+        - {$ref: "#/components/parameters/diag_samples"}
+        - {$ref: "#/components/parameters/repair"}
+        - {$ref: "#/components/parameters/allow_open"}
+        - {$ref: "#/components/parameters/format"}
+      requestBody:
+        required: true
+        content:
+          multipart/form-data:
+            schema:
+              type: object
+              required: [mesh]
+              properties:
+                mesh:
+                  type: string
+                  contentMediaType: application/x-draco
+                  description: Draco-encoded closed triangle mesh (e.g. `draco_encoder -qp 14`).
+                params:
+                  $ref: "#/components/schemas/Params"
+            encoding:
+              params:
+                contentType: application/json
+          application/x-draco:
+            schema:
+              type: string
+              contentMediaType: application/x-draco
+          application/octet-stream:
+            schema:
+              type: string
+              contentMediaType: application/x-draco
+      responses:
+        "200":
+          description: "`wait=true`: the finished tet mesh, streamed (chunked)."
+          headers:
+            Location: {$ref: "#/components/headers/JobLocation"}
+            X-Job-Id: {$ref: "#/components/headers/XJobId"}
+            Content-Disposition: {$ref: "#/components/headers/ContentDisposition"}
+          content:
+            application/octet-stream:
+              schema: {$ref: "#/components/schemas/BinaryMesh"}
+            application/xml:
+              schema: {$ref: "#/components/schemas/VtuMesh"}
+            text/plain:
+              schema: {$ref: "#/components/schemas/TextMesh"}
+        "202":
+          description: Accepted; the job is queued (or already running).
+          headers:
+            Location: {$ref: "#/components/headers/JobLocation"}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "409":
+          description: "`wait=true`: the job was canceled (DELETE) before it finished."
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "411":
+          description: No `Content-Length` (chunked uploads are refused too).
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "413":
+          description: "`Content-Length` above `--max-upload`; answered before the upload."
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "415":
+          description: A body that is neither multipart/form-data nor application/x-draco.
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "422":
+          description: |
+            Parameters out of range or unknown (the detail names the field and its allowed
+            range), a missing or unknown form field, a body that is not a Draco triangle
+            mesh, or (`wait=true`) a job the core refused, over its time limit or with a
+            result too large for the result store.
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "429": {$ref: "#/components/responses/TooManyStreams"}
+        "500": {$ref: "#/components/responses/Internal"}
+        "503":
+          description: The queue is full (`Retry-After` given) or the server is shutting down.
+          headers:
+            Retry-After: {$ref: "#/components/headers/RetryAfter"}
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+  /jobs/{id}:
+    parameters:
+      - {$ref: "#/components/parameters/id"}
+    get:
+      tags: [jobs]
+      operationId: getJob
+      summary: Job status, progress, timings and (when finished) diagnostics or error
+      responses:
+        "200":
+          description: The job.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+    delete:
+      tags: [jobs]
+      operationId: deleteJob
+      summary: Cancel a queued or running job, or delete a finished one
+      description: |
+        A queued job is canceled at once (200, status `canceled`). A running job gets its
+        cancel flag set (202, `cancel_requested: true`); the core stops within its current
+        step and the job ends `canceled`, its event stream with a `canceled` event. A
+        finished job is deleted with its result (204).
+      responses:
+        "200":
+          description: The queued job was canceled.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "202":
+          description: Cancellation of the running job was requested.
+          headers:
+            Location: {$ref: "#/components/headers/JobLocation"}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "204":
+          description: The finished job and its result were deleted.
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+  /jobs/{id}/events:
+    parameters:
+      - {$ref: "#/components/parameters/id"}
+    get:
+      tags: [jobs]
+      operationId: getJobEvents
+      summary: Server-Sent Events of the job
+      description: |
+        The whole history, then live events until the job ends, then the stream closes:
+        `queued`, `started`, `progress` (`{"stage","fraction"}`, repeated), `diagnostics`
+        (the diagnostics object), then one of `succeeded`, `failed` (`{"error": problem}`)
+        or `canceled` (`{"reason"}`). Event ids count from 1; a `Last-Event-ID` header
+        resumes after that id. A client that connects after the end gets the whole
+        history. While nothing happens a comment line `: heartbeat` is sent every
+        `--heartbeat` seconds (15).
+      parameters:
+        - name: Last-Event-ID
+          in: header
+          description: Resume after this event id.
+          schema: {type: integer, minimum: 0}
+      responses:
+        "200":
+          description: The event stream.
+          content:
+            text/event-stream:
+              schema:
+                type: string
+                description: |
+                  Frames of the form `id: N\nevent: TYPE\ndata: JSON\n\n`.
+              example: |
+                id: 1
+                event: queued
+                data: {"id":"6f88ff59f7770a6f12bee3adf25833fd","status":"queued"}
+
+                id: 2
+                event: started
+                data: {"status":"running","worker":0,"queued_seconds":0.000069}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "429": {$ref: "#/components/responses/TooManyStreams"}
+  /jobs/{id}/result:
+    parameters:
+      - {$ref: "#/components/parameters/id"}
+    get:
+      tags: [jobs]
+      operationId: getJobResult
+      summary: The tet mesh of a succeeded job, streamed (chunked)
+      description: |
+        Written straight from the mesh to the connection in chunks (no second copy is held).
+        `format` overrides the job's output format. Gmsh MSH 4.1 carries one volume entity
+        per layer (physical tag = layer + 1); VTU/VTK carry `layer` and `triangle` cell
+        arrays; MEDIT references are layer + 1; `.ele` attributes are layers.
+      parameters:
+        - {$ref: "#/components/parameters/format"}
+      responses:
+        "200":
+          description: The mesh.
+          headers:
+            Location: {$ref: "#/components/headers/JobLocation"}
+            X-Job-Id: {$ref: "#/components/headers/XJobId"}
+            Content-Disposition: {$ref: "#/components/headers/ContentDisposition"}
+          content:
+            application/octet-stream:
+              schema: {$ref: "#/components/schemas/BinaryMesh"}
+            application/xml:
+              schema: {$ref: "#/components/schemas/VtuMesh"}
+            text/plain:
+              schema: {$ref: "#/components/schemas/TextMesh"}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "409":
+          description: The job is queued, running, failed or canceled (no result).
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "422":
+          description: Unknown `format` or another query parameter.
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "429": {$ref: "#/components/responses/TooManyStreams"}
+        "500": {$ref: "#/components/responses/Internal"}
+  /healthz:
+    get:
+      tags: [operations]
+      operationId: getHealth
+      summary: Liveness (never needs the token)
+      security:
+        - {}
+      responses:
+        "200":
+          description: The process serves requests.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [status]
+                properties:
+                  status: {type: string, const: ok}
+        "400": {$ref: "#/components/responses/BadRequest"}
+  /readyz:
+    get:
+      tags: [operations]
+      operationId: getReady
+      summary: Readiness (503 while draining for shutdown)
+      responses:
+        "200":
+          description: Accepting jobs.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [status, queued, running, workers, queue_capacity]
+                properties:
+                  status: {type: string, const: ready}
+                  queued: {type: integer, minimum: 0}
+                  running: {type: integer, minimum: 0}
+                  workers: {type: integer, minimum: 1}
+                  queue_capacity: {type: integer, minimum: 1}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "503":
+          description: Draining after SIGTERM/SIGINT.
+          headers:
+            Retry-After: {$ref: "#/components/headers/RetryAfter"}
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+  /metrics:
+    get:
+      tags: [operations]
+      operationId: getMetrics
+      summary: Prometheus metrics
+      description: |
+        `shelld_jobs{state}`, `shelld_jobs_submitted_total`,
+        `shelld_jobs_finished_total{outcome}`, `shelld_queue_depth`,
+        `shelld_queue_capacity`, `shelld_workers`, `shelld_workers_busy`,
+        `shelld_job_duration_seconds` (histogram), `shelld_received_bytes_total`,
+        `shelld_sent_bytes_total`, `shelld_http_requests_total`,
+        `shelld_rejects_total{reason,status}`, `shelld_result_bytes`,
+        `shelld_result_bytes_limit`, `shelld_streams`, `shelld_draining`.
+      responses:
+        "200":
+          description: Text exposition format 0.0.4.
+          content:
+            text/plain:
+              schema: {type: string}
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+      description: Required on every route but /healthz when shelld runs with --token.
+  headers:
+    JobLocation:
+      description: The job's status URL, `/jobs/{id}`.
+      schema: {type: string}
+    XJobId:
+      description: The job id.
+      schema: {type: string, pattern: "^[0-9a-f]{32}$"}
+    ContentDisposition:
+      description: "`attachment; filename=\"<id>.<ext>\"`"
+      schema: {type: string}
+    RetryAfter:
+      description: Seconds to wait before retrying.
+      schema: {type: integer, minimum: 1}
+  parameters:
+    id:
+      name: id
+      in: path
+      required: true
+      description: Job id, 128 random bits as 32 lowercase hex digits.
+      schema: {type: string, pattern: "^[0-9a-f]{32}$"}
+    method:
+      name: method
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/method"}
+    resolution:
+      name: resolution
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/resolution"}
+    rho:
+      name: rho
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/rho"}
+    layers:
+      name: layers
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/layers"}
+    spacing:
+      name: spacing
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/spacing"}
+    ratio:
+      name: ratio
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/ratio"}
+    max_length:
+      name: max_length
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/max_length"}
+    weld_tol:
+      name: weld_tol
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/weld_tol"}
+    diag_samples:
+      name: diag_samples
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/diag_samples"}
+    repair:
+      name: repair
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/repair"}
+    allow_open:
+      name: allow_open
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/allow_open"}
+    format:
+      name: format
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/format"}
+  responses:
+    BadRequest:
+      description: Ambiguous framing, malformed JSON or multipart body.
+      content:
+        application/problem+json:
+          schema: {$ref: "#/components/schemas/Problem"}
+    Unauthorized:
+      description: Missing or wrong bearer token (only with --token).
+      headers:
+        WWW-Authenticate:
+          description: "`Bearer realm=\"shelld\"`"
+          schema: {type: string}
+      content:
+        application/problem+json:
+          schema: {$ref: "#/components/schemas/Problem"}
+    NotFound:
+      description: Unknown route, or a job that is unknown, deleted, evicted or expired.
+      content:
+        application/problem+json:
+          schema: {$ref: "#/components/schemas/Problem"}
+    MethodNotAllowed:
+      description: Wrong method for the route; `Allow` lists the right ones.
+      headers:
+        Allow:
+          description: Allowed methods.
+          schema: {type: string}
+      content:
+        application/problem+json:
+          schema: {$ref: "#/components/schemas/Problem"}
+    TooManyStreams:
+      description: Too many concurrent downloads or event streams (`--max-streams`).
+      headers:
+        Retry-After: {$ref: "#/components/headers/RetryAfter"}
+      content:
+        application/problem+json:
+          schema: {$ref: "#/components/schemas/Problem"}
+    Internal:
+      description: Out of memory or another server-side failure.
+      content:
+        application/problem+json:
+          schema: {$ref: "#/components/schemas/Problem"}
+  schemas:
+    Params:
+      type: object
+      description: Meshing parameters; the same names as the `shellmesh` CLI flags.
+      additionalProperties: false
+      properties:
+        method:
+          type: string
+          enum: [sdf]
+          default: sdf
+          description: Extrusion method (line-stepping in the signed distance field).
+        resolution:
+          type: integer
+          minimum: 8
+          maximum: 512
+          default: 128
+          description: Distance-field cells along the longest side of the padded bounding box.
+        rho:
+          type: number
+          exclusiveMinimum: -1
+          exclusiveMaximum: 1
+          default: 0.9
+          description: Normal test threshold (cosine of the accepted angle).
+        layers:
+          type: integer
+          minimum: 1
+          maximum: 64
+          default: 1
+          description: Prism layers.
+        spacing:
+          type: string
+          enum: [uniform, geometric]
+          default: uniform
+        ratio:
+          type: number
+          exclusiveMinimum: 0.01
+          exclusiveMaximum: 100
+          default: 1.5
+          description: Geometric spacing ratio between neighbouring layers.
+        max_length:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 1
+          default: 0.5
+          description: Longest extrusion as a fraction of the bounding-box diagonal.
+        weld_tol:
+          type: number
+          minimum: 0
+          maximum: 4
+          default: 1
+          description: Weld inner points closer than this many grid cells; 0 disables.
+        diag_samples:
+          type: integer
+          minimum: 16
+          maximum: 1024
+          default: 128
+          description: Fill/overlap sampling cells along the longest side.
+        repair:
+          type: boolean
+          default: true
+          description: Shorten extrusions until the shell validates (no overlaps).
+        allow_open:
+          type: boolean
+          default: false
+          description: Accept meshes with holes (a warning instead of an error).
+        format:
+          type: string
+          enum: [msh, msh-ascii, vtu, vtk, mesh, node, ele]
+          default: msh
+          description: |
+            Output: Gmsh MSH 4.1 binary / ASCII, VTU, legacy VTK 4.2 (binary), MEDIT
+            .mesh, TetGen .node or .ele.
+    Job:
+      type: object
+      required: [id, status, stage, fraction, progress, cancel_requested, created_at,
+                 started_at, finished_at, queued_seconds, run_seconds, input_bytes, format,
+                 params, events, links]
+      properties:
+        id: {type: string, pattern: "^[0-9a-f]{32}$"}
+        status:
+          type: string
+          enum: [queued, running, succeeded, failed, canceled]
+        stage:
+          type: [string, "null"]
+          description: Current stage (decode, repair, sdf, extrude, shell, validate,
+            diagnostics; done when finished).
+        fraction: {type: number, minimum: 0, maximum: 1, description: Progress within the stage.}
+        progress: {type: number, minimum: 0, maximum: 1, description: Estimated overall progress.}
+        cancel_requested: {type: boolean}
+        created_at: {type: string, format: date-time}
+        started_at: {type: [string, "null"], format: date-time}
+        finished_at: {type: [string, "null"], format: date-time}
+        queued_seconds: {type: number}
+        run_seconds: {type: number}
+        input_bytes: {type: integer}
+        format: {$ref: "#/components/schemas/Params/properties/format"}
+        params: {$ref: "#/components/schemas/Params"}
+        events: {type: integer, description: Number of events so far.}
+        diagnostics: {$ref: "#/components/schemas/Diagnostics"}
+        error: {$ref: "#/components/schemas/Problem"}
+        links:
+          type: object
+          required: [self, events, result]
+          properties:
+            self: {type: string}
+            events: {type: string}
+            result: {type: string}
+    Diagnostics:
+      type: object
+      description: |
+        Measured properties of the shell (the same object as `shellmesh --diagnostics`).
+        `fill`, `overlap` and `void` are shares of the interior volume measured by
+        sampling; `sampling.error_bound` bounds the sampling error of `fill`.
+      properties:
+        surface_vertices: {type: integer}
+        surface_triangles: {type: integer}
+        points: {type: integer}
+        tets: {type: integer}
+        tets_per_layer: {type: array, items: {type: integer}}
+        inverted_tets: {type: integer}
+        surface_volume: {type: [number, "null"]}
+        tet_volume: {type: [number, "null"]}
+        fill: {type: [number, "null"]}
+        overlap: {type: [number, "null"]}
+        void: {type: [number, "null"]}
+        min_dihedral_deg: {type: [number, "null"]}
+        mean_dihedral_deg: {type: [number, "null"]}
+        max_dihedral_deg: {type: [number, "null"]}
+        dihedral_histogram:
+          type: array
+          items: {type: integer}
+          description: 18 bins of 10 degrees over [0, 180].
+        radius_ratio:
+          type: object
+          properties:
+            min: {type: [number, "null"]}
+            mean: {type: [number, "null"]}
+            below_0_1: {type: integer}
+        extrusion:
+          type: object
+          properties:
+            min: {type: [number, "null"]}
+            mean: {type: [number, "null"]}
+            max: {type: [number, "null"]}
+            zero: {type: integer}
+            shortened: {type: integer}
+        weld:
+          type: object
+          properties:
+            merged_points: {type: integer}
+            dropped_tets: {type: integer}
+        boundary_faces_missing: {type: integer}
+        validation:
+          type: object
+          properties:
+            overlap_repair: {type: boolean}
+            rounds: {type: integer}
+            crossings_initial: {type: integer}
+            crossings_final: {type: integer}
+            surface_crossings: {type: integer}
+            shortened_vertices: {type: integer}
+            raw_tet_volume: {type: [number, "null"]}
+        sampling:
+          type: object
+          properties:
+            samples_inside: {type: integer}
+            spacing: {type: [number, "null"]}
+            error_bound: {type: [number, "null"]}
+        repair:
+          type: object
+          description: Input surface checks and repairs.
+          properties:
+            welded_vertices: {type: integer}
+            unused_vertices: {type: integer}
+            degenerate_triangles: {type: integer}
+            duplicate_triangles: {type: integer}
+            flipped_triangles: {type: integer}
+            components: {type: integer}
+            inverted_components: {type: integer}
+            boundary_edges: {type: integer}
+            nonmanifold_edges: {type: integer}
+            closed: {type: boolean}
+        warnings:
+          type: array
+          items:
+            type: object
+            properties:
+              code: {type: string}
+              count: {type: integer}
+              first: {type: integer}
+              message: {type: string}
+        seconds:
+          type: object
+          description: Seconds per stage (decode, repair, sdf, ...) and their total.
+          additionalProperties: {type: number}
+        method: {type: string}
+        params: {$ref: "#/components/schemas/Params"}
+    Problem:
+      type: object
+      description: RFC 9457 problem details.
+      required: [type, title, status, detail]
+      properties:
+        type:
+          type: string
+          format: uri
+          description: |
+            `urn:shellmesh:problem:` + one of bad-request, bad-framing, malformed-json,
+            malformed-multipart, unauthorized, not-found, method-not-allowed, not-finished,
+            job-canceled, length-required, too-large, unsupported-media-type,
+            invalid-parameters, invalid-mesh, time-limit, result-limit, too-many-streams,
+            internal, queue-full, shutting-down.
+        title: {type: string}
+        status: {type: integer, minimum: 400, maximum: 599}
+        detail: {type: string}
+        instance: {type: string}
+        job: {type: string, description: "The job concerned, when there is one."}
+    BinaryMesh:
+      type: string
+      contentMediaType: application/octet-stream
+      description: Gmsh MSH 4.1 binary (`msh`) or legacy VTK 4.2 binary (`vtk`).
+    VtuMesh:
+      type: string
+      contentMediaType: application/xml
+      description: VTK XML unstructured grid (`vtu`).
+    TextMesh:
+      type: string
+      contentMediaType: text/plain
+      description: "`msh-ascii`, MEDIT `mesh`, TetGen `node` or `ele` (charset us-ascii)."
