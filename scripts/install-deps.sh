@@ -4,7 +4,8 @@
 set -eu
 
 PKGS="build-essential pkg-config libembree-dev libdraco-dev draco libmicrohttpd-dev \
-libcjson-dev libgmp-dev libpng-dev libomp-dev curl jq python3 python3-meshio gmsh tetgen"
+libcjson-dev libgmp-dev libpng-dev libomp-dev curl jq python3 python3-meshio python3-yaml gmsh \
+tetgen"
 
 missing=""
 for p in $PKGS; do
