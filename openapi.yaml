@@ -98,6 +98,7 @@ paths:
         - {$ref: "#/components/parameters/max_length"}
         - {$ref: "#/components/parameters/weld_tol"}
         - {$ref: "#/components/parameters/diag_samples"}
+        - {$ref: "#/components/parameters/slope"}
         - {$ref: "#/components/parameters/repair"}
         - {$ref: "#/components/parameters/allow_open"}
         - {$ref: "#/components/parameters/format"}
@@ -444,6 +445,10 @@ components:
       name: diag_samples
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/diag_samples"}
+    slope:
+      name: slope
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/slope"}
     repair:
       name: repair
       in: query
@@ -554,6 +559,14 @@ components:
           maximum: 1024
           default: 128
           description: Fill/overlap sampling cells along the longest side.
+        slope:
+          type: number
+          minimum: 0
+          maximum: 100
+          default: 2
+          description: |
+            Largest change of extrusion length per unit of distance along the surface
+            (neighbouring vertices cannot differ by more); 0 = unlimited.
         repair:
           type: boolean
           default: true
@@ -643,6 +656,7 @@ components:
             max: {type: [number, "null"]}
             zero: {type: integer}
             shortened: {type: integer}
+            slope_limited: {type: integer}
         weld:
           type: object
           properties:

@@ -125,6 +125,7 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "max", d->max_extrusion);
     ok = ok && add_num(sub, "zero", (double)d->zero_extrusions);
     ok = ok && add_num(sub, "shortened", (double)d->shortened_vertices);
+    ok = ok && add_num(sub, "slope_limited", (double)d->slope_limited);
 
     ok = ok && add_obj(o, "weld", sub = cJSON_CreateObject());
     ok = ok && add_num(sub, "merged_points", (double)d->welded_points);

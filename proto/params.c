@@ -34,6 +34,7 @@ static const pdef defs[] = {
     {"max_length", K_NUM, 0, 1, 1, 0, OFF(max_length), 0},
     {"weld_tol", K_NUM, 0, 4, 0, 0, OFF(weld_tol), 0},
     {"diag_samples", K_INT, 16, 1024, 0, 0, OFF(diag_samples), 0},
+    {"slope", K_NUM, 0, 100, 0, 0, OFF(slope), 0},
     {"repair", K_BOOL, 0, 1, 0, 0, OFF(fix_overlaps), 0},
     {"allow_open", K_BOOL, 0, 1, 0, 0, OFF(repair.allow_open), 0},
     {"format", K_FORMAT, 0, 0, 0, 0, 0, 0},
@@ -209,8 +210,8 @@ static const pdef *lookup(const char *name, const sm_tet_format *fmt, int text, 
     const pdef *d = find_def(name);
     if (!d || (d->k == K_FORMAT && !fmt) || (d->text_only && !text)) {
         sm_report_error(r, "unknown parameter '%.64s' (known: method, resolution, rho, layers, "
-                           "spacing, ratio, max_length, weld_tol, diag_samples, repair, "
-                           "allow_open%s)", name, fmt ? ", format" : "");
+                           "spacing, ratio, max_length, weld_tol, diag_samples, slope, "
+                           "repair, allow_open%s)", name, fmt ? ", format" : "");
         return NULL;
     }
     return d;
@@ -336,6 +337,8 @@ const char *sm_params_help(void)
            "  max_length    longest extrusion relative to the bbox diagonal, (0, 1] (0.5)\n"
            "  weld_tol      weld tolerance in grid cells, [0, 4], 0 = off (1)\n"
            "  diag_samples  fill/overlap sampling cells, integer 16..1024 (128)\n"
+           "  slope         max extrusion length change per unit of surface distance,\n"
+           "                [0, 100], 0 = unlimited (2)\n"
            "  repair        shorten extrusions until the shell validates, boolean (true)\n"
            "  allow_open    accept meshes with holes, boolean (false)\n"
            "  format        msh msh-ascii vtu vtk mesh node ele (msh)\n";
@@ -379,6 +382,7 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && add_number(o, "max_length", p->max_length);
     ok = ok && add_number(o, "weld_tol", p->weld_tol);
     ok = ok && cJSON_AddNumberToObject(o, "diag_samples", p->diag_samples);
+    ok = ok && add_number(o, "slope", p->slope);
     ok = ok && cJSON_AddBoolToObject(o, "repair", p->fix_overlaps != 0);
     ok = ok && cJSON_AddBoolToObject(o, "allow_open", p->repair.allow_open != 0);
     if (fmt != SM_TET_UNKNOWN)

@@ -20,7 +20,7 @@ static void json_sets_every_field(void)
     sm_report r;
     const char *s = "{\"method\":\"sdf\",\"resolution\":96,\"rho\":-0.5,\"layers\":3,"
                     "\"spacing\":\"geometric\",\"ratio\":2.5,\"max_length\":0.25,\"weld_tol\":0,"
-                    "\"diag_samples\":64,\"repair\":false,\"allow_open\":true,\"format\":\"vtu\"}";
+                    "\"diag_samples\":64,\"slope\":0,\"repair\":false,\"allow_open\":true,\"format\":\"vtu\"}";
     CHECK_EQ(from_json(s, &p, &f, &r), SM_OK);
     CHECK_STR(r.error, "");
     CHECK_EQ(p.method, SM_METHOD_SDF);
@@ -32,6 +32,7 @@ static void json_sets_every_field(void)
     CHECK_NEAR(p.max_length, 0.25, 0);
     CHECK_NEAR(p.weld_tol, 0, 0);
     CHECK_EQ(p.diag_samples, 64);
+    CHECK_NEAR(p.slope, 0, 0);
     CHECK_EQ(p.fix_overlaps, 0);
     CHECK_EQ(p.repair.allow_open, 1);
     CHECK_EQ(f, SM_TET_VTU);
@@ -73,6 +74,8 @@ static void out_of_range_names_field_and_range(void)
     CHECK_EQ(from_json("{\"ratio\":0.01}", &p, &f, &r), SM_EINVAL);
     CHECK(strstr(r.error, "(0.01, 100)") != NULL);
     CHECK_EQ(from_json("{\"resolution\":1e999}", &p, &f, &r), SM_EINVAL);
+    CHECK_EQ(from_json("{\"slope\":101}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'slope' must be a number in [0, 100] (got 101)");
 }
 
 static void wrong_types_and_words(void)
@@ -226,7 +229,7 @@ static void help_lists_every_json_name(void)
     const char *h = sm_params_help();
     static const char *const names[] = {"method", "resolution", "rho", "layers", "spacing",
                                         "ratio", "max_length", "weld_tol", "diag_samples",
-                                        "repair", "allow_open", "format"};
+                                        "slope", "repair", "allow_open", "format"};
     for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
         CHECK(strstr(h, names[i]) != NULL);
 }
