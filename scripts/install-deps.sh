@@ -1,10 +1,21 @@
 #!/bin/sh
 # Installs the Debian packages shellmesh needs, only those that are missing.
 # Used by the Makefile (make, make run, make test), .ci/run and docker/Dockerfile.
+#   scripts/install-deps.sh          what building and testing need
+#   scripts/install-deps.sh --bench  that, plus the benchmark peers' libraries (bench/run.sh)
 set -eu
 
 PKGS="build-essential pkg-config libembree-dev libdraco-dev draco libmicrohttpd-dev \
-libcjson-dev libgmp-dev libpng-dev libomp-dev curl jq python3 python3-meshio gmsh tetgen"
+libcjson-dev libgmp-dev libpng-dev libomp-dev curl jq python3 python3-meshio gmsh tetgen time"
+# Only for make bench: OpenVDB for the distance-field peer (bench/vdb_sdf.cpp); its headers
+# include Boost's, which libopenvdb-dev does not pull in.
+BENCH_PKGS="libopenvdb-dev libtbb-dev libboost-dev python3-numpy"
+
+case "${1:-}" in
+"") ;;
+--bench) PKGS="$PKGS $BENCH_PKGS" ;;
+*) echo "usage: $0 [--bench]" >&2; exit 2 ;;
+esac
 
 missing=""
 for p in $PKGS; do

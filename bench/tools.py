@@ -1,0 +1,442 @@
+#!/usr/bin/python3
+"""shellmesh benchmark helpers for bench/run.sh: mesh conversion (OBJ -> STL/OFF), linear
+midpoint subdivision, medians of raw result lines, and the Markdown tables.
+Usage: tools.py subdivide IN.obj OUT.obj LEVELS | convert IN.obj OUT.{stl,off} |
+       tetvol FILE.msh | report RAW.jsonl [OUT.md]"""
+import json
+import statistics
+import sys
+
+
+def read_obj(path):
+    verts, tris = [], []
+    with open(path) as f:
+        for line in f:
+            s = line.split()
+            if not s:
+                continue
+            if s[0] == 'v':
+                verts.append(tuple(float(x) for x in s[1:4]))
+            elif s[0] == 'f':
+                idx = []
+                for tok in s[1:]:
+                    i = int(tok.split('/')[0])
+                    idx.append(i - 1 if i > 0 else len(verts) + i)
+                for k in range(1, len(idx) - 1):
+                    tris.append((idx[0], idx[k], idx[k + 1]))
+    return verts, tris
+
+
+def write_obj(path, verts, tris):
+    with open(path, 'w') as f:
+        f.write('# shellmesh bench: %d vertices, %d triangles\n' % (len(verts), len(tris)))
+        for v in verts:
+            f.write('v %.17g %.17g %.17g\n' % v)
+        for t in tris:
+            f.write('f %d %d %d\n' % (t[0] + 1, t[1] + 1, t[2] + 1))
+
+
+def volume(verts, tris):
+    s = 0.0
+    for a, b, c in tris:
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = verts[a], verts[b], verts[c]
+        s += ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
+    return s / 6.0
+
+
+def subdivide(verts, tris):
+    """One level of linear midpoint subdivision: each triangle into 4, edge midpoints shared
+    between the two triangles of an edge, so the mesh stays closed and keeps its shape."""
+    verts = list(verts)
+    mid = {}
+
+    def m(i, j):
+        key = (i, j) if i < j else (j, i)
+        if key not in mid:
+            p, q = verts[i], verts[j]
+            mid[key] = len(verts)
+            verts.append(((p[0] + q[0]) / 2, (p[1] + q[1]) / 2, (p[2] + q[2]) / 2))
+        return mid[key]
+
+    out = []
+    for a, b, c in tris:
+        ab, bc, ca = m(a, b), m(b, c), m(c, a)
+        out += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
+    return verts, out
+
+
+def cmd_subdivide(src, dst, levels):
+    verts, tris = read_obj(src)
+    v0 = volume(verts, tris)
+    for _ in range(int(levels)):
+        verts, tris = subdivide(verts, tris)
+    v1 = volume(verts, tris)
+    if abs(v1 - v0) > 1e-9 * max(1.0, abs(v0)):
+        sys.exit('subdivide: volume changed %.12g -> %.12g' % (v0, v1))
+    write_obj(dst, verts, tris)
+    print('%d %d %.6f' % (len(verts), len(tris), v1))
+
+
+def cmd_convert(src, dst):
+    verts, tris = read_obj(src)
+    with open(dst, 'w') as f:
+        if dst.endswith('.stl'):
+            f.write('solid s\n')
+            for t in tris:
+                f.write('facet normal 0 0 0\n outer loop\n')
+                for i in t:
+                    f.write('  vertex %.17g %.17g %.17g\n' % verts[i])
+                f.write(' endloop\nendfacet\n')
+            f.write('endsolid s\n')
+        elif dst.endswith('.off'):
+            f.write('OFF\n%d %d 0\n' % (len(verts), len(tris)))
+            for v in verts:
+                f.write('%.17g %.17g %.17g\n' % v)
+            for t in tris:
+                f.write('3 %d %d %d\n' % t)
+        else:
+            sys.exit('convert: unknown output type ' + dst)
+
+
+def cmd_tetvol(path):
+    """Tets, total signed volume and non-positive tets of a Gmsh file (read by meshio)."""
+    import meshio
+    import numpy as np
+    m = meshio.read(path)
+    cells = [c.data for c in m.cells if c.type == 'tetra']
+    if not cells:
+        print(json.dumps({'tets': 0, 'volume': 0.0, 'inverted': 0}))
+        return
+    t = np.concatenate(cells)
+    p = m.points
+    a, b, c, d = (p[t[:, i]] for i in range(4))
+    v = np.einsum('ij,ij->i', np.cross(b - a, c - a), d - a) / 6.0
+    print(json.dumps({'tets': int(len(t)), 'volume': float(v.sum()),
+                      'inverted': int((v <= 0).sum())}))
+
+
+# ---------------------------------------------------------------- report
+
+STAGE_ORDER = ['read', 'repair', 'sdf', 'extrude', 'shell', 'weld', 'validate',
+               'diagnostics', 'write']
+
+
+def med(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else None
+
+
+def fmt(x, nd=3):
+    if x is None:
+        return '-'
+    if isinstance(x, int):
+        return '{:,}'.format(x)
+    if x >= 100:
+        return '%.0f' % x
+    return ('%.' + str(nd) + 'f') % x
+
+
+def ratio(a, b):
+    if a is None or b is None or b <= 0:
+        return '-'
+    return '%.2f' % (a / b)
+
+
+def table(header, rows, align=None):
+    out = ['| ' + ' | '.join(header) + ' |']
+    align = align or ['l'] + ['r'] * (len(header) - 1)
+    out.append('|' + '|'.join(':--' if a == 'l' else '--:' for a in align) + '|')
+    for r in rows:
+        out.append('| ' + ' | '.join(str(c) for c in r) + ' |')
+    return '\n'.join(out)
+
+
+def group(recs, kind):
+    """Groups raw lines of one kind by their key, keeping the insertion order."""
+    g = {}
+    for r in recs:
+        if r.get('kind') == kind:
+            g.setdefault(tuple(r['key']), []).append(r)
+    return g
+
+
+def failure(runs):
+    """Why no run of a case succeeded: a timeout or the exit status."""
+    bad = next((r for r in runs if r.get('rc') != 0), {})
+    if bad.get('rc') == 124:
+        return 'stopped after %s s' % bad.get('limit', '?')
+    return 'failed (exit %s)' % bad.get('rc', '?')
+
+
+def ours_summary(runs):
+    """Median per stage over the successful runs of one (method, mesh, N)."""
+    ok = [r for r in runs if r.get('rc') == 0]
+    if not ok:
+        return None
+    stages = {}
+    for r in ok:
+        for k, v in r['seconds'].items():
+            stages.setdefault(k, []).append(v)
+    return {'runs': len(ok), 'stages': {k: med(v) for k, v in stages.items()},
+            'wall': med([r['wall'] for r in ok]), 'rss': max(r['rss_kb'] for r in ok) / 1024.0,
+            'tets': ok[0].get('tets'), 'fill': ok[0].get('fill'),
+            'overlap': ok[0].get('overlap'), 'vertices': ok[0].get('vertices'),
+            'triangles': ok[0].get('triangles'), 'mean_extrusion': ok[0].get('mean_extrusion'),
+            'crossings': ok[0].get('crossings'),
+            'extra': ok[0].get('extra', {})}
+
+
+def stage_columns(summaries):
+    seen = []
+    for s in summaries:
+        if s:
+            for k in s['stages']:
+                if k != 'total' and k not in seen:
+                    seen.append(k)
+    known = [k for k in STAGE_ORDER if k in seen]
+    return known + [k for k in seen if k not in known]
+
+
+def cmd_report(raw, out_path=None):
+    recs = [json.loads(line) for line in open(raw) if line.strip()]
+    meta = next((r for r in recs if r.get('kind') == 'meta'), {})
+    md = []
+    md.append('# Benchmarks\n')
+    md.append('Generated by `%s` on %s.\n' % (meta.get('command', 'make bench'),
+                                               meta.get('date', '?')))
+    md.append('Machine: %s.\n' % meta.get('machine', '?'))
+    md.append('Build: %s; shellmesh %s. Times are wall-clock seconds, medians of the runs '
+              'shown; peak memory is the maximum resident set size of the process '
+              '(`/usr/bin/time -f %%M`), in MB. %s\n' % (meta.get('build', '?'),
+                                                          meta.get('commit', '?'),
+                                                          meta.get('note', '')))
+
+    ours = group(recs, 'ours')
+    summ = {k: ours_summary(v) for k, v in ours.items()}
+    cols = stage_columns(summ.values())
+
+    # 1. per stage and method
+    md.append('## 1. shellmesh per stage\n')
+    md.append('Stage times from the CLI\'s diagnostics JSON (`seconds`), `total` is the '
+              'pipeline\'s own total, `wall` the whole process (read, pipeline, write, exit).\n')
+    rows = []
+    for (method, mesh, n), s in summ.items():
+        if s is None:
+            rows.append([method, mesh, n, failure(ours[(method, mesh, n)])] +
+                        [''] * (len(cols) + 5))
+            continue
+        st = s['stages']
+        rows.append([method, mesh, n, s['runs']] + [fmt(st.get(c)) for c in cols] +
+                    [fmt(st.get('total')), fmt(s['wall']), fmt(s['rss'], 1),
+                     fmt(s['tets']), fmt(100 * s['fill'], 1) if s['fill'] is not None else '-'])
+    md.append(table(['method', 'mesh', 'N', 'runs'] + cols +
+                    ['total', 'wall', 'peak MB', 'tets', 'fill %'], rows,
+                    ['l', 'l'] + ['r'] * (len(cols) + 7)))
+    md.append('')
+
+    # where the time goes
+    md.append('\nShare of the pipeline total per stage, summed over all meshes and '
+              'resolutions of a method:\n')
+    rows = []
+    by_method = {}
+    for (method, mesh, n), s in summ.items():
+        if s:
+            by_method.setdefault(method, []).append(s)
+    for method, ss in by_method.items():
+        tot = sum(s['stages'].get('total', 0.0) for s in ss)
+        rows.append([method] + ['%.0f %%' % (100 * sum(s['stages'].get(c, 0.0) for s in ss) /
+                                              tot) if tot > 0 else '-' for c in cols])
+    md.append(table(['method'] + cols, rows))
+    md.append('')
+
+    # method-specific counters (rays, steps, ...) if the diagnostics have any
+    extra_rows = []
+    for (method, mesh, n), s in summ.items():
+        if s and s['extra']:
+            ex = s['extra']
+            extra_rows.append([method, mesh, n, ', '.join('%s %s' % (k, fmt(v) if
+                               isinstance(v, (int, float)) else v) for k, v in ex.items())])
+    if extra_rows:
+        md.append('\nMethod counters from the diagnostics (rays per second = rays / the '
+                  'method\'s extrusion stage time):\n')
+        md.append(table(['method', 'mesh', 'N', 'counters'], extra_rows, ['l', 'l', 'r', 'l']))
+        md.append('')
+
+    # 2. peers
+    sdf_method = 'sdf' if any(k[0] == 'sdf' for k in summ) else (next(iter(summ))[0]
+                                                                  if summ else None)
+    md.append('\n## 2. Peers in the same run\n')
+    tg = group(recs, 'tetgen')
+    gm = group(recs, 'gmsh')
+    ref = meta.get('ref_n', 128)
+    md.append('### Whole process: shellmesh (method %s, N = %s) vs TetGen and Gmsh\n'
+              % (sdf_method, ref))
+    md.append('TetGen `-pYq` meshes the whole solid (quality tets, surface kept); Gmsh '
+              'extrudes the surface along its normals, one layer, inward, split into 3 tets '
+              'per prism, by a `.geo` script `Extrude { Surface{1}; Layers{1, -h}; }` '
+              '(gmsh 4.8.4\'s boundary-layer extrusion of a discrete surface; h = our '
+              'mean extrusion length at the same N on that mesh). Gmsh checks nothing: its vol % is '
+              'the summed tet volume over the solid\'s volume, overlaps counted twice. '
+              'Both peers are timed as whole processes (read, mesh, write), like `wall` '
+              'for shellmesh; `ours -diag` is that wall minus our diagnostics stage (the '
+              'sampled fill and quality report, which the peers do not compute), and the '
+              'ratios use it. Ratios are ours / peer (below 1: we are faster).\n')
+    rows = []
+    for (mesh,), runs in tg.items():
+        s = summ.get((sdf_method, mesh, ref))
+        t = runs[0] if runs else None
+        g = gm.get((mesh,), [None])[0]
+        tw = med([r['wall'] for r in runs if r.get('rc') == 0])
+        gw = med([r['wall'] for r in gm.get((mesh,), []) if r.get('rc') == 0])
+        ow = s['wall'] if s else None
+        ow_nd = ow - (s['stages'].get('diagnostics') or 0.0) if s else None
+        rows.append([mesh, fmt(ow), fmt(ow_nd), fmt(s['tets']) if s else '-',
+                     fmt(s['rss'], 1) if s else '-',
+                     fmt(tw), fmt(t.get('tets')) if t else '-',
+                     fmt(max(r['rss_kb'] for r in runs) / 1024.0, 1),
+                     ratio(ow_nd, tw),
+                     fmt(gw), fmt(g.get('tets')) if g else '-',
+                     fmt(100 * g['volume'] / g['solid_volume'], 1) if g and g.get('volume')
+                     is not None else '-',
+                     fmt(g.get('inverted')) if g else '-', ratio(ow_nd, gw)])
+    md.append(table(['mesh', 'ours s', 'ours -diag s', 'ours tets', 'ours MB', 'TetGen s', 'TetGen tets',
+                     'TetGen MB', 'ours/TetGen', 'Gmsh s', 'Gmsh tets', 'Gmsh vol %',
+                     'Gmsh inverted', 'ours/Gmsh'], rows))
+    md.append('')
+
+    # distance field vs OpenVDB
+    vdb = group(recs, 'vdb')
+    osdf = group(recs, 'ours_sdf')
+    md.append('\n### Distance field: ours vs OpenVDB mesh-to-volume\n')
+    md.append('OpenVDB %s `tools::meshToVolume` (float grid, 2 TBB threads) at our voxel '
+              'size (h = longest bbox side / (N - 6), our padded grid), timing only the '
+              'conversion, median of the runs: **dense** = the whole interior '
+              '(interior band = FLT_MAX) plus 3 voxels outside (our padding): everything an '
+              'inward shell needs, but not the far exterior corners of our box, so it has '
+              'fewer voxels than our grid has nodes; **narrow** = OpenVDB\'s usual 3-voxel '
+              'band on both sides. Rates are grid nodes (ours: all nx ny nz nodes of the box; '
+              'VDB: its active voxels) per '
+              'second. Max error: in cells, at random active voxels against brute force '
+              '(closest point over all triangles). Our SDF: %s.\n'
+              % (meta.get('openvdb', '?'), meta.get('ours_sdf_source', '?')))
+    rows = []
+    for (mesh, n), runs in osdf.items():
+        o = runs[0]
+        d = next(iter(vdb.get((mesh, n, 'dense'), [])), None)
+        nb = next(iter(vdb.get((mesh, n, 'narrow'), [])), None)
+        rows.append([mesh, n, fmt(o['nodes']), fmt(o['seconds']),
+                     fmt(o['nodes'] / o['seconds'] / 1e6, 1) if o['seconds'] else '-',
+                     fmt(o.get('rss_mb'), 1),
+                     fmt(d['voxels']) if d else '-', fmt(d['seconds']) if d else '-',
+                     fmt(d['voxels'] / d['seconds'] / 1e6, 1) if d else '-',
+                     fmt(d['rss_kb'] / 1024.0, 1) if d else '-',
+                     fmt(d.get('maxerr_cells')) if d else '-',
+                     ratio(o['seconds'], d['seconds'] if d else None),
+                     fmt(nb['voxels']) if nb else '-', fmt(nb['seconds']) if nb else '-',
+                     ratio(o['seconds'], nb['seconds'] if nb else None)])
+    md.append(table(['mesh', 'N', 'our nodes', 'ours s', 'ours M/s', 'ours MB', 'VDB dense voxels',
+                     'VDB dense s', 'VDB M/s', 'VDB MB', 'VDB max err', 'ours/VDB dense',
+                     'VDB narrow voxels', 'VDB narrow s', 'ours/VDB narrow'], rows,
+                    ['l'] + ['r'] * 14))
+    md.append('')
+
+    # 3. scaling
+    sc = group(recs, 'scale')
+    if sc:
+        md.append('\n## 3. Scaling with triangles and resolution (bunny, method %s)\n'
+                  % sdf_method)
+        md.append('The bunny and its linear midpoint subdivisions (each level splits every '
+                  'triangle in 4; the surface and its volume are unchanged). '
+                  '`extrude us/(V N)` is the extrusion stage time per vertex per grid cell '
+                  'along the longest side, in microseconds: constant if the line-stepping '
+                  'after the field is O(V N). Variant `no-repair` is one run with '
+                  '`--no-repair` (no overlap repair: the raw extrusion is validated once), '
+                  'which separates the repair loop from the rest of the `shell` stage; '
+                  '`crossings` = crossing face pairs found in the raw extrusion. OpenVDB '
+                  'dense at the same N for the field.\n')
+        ssum = {k: ours_summary(v) for k, v in sc.items()}
+        scols = stage_columns(ssum.values())
+        rows = []
+        for (mesh, n, var), s in ssum.items():
+            if s is None:
+                rows.append([mesh, '', '', n, var, failure(sc[(mesh, n, var)])] +
+                            [''] * (len(scols) + 6))
+                continue
+            st = s['stages']
+            d = next(iter(vdb.get((mesh, n, 'dense'), [])), None)
+            ex = st.get('extrude')
+            rows.append([mesh, fmt(s['vertices']), fmt(s['triangles']), n, var, s['runs']] +
+                        [fmt(st.get(c)) for c in scols] +
+                        [fmt(st.get('total')), fmt(s['rss'], 1), fmt(s['crossings']),
+                         '%.3f' % (1e6 * ex / (s['vertices'] * n)) if ex and s['vertices']
+                         else '-',
+                         fmt(d['seconds']) if d and var == 'default' else '',
+                         ratio(st.get('sdf'), d['seconds']) if d and var == 'default'
+                         else ''])
+        md.append(table(['mesh', 'V', 'T', 'N', 'variant', 'runs'] + scols +
+                        ['total', 'peak MB', 'crossings', 'extrude us/(V N)', 'VDB dense s',
+                         'sdf/VDB'], rows, ['l', 'r', 'r', 'r', 'l'] + ['r'] * (len(scols) + 7)))
+        md.append('')
+        tgs = group(recs, 'tetgen_scale')
+        if tgs:
+            rows = []
+            for (mesh,), runs in tgs.items():
+                ok = [r for r in runs if r.get('rc') == 0]
+                rows.append([mesh, fmt(med([r['wall'] for r in ok])) if ok else 'failed',
+                             fmt(ok[0].get('tets')) if ok else '-',
+                             fmt(max(r['rss_kb'] for r in ok) / 1024.0, 1) if ok else '-'])
+            md.append('\nTetGen `-pYq` on the same surfaces:\n')
+            md.append(table(['mesh', 'TetGen s', 'tets', 'peak MB'], rows))
+            md.append('')
+
+    # 4. rays
+    rays = [r for r in recs if r.get('kind') == 'rays']
+    if rays:
+        md.append('\n## 4. The ray side: Embree throughput for the potential method\n')
+        md.append('`bench_rays`: the mesh in an Embree scene (robust flag), rays from up to '
+                  '%s points just inside the surface (vertices moved inward by 0.5 %% of the '
+                  'bbox diagonal, where traces start) in the %s directions of an icosphere (k = 3, the '
+                  'potential method\'s 642 rays per evaluation), first hit only. '
+                  'Single rays (`rtcIntersect1`), packets (`rtcIntersect4/8/16`, the rays of '
+                  'one point share its origin) and streams (`rtcIntersect1M`, all rays of one '
+                  'point). M rays/s; evaluations/s = rays/s / %s.\n'
+                  % (rays[0].get('points', '?'), rays[0].get('dirs', '?'),
+                     rays[0].get('dirs', '?')))
+        rows = [[r.get('mesh', '?'), fmt(r['triangles']), fmt(r['points']), r['mode'],
+                 r['threads'], fmt(r['rays']), fmt(r['seconds']), fmt(r['mrays_s'], 2),
+                 fmt(r['mrays_s'] * 1e6 / r['dirs'], 0), fmt(r['misses'])] for r in rays]
+        md.append(table(['mesh', 'triangles', 'points', 'mode', 'threads', 'rays', 'seconds',
+                         'M rays/s', 'evaluations/s', 'misses'], rows,
+                        ['l', 'r', 'r', 'l'] + ['r'] * 6))
+        md.append('')
+
+    notes = [r for r in recs if r.get('kind') == 'note']
+    if notes:
+        md.append('\n## Notes from this run\n')
+        for r in notes:
+            md.append('- ' + r['text'])
+        md.append('')
+
+    text = '\n'.join(md) + '\n'
+    sys.stdout.write(text)
+    if out_path:
+        with open(out_path, 'w') as f:
+            f.write(text)
+
+
+def main():
+    a = sys.argv[1:]
+    if len(a) == 4 and a[0] == 'subdivide':
+        cmd_subdivide(a[1], a[2], a[3])
+    elif len(a) == 3 and a[0] == 'convert':
+        cmd_convert(a[1], a[2])
+    elif len(a) == 2 and a[0] == 'tetvol':
+        cmd_tetvol(a[1])
+    elif len(a) in (2, 3) and a[0] == 'report':
+        cmd_report(a[1], a[2] if len(a) == 3 else None)
+    else:
+        sys.exit(__doc__)
+
+
+if __name__ == '__main__':
+    main()
