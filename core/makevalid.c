@@ -1,7 +1,7 @@
 /* shellmesh: building a shell that validates (no inverted or flat tets, no crossing boundary
  * faces, no wrapped boundary components, hence no overlaps) while keeping as much thickness
  * as possible: a per-vertex bisection on the extrusion length.
- *   shrink: vertices of offending elements are shortened (x 0.7) until the shell validates;
+ *   shrink: vertices of offending elements are shortened (x 0.9) until the shell validates;
  *   grow:   every shortened vertex then tries the midpoint between its last valid length
  *           and the shortest length known to fail; failures revert, successes stay.
  * Guaranteed end: the rounds are bounded; after SM__MV_SHRINK rounds offending lengths drop
@@ -12,11 +12,11 @@
 #include <math.h>
 #include <string.h>
 
-#define SM__MV_SHRINK 24      /* shrink rounds before the fallback length */
-#define SM__MV_FACTOR 0.7
+#define SM__MV_SHRINK 40      /* shrink rounds before the fallback length */
+#define SM__MV_FACTOR 0.9
 #define SM__MV_FLOOR 1e-4     /* fallback length, relative to the original length */
-#define SM__MV_GROW 6         /* bisection steps of the growth phase */
-#define SM__MV_MAX_ROUNDS 64  /* hard bound on build/validate rounds */
+#define SM__MV_GROW 12         /* bisection steps of the growth phase */
+#define SM__MV_MAX_ROUNDS 96  /* hard bound on build/validate rounds */
 
 static double sm__tet_volume(const sm_tetmesh *t)
 {
