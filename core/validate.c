@@ -375,12 +375,12 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
                      (uint64_t)(cc[2] & 0x1fffff);
                 if (c0 != refs[i].cell)
                     continue;
+                /* two input faces: the input is taken as given (and coplanar neighbours
+                 * there would all need the exact fallback) */
+                if (surfA && surfB)
+                    continue;
                 if (!sm__faces_cross(m, A->v, B->v))
                     continue;
-                if (surfA && surfB) {
-                    res->surface_pairs++;
-                    continue;
-                }
                 if (pairs_out && pairs < max_pairs) {
                     pairs_out[2 * pairs] = A->tet;
                     pairs_out[2 * pairs + 1] = B->tet;

@@ -13,7 +13,7 @@ typedef struct sm_validate_result {
     size_t inverted_tets;      /* det <= 0 (exact sign) */
     size_t flat_tets;          /* positive but flatter than 1e-10 relative (see validate.c) */
     size_t crossing_pairs;     /* pairs of boundary faces whose interiors cross */
-    size_t surface_pairs;      /* of which both faces lie on the input surface */
+    size_t surface_pairs;      /* reserved: pairs of input faces are not tested */
     size_t nonmanifold_faces;  /* faces used by more than two tets */
     size_t boundary_components;/* edge-connected components of the boundary faces */
     size_t wrapped_components; /* components with a nonzero winding number just outside */
