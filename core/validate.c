@@ -249,7 +249,7 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
     uint32_t *bf = NULL; /* boundary face indices into f */
     sm__cellref *refs = NULL;
     double cell, extent = 0;
-    int first = 1;
+    size_t *gstart = NULL, ngroups = 0, found = 0;
 
     memset(res, 0, sizeof *res);
     f = sm_malloc_array(nf ? nf : 1, sizeof *f);
@@ -351,10 +351,24 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
         }
     }
     qsort(refs, nref, sizeof *refs, sm__cmp_cellref);
-    for (size_t i = 0; i < nref;) {
-        size_t j = i + 1;
-        while (j < nref && refs[j].cell == refs[i].cell)
-            j++;
+    /* cell groups: starts of runs of equal cells */
+    ngroups = 0;
+    for (size_t i = 0; i < nref; i++)
+        if (i == 0 || refs[i].cell != refs[i - 1].cell)
+            ngroups++;
+    gstart = sm_malloc_array(ngroups + 1, sizeof(size_t));
+    if (!gstart) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    ngroups = 0;
+    for (size_t i = 0; i < nref; i++)
+        if (i == 0 || refs[i].cell != refs[i - 1].cell)
+            gstart[ngroups++] = i;
+    gstart[ngroups] = nref;
+#pragma omp parallel for schedule(dynamic, 64) reduction(+ : pairs)
+    for (size_t g = 0; g < ngroups; g++) {
+        size_t i = gstart[g], j = gstart[g + 1];
         for (size_t a = i; a < j; a++)
             for (size_t b = a + 1; b < j; b++) {
                 const sm__vface *A = &f[bf[refs[a].face]], *B = &f[bf[refs[b].face]];
@@ -364,6 +378,11 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
                 double la[3], lb[3];
                 uint64_t c0;
                 long long cc[3];
+                size_t slot;
+                /* two input faces: the input is taken as given (and coplanar neighbours
+                 * there would all need the exact fallback) */
+                if (surfA && surfB)
+                    continue;
                 for (int k = 0; k < 3; k++) {
                     la[k] = fmin(fmin(m->p[3 * (size_t)A->v[0] + (size_t)k], m->p[3 * (size_t)A->v[1] + (size_t)k]),
                                  m->p[3 * (size_t)A->v[2] + (size_t)k]);
@@ -375,30 +394,26 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
                      (uint64_t)(cc[2] & 0x1fffff);
                 if (c0 != refs[i].cell)
                     continue;
-                /* two input faces: the input is taken as given (and coplanar neighbours
-                 * there would all need the exact fallback) */
-                if (surfA && surfB)
-                    continue;
                 if (!sm__faces_cross(m, A->v, B->v))
                     continue;
-                if (pairs_out && pairs < max_pairs) {
-                    pairs_out[2 * pairs] = A->tet;
-                    pairs_out[2 * pairs + 1] = B->tet;
-                }
-                pairs++;
-                if (first) {
+#pragma omp atomic capture
+                slot = found++;
+                if (slot == 0)
                     for (int k = 0; k < 3; k++)
                         res->first_crossing[k] = (m->p[3 * (size_t)A->v[0] + (size_t)k] +
                                                   m->p[3 * (size_t)B->v[0] + (size_t)k]) * 0.5;
-                    first = 0;
+                if (pairs_out && slot < max_pairs) {
+                    pairs_out[2 * slot] = A->tet;
+                    pairs_out[2 * slot + 1] = B->tet;
                 }
+                pairs++;
                 if (bad_point)
                     for (int c = 0; c < 3; c++) {
+                        /* benign race: every writer stores 1 */
                         if (A->v[c] >= m->nsurf) bad_point[A->v[c]] = 1;
                         if (B->v[c] >= m->nsurf) bad_point[B->v[c]] = 1;
                     }
             }
-        i = j;
     }
     res->crossing_pairs = pairs;
     st = sm__check_winding(m, f, bf, nb, bad_point, res);
@@ -406,5 +421,6 @@ done:
     sm_free(f);
     sm_free(bf);
     sm_free(refs);
+    sm_free(gstart);
     return st;
 }
