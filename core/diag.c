@@ -3,6 +3,7 @@
  * so shared edges count once), and covered by a tet by a barycentric test. */
 #include "diag.h"
 #include "alloc.h"
+#include "predicates.h"
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -357,9 +358,10 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
                 for (int x = i0[0]; x <= i1[0]; x++) {
                     double s[3] = {g.lo[0] + (x + 0.5) * g.h, g.lo[1] + (y + 0.5) * g.h,
                                    g.lo[2] + (z + 0.5) * g.h};
-                    double b0 = sm_det3(s, q[1], q[2], q[3]), b1 = sm_det3(q[0], s, q[2], q[3]),
-                           b2 = sm_det3(q[0], q[1], s, q[3]), b3 = sm_det3(q[0], q[1], q[2], s);
-                    if (b0 > 0 && b1 > 0 && b2 > 0 && b3 > 0) {
+                    /* exact signs: a sample on a face shared by two tets is in neither,
+                     * never in both (rounding would otherwise count it twice) */
+                    if (sm_orient3d(s, q[1], q[2], q[3]) > 0 && sm_orient3d(q[0], s, q[2], q[3]) > 0 &&
+                        sm_orient3d(q[0], q[1], s, q[3]) > 0 && sm_orient3d(q[0], q[1], q[2], s) > 0) {
                         size_t idx = (size_t)x + (size_t)g.n[0] * ((size_t)y + (size_t)g.n[1] * (size_t)z);
 #pragma omp atomic
                         cover[idx]++;

@@ -81,13 +81,15 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             goto done;
         vst->rounds = round + 1;
         valid = vr.crossing_pairs == 0 && vr.inverted_tets == 0 && vr.flat_tets == 0 &&
-                vr.wrapped_components == 0;
+                vr.wrapped_components == 0 && vr.folded_edges == 0 && vr.folded_points == 0;
         if (round == 0) {
-            vst->initial_crossings = vr.crossing_pairs + vr.wrapped_components;
+            vst->initial_crossings = vr.crossing_pairs + vr.wrapped_components +
+                                     vr.folded_edges + vr.folded_points;
             vst->initial_inverted = vr.inverted_tets + vr.flat_tets;
             vst->raw_volume = sm__tet_volume(tm);
         }
-        vst->final_crossings = vr.crossing_pairs + vr.wrapped_components;
+        vst->final_crossings = vr.crossing_pairs + vr.wrapped_components + vr.folded_edges +
+                               vr.folded_points;
         vst->final_inverted = vr.inverted_tets + vr.flat_tets;
         vst->surface_crossings = vr.surface_pairs;
         if (!repair)

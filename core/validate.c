@@ -43,6 +43,49 @@ static void sm__sort3u(uint32_t v[3])
     if (v[0] > v[1]) { t = v[0]; v[0] = v[1]; v[1] = t; }
 }
 
+/* 2D orientation in the coordinate plane (i, j). */
+static double sm__o2(const double *p, const double *q, const double *r, int i, int j)
+{
+    return (q[i] - p[i]) * (r[j] - p[j]) - (q[j] - p[j]) * (r[i] - p[i]);
+}
+
+/* Exactly coplanar triangles: do their interiors overlap? Projected onto the coordinate
+ * plane where the normal is largest: a proper edge-edge crossing, or a vertex of one
+ * strictly inside the other (a vertex shared by both counts only through the others). */
+static int sm__coplanar_overlap(const double *a[3], const double *b[3])
+{
+    double u[3], w[3], n[3];
+    int i = 0, j = 1;
+    for (int k = 0; k < 3; k++) {
+        u[k] = a[1][k] - a[0][k];
+        w[k] = a[2][k] - a[0][k];
+    }
+    n[0] = fabs(u[1] * w[2] - u[2] * w[1]);
+    n[1] = fabs(u[2] * w[0] - u[0] * w[2]);
+    n[2] = fabs(u[0] * w[1] - u[1] * w[0]);
+    if (n[0] >= n[1] && n[0] >= n[2]) { i = 1; j = 2; }
+    else if (n[1] >= n[2]) { i = 2; j = 0; }
+    for (int e = 0; e < 3; e++)
+        for (int f2 = 0; f2 < 3; f2++) {
+            const double *p = a[e], *q = a[(e + 1) % 3], *r = b[f2], *s = b[(f2 + 1) % 3];
+            double d1 = sm__o2(p, q, r, i, j), d2 = sm__o2(p, q, s, i, j);
+            double d3 = sm__o2(r, s, p, i, j), d4 = sm__o2(r, s, q, i, j);
+            if (((d1 > 0 && d2 < 0) || (d1 < 0 && d2 > 0)) && ((d3 > 0 && d4 < 0) || (d3 < 0 && d4 > 0)))
+                return 1;
+        }
+    for (int pass = 0; pass < 2; pass++) {
+        const double **x = pass ? b : a, **y = pass ? a : b;
+        double area = sm__o2(y[0], y[1], y[2], i, j);
+        for (int k = 0; k < 3; k++) {
+            double s0 = sm__o2(y[0], y[1], x[k], i, j), s1 = sm__o2(y[1], y[2], x[k], i, j),
+                   s2 = sm__o2(y[2], y[0], x[k], i, j);
+            if (area > 0 ? (s0 > 0 && s1 > 0 && s2 > 0) : (s0 < 0 && s1 < 0 && s2 < 0))
+                return 1;
+        }
+    }
+    return 0;
+}
+
 /* Do boundary faces A and B cross? Faces sharing an edge cross only when they fold onto
  * each other (coplanar, on the same side of the edge). */
 static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_t *B)
@@ -98,6 +141,9 @@ static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_
         if (sm_segment_crosses_triangle(b[k], b[(k + 1) % 3], a[0], a[1], a[2]))
             return 1;
     }
+    if (sm_orient3d(a[0], a[1], a[2], b[0]) == 0 && sm_orient3d(a[0], a[1], a[2], b[1]) == 0 &&
+        sm_orient3d(a[0], a[1], a[2], b[2]) == 0)
+        return sm__coplanar_overlap(a, b);
     return 0;
 }
 
@@ -237,6 +283,180 @@ out:
     sm_free(e);
     sm_free(done_comp);
     return st;
+}
+
+typedef struct sm__tedge {
+    uint32_t a, b;   /* a < b */
+    uint32_t c, d;   /* the tet's two other points */
+    double angle;    /* dihedral angle of the tet at this edge */
+} sm__tedge;
+
+typedef struct sm__wedge {
+    double start, width;
+} sm__wedge;
+
+static int sm__cmp_wedge(const void *x, const void *y)
+{
+    double p = ((const sm__wedge *)x)->start, q = ((const sm__wedge *)y)->start;
+    return (p > q) - (p < q);
+}
+
+/* The tets around edge (a, b) each fill an angular wedge in the plane across the edge; in a
+ * mesh without folds the wedges are disjoint. Sorted by start angle, any overlap shows up
+ * between neighbours (each wedge is narrower than pi). */
+static int sm__edge_wedges_overlap(const sm_tetmesh *m, const sm__tedge *e, size_t k, double sum)
+{
+    const double tol = 1e-9;
+    const double *pa = m->p + 3 * (size_t)e[0].a, *pb = m->p + 3 * (size_t)e[0].b;
+    double ax[3], u[3], v[3], len, best = 0;
+    sm__wedge w[64];
+    int ok = 1;
+    if (sum > 2 * M_PI * (1 + 1e-7))
+        return 1;
+    if (k > 64)
+        return 0; /* a fan this large is not produced by prisms; angle sum checked above */
+    for (int c = 0; c < 3; c++)
+        ax[c] = pb[c] - pa[c];
+    len = sqrt(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]);
+    if (!(len > 0))
+        return 0;
+    for (int c = 0; c < 3; c++)
+        ax[c] /= len;
+    /* u: the coordinate axis least aligned with the edge, made orthogonal */
+    {
+        int mi = 0;
+        for (int c = 1; c < 3; c++)
+            if (fabs(ax[c]) < fabs(ax[mi]))
+                mi = c;
+        u[0] = u[1] = u[2] = 0;
+        u[mi] = 1;
+        best = ax[mi];
+        for (int c = 0; c < 3; c++)
+            u[c] -= best * ax[c];
+        len = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+        for (int c = 0; c < 3; c++)
+            u[c] /= len;
+        v[0] = ax[1] * u[2] - ax[2] * u[1];
+        v[1] = ax[2] * u[0] - ax[0] * u[2];
+        v[2] = ax[0] * u[1] - ax[1] * u[0];
+    }
+    for (size_t i = 0; i < k; i++) {
+        const double *pc = m->p + 3 * (size_t)e[i].c, *pd = m->p + 3 * (size_t)e[i].d;
+        double tc = atan2((pc[0] - pa[0]) * v[0] + (pc[1] - pa[1]) * v[1] + (pc[2] - pa[2]) * v[2],
+                          (pc[0] - pa[0]) * u[0] + (pc[1] - pa[1]) * u[1] + (pc[2] - pa[2]) * u[2]);
+        double td = atan2((pd[0] - pa[0]) * v[0] + (pd[1] - pa[1]) * v[1] + (pd[2] - pa[2]) * v[2],
+                          (pd[0] - pa[0]) * u[0] + (pd[1] - pa[1]) * u[1] + (pd[2] - pa[2]) * u[2]);
+        double ccw = td - tc;
+        while (ccw < 0)
+            ccw += 2 * M_PI;
+        while (ccw >= 2 * M_PI)
+            ccw -= 2 * M_PI;
+        if (ccw <= M_PI) {
+            w[i].start = tc;
+            w[i].width = ccw;
+        } else {
+            w[i].start = td;
+            w[i].width = 2 * M_PI - ccw;
+        }
+    }
+    qsort(w, k, sizeof w[0], sm__cmp_wedge);
+    for (size_t i = 0; i < k && ok; i++) {
+        double next = i + 1 < k ? w[i + 1].start : w[0].start + 2 * M_PI;
+        if (w[i].start + w[i].width > next + tol)
+            ok = 0;
+    }
+    return !ok;
+}
+
+static int sm__cmp_tedge(const void *x, const void *y)
+{
+    const sm__tedge *p = x, *q = y;
+    if (p->a != q->a)
+        return p->a < q->a ? -1 : 1;
+    return (p->b > q->b) - (p->b < q->b);
+}
+
+/* Interior dihedral angle of tet (p0 p1 p2 p3) at edge (p0, p1). */
+static double sm__dihedral(const double *p0, const double *p1, const double *p2, const double *p3)
+{
+    double e[3], u[3], w[3], n1[3], n2[3], l1, l2, c;
+    for (int k = 0; k < 3; k++) {
+        e[k] = p1[k] - p0[k];
+        u[k] = p2[k] - p0[k];
+        w[k] = p3[k] - p0[k];
+    }
+    n1[0] = e[1] * u[2] - e[2] * u[1]; n1[1] = e[2] * u[0] - e[0] * u[2]; n1[2] = e[0] * u[1] - e[1] * u[0];
+    n2[0] = e[1] * w[2] - e[2] * w[1]; n2[1] = e[2] * w[0] - e[0] * w[2]; n2[2] = e[0] * w[1] - e[1] * w[0];
+    l1 = sqrt(n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2]);
+    l2 = sqrt(n2[0] * n2[0] + n2[1] * n2[1] + n2[2] * n2[2]);
+    if (!(l1 > 0 && l2 > 0))
+        return 0;
+    c = (n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2]) / (l1 * l2);
+    return acos(c < -1 ? -1 : c > 1 ? 1 : c);
+}
+
+/* Local injectivity: the tets around an edge may fill at most a full turn (2 pi), the tets
+ * around a point at most a full sphere (4 pi). More means the mesh folds over itself there
+ * even though no boundary faces cross (faces meeting at the edge or point itself). */
+static sm_status sm__check_links(const sm_tetmesh *m, unsigned char *bad_point,
+                                 sm_validate_result *res)
+{
+    static const int ed[6][4] = {{0, 1, 2, 3}, {0, 2, 3, 1}, {0, 3, 1, 2},
+                                 {1, 2, 0, 3}, {1, 3, 2, 0}, {2, 3, 0, 1}};
+    size_t ne = 6 * m->ntet;
+    sm__tedge *e = sm_malloc_array(ne ? ne : 1, sizeof *e);
+    double *solid = sm_calloc_array(m->np, sizeof(double));
+    if (!e || !solid) {
+        sm_free(e);
+        sm_free(solid);
+        return SM_ENOMEM;
+    }
+    for (size_t t = 0; t < m->ntet; t++) {
+        const uint32_t *tv = m->tet + 4 * t;
+        double dih[6];
+        for (int k = 0; k < 6; k++) {
+            uint32_t a = tv[ed[k][0]], b = tv[ed[k][1]];
+            dih[k] = sm__dihedral(m->p + 3 * (size_t)a, m->p + 3 * (size_t)b,
+                                  m->p + 3 * (size_t)tv[ed[k][2]], m->p + 3 * (size_t)tv[ed[k][3]]);
+            e[6 * t + (size_t)k].a = a < b ? a : b;
+            e[6 * t + (size_t)k].b = a < b ? b : a;
+            e[6 * t + (size_t)k].c = tv[ed[k][2]];
+            e[6 * t + (size_t)k].d = tv[ed[k][3]];
+            e[6 * t + (size_t)k].angle = dih[k];
+        }
+        /* solid angle at each vertex = sum of its 3 dihedral angles - pi */
+        for (int v = 0; v < 4; v++) {
+            double sum = 0;
+            for (int k = 0; k < 6; k++)
+                if (ed[k][0] == v || ed[k][1] == v)
+                    sum += dih[k];
+            solid[tv[v]] += sum - M_PI;
+        }
+    }
+    qsort(e, ne, sizeof *e, sm__cmp_tedge);
+    for (size_t i = 0; i < ne;) {
+        size_t j = i;
+        double sum = 0;
+        while (j < ne && e[j].a == e[i].a && e[j].b == e[i].b)
+            sum += e[j++].angle;
+        if (j - i >= 2 && sm__edge_wedges_overlap(m, e + i, j - i, sum)) {
+            res->folded_edges++;
+            if (bad_point) {
+                if (e[i].a >= m->nsurf) bad_point[e[i].a] = 1;
+                if (e[i].b >= m->nsurf) bad_point[e[i].b] = 1;
+            }
+        }
+        i = j;
+    }
+    for (size_t v = 0; v < m->np; v++)
+        if (solid[v] > 4 * M_PI * (1 + 1e-7)) {
+            res->folded_points++;
+            if (bad_point && v >= m->nsurf)
+                bad_point[v] = 1;
+        }
+    sm_free(e);
+    sm_free(solid);
+    return SM_OK;
 }
 
 sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
@@ -417,6 +637,8 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
     }
     res->crossing_pairs = pairs;
     st = sm__check_winding(m, f, bf, nb, bad_point, res);
+    if (st == SM_OK)
+        st = sm__check_links(m, bad_point, res);
 done:
     sm_free(f);
     sm_free(bf);

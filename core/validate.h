@@ -17,6 +17,8 @@ typedef struct sm_validate_result {
     size_t nonmanifold_faces;  /* faces used by more than two tets */
     size_t boundary_components;/* edge-connected components of the boundary faces */
     size_t wrapped_components; /* components with a nonzero winding number just outside */
+    size_t folded_edges;       /* edges whose tets' dihedral angles add up to more than 2 pi */
+    size_t folded_points;      /* points whose tets' solid angles add up to more than 4 pi */
     double first_crossing[3];  /* a point near the first crossing found */
 } sm_validate_result;
 

@@ -91,6 +91,46 @@ static void test_validate_two_tets(void)
     sm_tetmesh_destroy(m);
 }
 
+/* Two tets sharing an edge and folding over each other (one's wedge inside the other's):
+ * no faces cross, the winding check of one face per component may miss it, the wedge test
+ * around the shared edge finds it. */
+static void test_validate_folded_edge(void)
+{
+    sm_tetmesh *m = NULL;
+    sm_validate_result vr;
+    unsigned char bad[6] = {0};
+    static const double p[6][3] = {{0, 0, 0}, {0, 0, 1}, {1, 0, 0.5}, {0, 1, 0.5},
+                                   {1, 0.2, 0.5}, {0.3, 1, 0.5}};
+    REQUIRE(sm_tetmesh_create(6, 2, &m) == SM_OK);
+    memcpy(m->p, p, sizeof p);
+    {
+        uint32_t t[2][4] = {{0, 1, 2, 3}, {0, 1, 4, 5}};
+        for (int i = 0; i < 2; i++) {
+            if (sm_det3(p[t[i][0]], p[t[i][1]], p[t[i][2]], p[t[i][3]]) < 0) {
+                uint32_t x = t[i][2]; t[i][2] = t[i][3]; t[i][3] = x;
+            }
+            memcpy(m->tet + 4 * i, t[i], sizeof t[i]);
+        }
+    }
+    m->nsurf = 0;
+    REQUIRE(sm_validate_shell(m, bad, &vr, NULL, 0) == SM_OK);
+    CHECK_EQ(vr.inverted_tets, 0);
+    CHECK_EQ(vr.folded_edges, 1);
+    CHECK(bad[0] && bad[1]);
+    /* rotate the second tet's wedge out of the first: no fold */
+    m->p[3 * 4 + 0] = -1; m->p[3 * 4 + 1] = 0.2;
+    m->p[3 * 5 + 0] = -0.3; m->p[3 * 5 + 1] = -1;
+    {
+        uint32_t *t = m->tet + 4;
+        if (sm_det3(m->p + 3 * t[0], m->p + 3 * t[1], m->p + 3 * t[2], m->p + 3 * t[3]) < 0) {
+            uint32_t x = t[2]; t[2] = t[3]; t[3] = x;
+        }
+    }
+    REQUIRE(sm_validate_shell(m, NULL, &vr, NULL, 0) == SM_OK);
+    CHECK_EQ(vr.folded_edges, 0);
+    sm_tetmesh_destroy(m);
+}
+
 static sm_mesh *octahedron(void)
 {
     static const double v[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
@@ -139,4 +179,5 @@ static void test_makevalid_octahedron(void)
 }
 
 TEST_MAIN("validate", T(test_orient3d_signs), T(test_orient3d_exact_fallback),
-          T(test_segment_crossing), T(test_validate_two_tets), T(test_makevalid_octahedron))
+          T(test_segment_crossing), T(test_validate_two_tets),
+          T(test_validate_folded_edge), T(test_makevalid_octahedron))
