@@ -8,7 +8,7 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 methods=${METHODS:-sdf}
 res=${RESOLUTION:-128}
-printf '| mesh | method | N | L | tets | fill raw %% | overlap raw %% | crossings raw | fill %% | overlap %% | inverted | surface kept | min dihedral | mean extrusion | shortened | seconds |\n'
+printf '| mesh | method | N | L | tets | fill raw %% | overlap raw %% | defects raw | fill %% | overlap %% | inverted | surface kept | min dihedral | mean extrusion | shortened | seconds |\n'
 printf '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n'
 for m in box cylinder pointy tube sphere torus bunny; do
     for method in $methods; do
