@@ -285,6 +285,9 @@ static void adj_free(sdf_adj *A)
     sm_free(A->voff);
     sm_free(A->vtri);
     sm_free(A->eadj);
+    A->voff = NULL;
+    A->vtri = NULL;
+    A->eadj = NULL;
 }
 
 static int tri_has(const uint32_t *tv, uint32_t v)
@@ -592,6 +595,7 @@ typedef struct descent {
     double best;
     int32_t bt;
     int bfeat;
+    int wide;
 } descent;
 
 static void try_tri(descent *D, int32_t u)
@@ -632,9 +636,11 @@ static void try_edge_scan(descent *D, const sdf_adj *A, int32_t t, int k)
  * for an edge point, around the vertex for a vertex point (skipping triangles whose own
  * closest point is that vertex). Returns the final triangle; *best is its squared distance. */
 static int32_t descend(const sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A,
-                       const double p[3], int32_t t, int feat0, double *best, int *feat_out)
+                       const double p[3], int32_t t, int feat0, double *best, int *feat_out,
+                       int wide)
 {
     descent D;
+    D.wide = wide;
     static const int edge_of[7] = {-1, -1, -1, -1, 0, 2, 1}; /* FEAT_AB, AC, BC -> edge k */
     D.c = c;
     D.T = T;
@@ -671,6 +677,23 @@ static int32_t descend(const sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A,
                     int32_t u = A->vtri[e];
                     if (feat == FEAT_ANY ? u == t
                                          : vertex_closest(T + u, c->m->t + 3 * (size_t)u, v, p))
+                        continue;
+                    try_tri(&D, u);
+                }
+            }
+        }
+        if (D.bt == t && D.bfeat == feat && D.wide) {
+            /* a local minimum: in a medial zone, look once over the whole 1-ring of t too
+             * (two local minima around one vertex can be within a fraction of a cell) */
+            int a;
+            for (a = 0; a < 3; a++) {
+                uint32_t v = tv[a];
+                size_t e;
+                for (e = A->voff[v]; e < A->voff[v + 1]; e++) {
+                    int32_t u = A->vtri[e];
+                    const uint32_t *uv = c->m->t + 3 * (size_t)u;
+                    if (u == t || (a > 0 && tri_has(uv, tv[0])) || (a > 1 && tri_has(uv, tv[1])) ||
+                        vertex_closest(T + u, uv, v, p))
                         continue;
                     try_tri(&D, u);
                 }
@@ -747,8 +770,17 @@ static int refine_node(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A, uint8
             bf = f;
         }
     }
-    if (first || best < (double)c->d2[q])
-        bt = descend(c, T, A, p, bt, bf, &best, &bf);
+    if (first || best < (double)c->d2[q]) {
+        /* a neighbour's triangle sharing no vertex with ours marks a medial zone, where
+         * distinct surface parts compete and the wider descent is worth its cost */
+        const uint32_t *bv = c->m->t + 3 * (size_t)bt;
+        int wide = 0;
+        for (x = 0; x < nc && !wide; x++) {
+            const uint32_t *uv = c->m->t + 3 * (size_t)cand[x];
+            wide = !tri_has(uv, bv[0]) && !tri_has(uv, bv[1]) && !tri_has(uv, bv[2]);
+        }
+        bt = descend(c, T, A, p, bt, bf, &best, &bf, wide);
+    }
     /* compare as stored: ties between triangles sharing the closest vertex must not flip
      * back and forth through rounding */
     if (!((float)best < c->d2[q]))
@@ -759,7 +791,7 @@ static int refine_node(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A, uint8
         for (dj = j > 0 ? -1 : 0; dj <= (j < c->ny - 1 ? 1 : 0); dj++)
             for (di = i > 0 ? -1 : 0; di <= (i < c->nx - 1 ? 1 : 0); di++) {
                 size_t nb = node_index(c, i + di, j + dj, k + dk);
-                if (c->d2[nb] > band2)
+                if ((di || dj || dk) && c->d2[nb] > band2)
                     dirty[nb] = 1;
             }
     return 1;

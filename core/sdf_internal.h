@@ -16,12 +16,12 @@ typedef struct sm__sdf_ctx {
     const sm_progress *p;
     sm_report *r;
     float *d2;               /* squared distance per node in cells^2 (becomes phi) */
-    int32_t *tri;            /* closest triangle per node, -1 = none yet */
+    int32_t *tri;            /* closest triangle per node (packed, see sdf.c), -1 = none */
 } sm__sdf_ctx;
 
-/* Sign stage: fills inside[n] with 1 for nodes inside the solid, 0 outside. inside may alias
- * ctx->tri (the closest-triangle ids are dead by then). mode is never SM_SIGN_AUTO here
- * unless open is unknown: AUTO picks parity or winding itself. */
+/* Sign stage: fills inside[nnodes] with 1 for nodes inside the solid, 0 outside; inside may
+ * alias ctx->tri (the closest-triangle ids are dead by then). SM_SIGN_AUTO picks parity for a
+ * closed mesh, the winding number when boundary edges exist (with a warning into ctx->r). */
 sm_status sm__sdf_sign(const sm__sdf_ctx *ctx, sm_sign_mode mode, uint8_t *inside);
 
 /* Squared distance from point p to triangle (a, b, c), any shape including degenerate. */
