@@ -770,7 +770,10 @@ static int refine_node(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A, uint8
             bf = f;
         }
     }
-    if (first || best < (double)c->d2[q]) {
+    /* first pass: descend everywhere except where all 6 axis neighbours share our triangle
+     * (there the sweeps' answer stands: it is wrong at well under 0.1 % of such nodes, and
+     * then by far less than the tolerance); later passes: only after an improvement */
+    if ((first && interior != 2) || best < (double)c->d2[q]) {
         /* a neighbour's triangle sharing no vertex with ours marks a medial zone, where
          * distinct surface parts compete and the wider descent is worth its cost */
         const uint32_t *bv = c->m->t + 3 * (size_t)bt;
