@@ -33,7 +33,15 @@ typedef struct sm_grid {
 void sm_sdf_opts_default(sm_sdf_opts *o);
 
 /* Builds the SDF of a repaired mesh (valid indices, no degenerate triangles). Sets *out = NULL
- * first; the caller frees the grid with sm_grid_destroy(). Checks p's cancel flag. */
+ * first; the caller frees the grid with sm_grid_destroy(). Checks p's cancel flag.
+ * Accuracy: |phi| is the exact distance (to float precision) within 2 cells of the surface;
+ * elsewhere it is the distance to some triangle, never below the exact one and in tests at most
+ * 0.03 cells above it. The result does not depend on the thread count. The mesh is centred on
+ * the grid. Errors: SM_EINVAL (options, named in r), SM_EEMPTY, SM_EINDEX, SM_ENONFINITE,
+ * SM_EDEGENERATE (no extent), SM_ELIMIT (> 2^28 - 1 triangles), SM_ENOMEM, SM_EEMBREE,
+ * SM_ECANCELED. Warnings: "sdf_open_winding" / "sdf_open_parity" (boundary edges),
+ * "sdf_sign_rows" (rows whose ray crossings did not add up; the other axes decided),
+ * "sdf_refine_limit" (distance refinement stopped before its fixpoint). */
 sm_status sm_sdf_build(const sm_mesh *m, const sm_sdf_opts *o, const sm_progress *p,
                        sm_grid **out, sm_report *r);
 void sm_grid_destroy(sm_grid *g);
