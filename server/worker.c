@@ -44,8 +44,8 @@ static void fail_status(sm_store *s, sm_job *job, const char *what, sm_status st
                         const sm_report *rep)
 {
     char detail[700];
-    snprintf(detail, sizeof detail, "%s: %s%s%s (%s)", what, sm_status_str(st),
-             rep->error[0] ? ": " : "", rep->error, sm_status_name(st));
+    snprintf(detail, sizeof detail, "%s: %s (%s)", what,
+             rep->error[0] ? rep->error : sm_status_str(st), sm_status_name(st));
     SM_LOGW(job->id, "failed: %s", detail);
     sm_job_fail(s, job, input_fault(st) ? (st == SM_EINVAL ? SM_PB_PARAMS : SM_PB_MESH)
                                         : SM_PB_INTERNAL, detail);
@@ -84,7 +84,7 @@ void sm_worker_run(void *ud, void *item, int worker)
     sm_free(job->upload);
     job->upload = NULL;
     if (st != SM_OK) {
-        fail_status(s, job, "draco", st, &rep);
+        fail_status(s, job, "the Draco mesh could not be decoded", st, &rep);
         goto done;
     }
     sm_job_progress(s, job, "decode", 1);
@@ -114,14 +114,15 @@ void sm_worker_run(void *ud, void *item, int worker)
         goto done;
     }
     if (st != SM_OK) {
-        fail_status(s, job, "pipeline", st, &rep);
+        fail_status(s, job, input_fault(st) ? "the mesh was refused" : "meshing failed", st,
+                    &rep);
         goto done;
     }
     sm_diag_add_time(&res->diag, "decode", t1 - t0);
     st = sm_diag_to_json(res, &rep, &job->params, job->format, 0, &diag);
     if (st != SM_OK) {
         sm_report_init(&rep);
-        fail_status(s, job, "diagnostics", st, &rep);
+        fail_status(s, job, "the diagnostics could not be built", st, &rep);
         goto done;
     }
     SM_LOGI(job->id, "succeeded: %zu points, %zu tets in %.3f s", res->tets ? res->tets->np : 0,

@@ -1,10 +1,10 @@
 #!/bin/sh
-# shelld and untrusted Draco: random bytes, every kind of truncation, a corrupted body and a
-# header claiming huge counts all give 422 with a reason, and the daemon stays healthy and
-# still meshes a good file afterwards.
+# shelld and untrusted Draco: random bytes, every kind of truncation, a corrupted body, a
+# header claiming huge counts and a stream that makes the decoder allocate without bound all
+# give 422 with a reason, and the daemon stays healthy and still meshes a good file after.
 . "$(dirname "$0")/lib/common.sh"
 bunny_drc
-start_shelld --workers 2 --decode-memory 256M --decode-cpu 5
+start_shelld --workers 2 --decode-memory 64M --decode-cpu 5
 size=$(wc -c <"$DRC")
 
 post_raw() {   # file -> status (waits for the job, so decoding failures are 422 too)
@@ -59,6 +59,14 @@ PYEOF
 code=$(post_raw "$TMP/huge.drc")
 expect_problem "$TMP/h" 422 "$code"
 note "header claiming huge counts -> 422 ($(jq -r .detail "$TMP/h.body" | cut -c1-100))"
+
+# tests/data/hostile_alloc.drc passes the header checks but makes Draco allocate ~260 MB:
+# the decoding child hits its address-space limit, the job fails with 422.
+if [ -f "$ROOT/tests/data/hostile_alloc.drc" ]; then
+    code=$(post_raw "$ROOT/tests/data/hostile_alloc.drc")
+    expect_problem "$TMP/h" 422 "$code"
+    note "hostile_alloc.drc -> 422 ($(jq -r .detail "$TMP/h.body" | cut -c1-120))"
+fi
 
 # Not even Draco: an OBJ file sent as x-draco, and an empty multipart mesh part.
 code=$(req "$TMP/obj" -H 'Content-Type: application/x-draco' --data-binary "@$ROOT/tests/data/box.obj" "$URL/shell")
