@@ -33,6 +33,8 @@ struct sm_http {
     sm_metrics *m;
     atomic_int draining;
     atomic_int sse, downloads, waits;
+    atomic_size_t upload_bytes;   /* bodies being received, bounded by upload_cap */
+    size_t upload_cap;
 };
 
 typedef enum route {
@@ -47,6 +49,7 @@ typedef struct request {
     char path[96];
     /* POST /shell */
     int uploading;
+    size_t reserved;        /* bytes counted in h->upload_bytes */
     unsigned char *body;
     size_t len, cap;
     int multipart;
@@ -648,6 +651,12 @@ static enum MHD_Result begin_upload(request *rq)
     if (queued >= (size_t)h->cfg->queue)
         return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting (--queue %d); retry "
                             "later", queued, h->cfg->queue);
+    if (atomic_fetch_add(&h->upload_bytes, len) + len > h->upload_cap) {
+        atomic_fetch_sub(&h->upload_bytes, len);
+        return send_problem(rq, SM_PB_QUEUE_FULL, "too many uploads in progress (%zu bytes "
+                            "at most); retry later", h->upload_cap);
+    }
+    rq->reserved = len;
     rq->body = sm_malloc_array(len, 1);
     if (!rq->body)
         return send_problem(rq, SM_PB_INTERNAL, "out of memory for a %zu-byte upload", len);
@@ -702,6 +711,8 @@ static enum MHD_Result finish_upload(request *rq)
     sm_job *job = NULL;
     sm_status st;
     rq->uploading = 0;
+    atomic_fetch_sub(&h->upload_bytes, rq->reserved);
+    rq->reserved = 0;
     atomic_fetch_add(&h->m->bytes_in, rq->len);
     sm_report_init(&rep);
     if (rq->multipart) {
@@ -901,6 +912,8 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls,
         return;
     if (toe != MHD_REQUEST_TERMINATED_COMPLETED_OK && rq->uploading)
         SM_LOGI(NULL, "upload aborted after %zu of %zu bytes", rq->len, rq->cap);
+    if (rq->reserved)
+        atomic_fetch_sub(&h->upload_bytes, rq->reserved);
     if (rq->watching)
         sm_store_unwatch(h->store, &rq->waiter);
     if (rq->waiting)
@@ -957,6 +970,8 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
     if (!h)
         return SM_ENOMEM;
     h->cfg = cfg;
+    /* Bodies in flight: as many as the queue and the workers can hold. */
+    h->upload_cap = cfg->max_upload * (size_t)(cfg->queue + cfg->workers);
     h->store = store;
     h->q = q;
     h->m = m;

@@ -1,7 +1,8 @@
 #!/bin/sh
 # shelld jobs: a full queue answers 503 + Retry-After, a queued job is canceled at once, a
-# running job is canceled promptly (its SSE stream ends with "canceled", heartbeats arrive
-# while it runs) and the worker is free again; several jobs at once all succeed.
+# running job is canceled promptly (its SSE stream ends with "canceled"; a quiet stream gets
+# heartbeats) and the worker is free again; several jobs at once all succeed; the per-job
+# time limit and the result store's byte cap.
 . "$(dirname "$0")/lib/common.sh"
 bunny_drc
 start_shelld --workers 1 --queue 1 --heartbeat 1
@@ -92,6 +93,30 @@ done <"$TMP/ids"
 $PY -c "import meshio,sys; meshio.read(sys.argv[1], file_format='vtk')" "$TMP/w2.body" || fail "vtk answer unreadable"
 grep -q "started on worker 0" "$LOG" && grep -q "started on worker 1" "$LOG" || fail "both workers did not run jobs"
 note "5 async + 2 wait=true jobs at once on 2 workers: all succeeded and read back"
+stop_shelld
+[ "$RC" = 0 ] || fail "exit status $RC"
+
+# Time limit and result store cap: a job over --job-timeout fails with 422 time-limit; with
+# room for about one small result, the older result is evicted (404) by the newer one.
+start_shelld --workers 1 --job-timeout 1
+code=$(req "$TMP/t" -F "mesh=@$DRC" -F 'params={"resolution":512,"layers":3}' "$URL/shell?wait=true")
+expect_problem "$TMP/t" 422 "$code"
+jq -e '.type == "urn:shellmesh:problem:time-limit" and (.detail | test("--job-timeout"))' \
+    "$TMP/t.body" >/dev/null || fail "time limit problem: $(cat "$TMP/t.body")"
+stop_shelld
+[ "$RC" = 0 ] || fail "exit status $RC"
+start_shelld --workers 1 --max-results-bytes 600K
+[ "$(req "$TMP/e1" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$URL/shell?wait=true")" = 200 ] || fail "e1: $(cat "$TMP/e1.body")"
+E1=$(header X-Job-Id "$TMP/e1.headers")
+[ "$(req "$TMP/e1s" "$URL/jobs/$E1")" = 200 ] || fail "first result should still be stored"
+[ "$(req "$TMP/e2" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$URL/shell?wait=true")" = 200 ] || fail "e2: $(cat "$TMP/e2.body")"
+code=$(req "$TMP/e1g" "$URL/jobs/$E1/result")
+expect_problem "$TMP/e1g" 404 "$code"
+req "$TMP/met" "$URL/metrics" >/dev/null
+awk '/^shelld_result_bytes / {exit !($2 > 0 && $2 <= 614400)}' "$TMP/met.body" ||
+    fail "result bytes over the cap: $(grep '^shelld_result_bytes ' "$TMP/met.body")"
+grep -q "job=$E1 evicted" "$LOG" || fail "no eviction logged"
+note "--job-timeout: 422 time-limit; --max-results-bytes: oldest result evicted"
 stop_shelld
 [ "$RC" = 0 ] || fail "exit status $RC"
 echo PASS
