@@ -11,6 +11,7 @@
 #include <string.h>
 #include <strings.h>
 #include <sys/socket.h>
+#include <time.h>
 #include <unistd.h>
 #include "../core/alloc.h"
 #include "../proto/draco.h"
@@ -1015,8 +1016,20 @@ size_t sm_http_active(sm_http *h)
 
 void sm_http_stop(sm_http *h)
 {
+    double until;
     if (!h)
         return;
     MHD_stop_daemon(h->d);
+    /* Closing the connections released their result streams; their writer threads stop at
+     * the next write and then finalize (which uses h): wait for them. */
+    until = sm_util_mono() + 5.0;
+    while (atomic_load(&h->downloads) > 0 && sm_util_mono() < until) {
+        struct timespec nap = {0, 10 * 1000 * 1000};
+        nanosleep(&nap, NULL);
+    }
+    if (atomic_load(&h->downloads) > 0) {
+        SM_LOGE(NULL, "%d result writers still running at exit", atomic_load(&h->downloads));
+        return;   /* leave h allocated: the writers still reference it */
+    }
     sm_free(h);
 }

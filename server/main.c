@@ -18,10 +18,6 @@
 #include "metrics.h"
 #include "worker.h"
 
-typedef struct cancel_ctx {
-    sm_store *store;
-} cancel_ctx;
-
 /* Cancels every running job (the drain deadline passed). */
 static void cancel_running(sm_store *s)
 {
