@@ -226,6 +226,8 @@ static enum MHD_Result send_result(request *rq, sm_job *job, sm_tet_format f, un
     struct MHD_Response *r;
     char hdr[160];
     sm_status st;
+    if (!job->result || !job->result->tets)
+        return send_problem(rq, SM_PB_INTERNAL, "job %s succeeded without a mesh", job->id);
     if (atomic_fetch_add(&h->downloads, 1) >= h->cfg->max_streams) {
         atomic_fetch_sub(&h->downloads, 1);
         return send_problem(rq, SM_PB_TOO_MANY, "%d result downloads are already open "
@@ -453,7 +455,8 @@ static enum MHD_Result each_query(void *cls, enum MHD_ValueKind kind, const char
         }
         return qc->bad ? MHD_NO : MHD_YES;
     }
-    if (!qc->allow_params && strcmp(key, "format") != 0) {
+    if ((!qc->allow_params && strcmp(key, "format") != 0) || strcmp(key, "threads") == 0) {
+        /* threads is a CLI-only parameter: the server decides (--threads) */
         sm_report_error(&qc->rep, "unknown query parameter '%.64s'", key);
         qc->bad = 1;
         return MHD_NO;
