@@ -97,7 +97,8 @@ const char *sm_config_help(void)
            "                           [SHELLD_DECODE_MEMORY]\n"
            "  --decode-cpu SECONDS     CPU limit of the Draco decoding child (10)\n"
            "                           [SHELLD_DECODE_CPU]\n"
-           "  --max-streams N          concurrent result downloads; beyond: 429 (64)\n"
+           "  --max-streams N          concurrent result downloads, and concurrent event\n"
+           "                           streams; beyond: 429 (64 each)\n"
            "                           [SHELLD_MAX_STREAMS]\n"
            "  --help                   this text\n";
 }

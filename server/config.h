@@ -23,7 +23,7 @@ typedef struct sm_config {
     double drain_timeout;      /* on SIGTERM: seconds running jobs may take to finish */
     size_t decode_memory;      /* RLIMIT_AS of the Draco decoding child, bytes */
     unsigned decode_cpu;       /* RLIMIT_CPU of the Draco decoding child, seconds */
-    int max_streams;           /* concurrent result downloads */
+    int max_streams;           /* concurrent result downloads (and, separately, SSE streams) */
 } sm_config;
 
 void sm_config_default(sm_config *c);
