@@ -11,6 +11,7 @@
 #include <string.h>
 #include <strings.h>
 #include <sys/socket.h>
+#include <time.h>
 #include <unistd.h>
 #include "../core/alloc.h"
 #include "../proto/draco.h"
@@ -33,6 +34,8 @@ struct sm_http {
     sm_metrics *m;
     atomic_int draining;
     atomic_int sse, downloads, waits;
+    atomic_size_t upload_bytes;   /* bodies being received, bounded by upload_cap */
+    size_t upload_cap;
 };
 
 typedef enum route {
@@ -47,6 +50,7 @@ typedef struct request {
     char path[96];
     /* POST /shell */
     int uploading;
+    size_t reserved;        /* bytes counted in h->upload_bytes */
     unsigned char *body;
     size_t len, cap;
     int multipart;
@@ -222,6 +226,8 @@ static enum MHD_Result send_result(request *rq, sm_job *job, sm_tet_format f, un
     struct MHD_Response *r;
     char hdr[160];
     sm_status st;
+    if (!job->result || !job->result->tets)
+        return send_problem(rq, SM_PB_INTERNAL, "job %s succeeded without a mesh", job->id);
     if (atomic_fetch_add(&h->downloads, 1) >= h->cfg->max_streams) {
         atomic_fetch_sub(&h->downloads, 1);
         return send_problem(rq, SM_PB_TOO_MANY, "%d result downloads are already open "
@@ -449,7 +455,8 @@ static enum MHD_Result each_query(void *cls, enum MHD_ValueKind kind, const char
         }
         return qc->bad ? MHD_NO : MHD_YES;
     }
-    if (!qc->allow_params && strcmp(key, "format") != 0) {
+    if ((!qc->allow_params && strcmp(key, "format") != 0) || strcmp(key, "threads") == 0) {
+        /* threads is a CLI-only parameter: the server decides (--threads) */
         sm_report_error(&qc->rep, "unknown query parameter '%.64s'", key);
         qc->bad = 1;
         return MHD_NO;
@@ -648,6 +655,12 @@ static enum MHD_Result begin_upload(request *rq)
     if (queued >= (size_t)h->cfg->queue)
         return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting (--queue %d); retry "
                             "later", queued, h->cfg->queue);
+    if (atomic_fetch_add(&h->upload_bytes, len) + len > h->upload_cap) {
+        atomic_fetch_sub(&h->upload_bytes, len);
+        return send_problem(rq, SM_PB_QUEUE_FULL, "too many uploads in progress (%zu bytes "
+                            "at most); retry later", h->upload_cap);
+    }
+    rq->reserved = len;
     rq->body = sm_malloc_array(len, 1);
     if (!rq->body)
         return send_problem(rq, SM_PB_INTERNAL, "out of memory for a %zu-byte upload", len);
@@ -702,6 +715,8 @@ static enum MHD_Result finish_upload(request *rq)
     sm_job *job = NULL;
     sm_status st;
     rq->uploading = 0;
+    atomic_fetch_sub(&h->upload_bytes, rq->reserved);
+    rq->reserved = 0;
     atomic_fetch_add(&h->m->bytes_in, rq->len);
     sm_report_init(&rep);
     if (rq->multipart) {
@@ -901,6 +916,8 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls,
         return;
     if (toe != MHD_REQUEST_TERMINATED_COMPLETED_OK && rq->uploading)
         SM_LOGI(NULL, "upload aborted after %zu of %zu bytes", rq->len, rq->cap);
+    if (rq->reserved)
+        atomic_fetch_sub(&h->upload_bytes, rq->reserved);
     if (rq->watching)
         sm_store_unwatch(h->store, &rq->waiter);
     if (rq->waiting)
@@ -957,6 +974,8 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
     if (!h)
         return SM_ENOMEM;
     h->cfg = cfg;
+    /* Bodies in flight: as many as the queue and the workers can hold. */
+    h->upload_cap = cfg->max_upload * (size_t)(cfg->queue + cfg->workers);
     h->store = store;
     h->q = q;
     h->m = m;
@@ -1000,8 +1019,20 @@ size_t sm_http_active(sm_http *h)
 
 void sm_http_stop(sm_http *h)
 {
+    double until;
     if (!h)
         return;
     MHD_stop_daemon(h->d);
+    /* Closing the connections released their result streams; their writer threads stop at
+     * the next write and then finalize (which uses h): wait for them. */
+    until = sm_util_mono() + 5.0;
+    while (atomic_load(&h->downloads) > 0 && sm_util_mono() < until) {
+        struct timespec nap = {0, 10 * 1000 * 1000};
+        nanosleep(&nap, NULL);
+    }
+    if (atomic_load(&h->downloads) > 0) {
+        SM_LOGE(NULL, "%d result writers still running at exit", atomic_load(&h->downloads));
+        return;   /* leave h allocated: the writers still reference it */
+    }
     sm_free(h);
 }
