@@ -2,8 +2,8 @@
 # shellmesh benchmarks (issue 8): per stage and method, peers (TetGen, Gmsh, OpenVDB) in the
 # same run, scaling with triangles and resolution, Embree ray throughput. Prints Markdown
 # tables and writes them to docs/BENCHMARKS.md. Run by `make bench`; BUILD = build folder.
-# Knobs (environment): BENCH_RUNS (3) runs per case, BENCH_SLOW (4) seconds after which a
-# case is not repeated, BENCH_TIMEOUT (120) seconds after which a CLI run is stopped,
+# Knobs (environment): BENCH_RUNS (3) runs per case, BENCH_SLOW (2.5) seconds after which a
+# case is not repeated, BENCH_TIMEOUT (75) seconds after which a CLI run is stopped,
 # BENCH_RES ("64 128 256"), BENCH_METHODS (all the CLI accepts), BENCH_MESHES
 # (tests/data/*.obj), BENCH_SCALING (1; 0 skips part 3), BENCH_OUT (docs/BENCHMARKS.md).
 set -eu
@@ -12,8 +12,8 @@ cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 CLI="$ROOT/$BUILD/shellmesh"
 RUNS=${BENCH_RUNS:-3}
-SLOW=${BENCH_SLOW:-4}
-LIMIT=${BENCH_TIMEOUT:-120}
+SLOW=${BENCH_SLOW:-2.5}
+LIMIT=${BENCH_TIMEOUT:-75}
 RES=${BENCH_RES:-64 128 256}
 MESHES=${BENCH_MESHES:-$(ls tests/data/*.obj)}
 OUT=${BENCH_OUT:-docs/BENCHMARKS.md}
@@ -101,6 +101,7 @@ ours() {
             -m "$_m" -r "$_n" -d "$TMP/d.json" -q $_extra
         if [ "$RC" -ne 0 ] || [ ! -s "$TMP/d.json" ]; then
             if [ "$RC" -eq 124 ]; then
+                STOPPED=1
                 say "$_m $_name N=$_n $_var stopped after $LIMIT s"
             else
                 say "$_m $_name N=$_n $_var failed (exit $RC): $(head -c 300 "$TMP/cli.err")"
@@ -271,9 +272,16 @@ if [ "${BENCH_SCALING:-1}" != 0 ] && [ -f tests/data/bunny.obj ]; then
         tetgen_run "$TMP/bunny.obj" bunny tetgen_scale
     fi
     for name in bunny bunny-x4 bunny-x16; do
+        STOPPED=0
         for n in $RES; do
             say "scaling $name N=$n"
-            ours "$first" "$TMP/$name.obj" "$name" "$n" scale
+            # a default run stopped at one N: the budget is spent, skip the higher ones
+            if [ "$STOPPED" -eq 0 ]; then
+                ours "$first" "$TMP/$name.obj" "$name" "$n" scale
+            else
+                emit "$(jq -cn --arg mesh "$name" --argjson n "$n" \
+                    '{kind: "scale", key: [$mesh, $n, "default"], rc: -1}')"
+            fi
             ours "$first" "$TMP/$name.obj" "$name" "$n" scale no-repair
             [ "$name" = bunny ] || vdb "$TMP/$name.obj" "$name" "$n" dense
         done

@@ -165,6 +165,8 @@ def failure(runs):
     bad = next((r for r in runs if r.get('rc') != 0), {})
     if bad.get('rc') == 124:
         return 'stopped after %s s' % bad.get('limit', '?')
+    if bad.get('rc') == -1:
+        return 'not run (stopped at a lower N)'
     return 'failed (exit %s)' % bad.get('rc', '?')
 
 
@@ -197,6 +199,91 @@ def stage_columns(summaries):
     return known + [k for k in seen if k not in known]
 
 
+def key_ratios(recs, summ, meta):
+    """The headline numbers of the run, computed from the same records as the tables."""
+    out = ['## Key ratios (ours / peer; below 1 means we are faster)\n']
+    ref = meta.get('ref_n', 128)
+    method = 'sdf' if any(k[0] == 'sdf' for k in summ) else (next(iter(summ))[0] if summ
+                                                              else None)
+    tg = group(recs, 'tetgen')
+    gm = group(recs, 'gmsh')
+    r_tg, r_gm = [], []
+    for (mesh,), runs in tg.items():
+        o = summ.get((method, mesh, ref))
+        tw = med([r['wall'] for r in runs if r.get('rc') == 0])
+        gw = med([r['wall'] for r in gm.get((mesh,), []) if r.get('rc') == 0])
+        if o and tw:
+            ow = o['wall'] - (o['stages'].get('diagnostics') or 0.0)
+            r_tg.append((mesh, ow / tw))
+            if gw:
+                r_gm.append((mesh, ow / gw))
+    if r_tg:
+        out.append('- Whole process at N = %s, without our diagnostics stage: ours / TetGen '
+                   '`-pYq` %s (median %.2f); ours / Gmsh one-layer extrusion %s (median %.2f).'
+                   % (ref, ', '.join('%s %.2f' % x for x in r_tg),
+                      statistics.median(x[1] for x in r_tg),
+                      ', '.join('%s %.2f' % x for x in r_gm),
+                      statistics.median(x[1] for x in r_gm) if r_gm else float('nan')))
+    vdb = group(recs, 'vdb')
+    osdf = group(recs, 'ours_sdf')
+    for n in sorted({k[1] for k in osdf}):
+        rs = []
+        for (mesh, nn), runs in osdf.items():
+            d = next(iter(vdb.get((mesh, nn, 'dense'), [])), None)
+            if nn == n and d and runs[0]['seconds']:
+                rs.append((mesh, runs[0]['seconds'] / d['seconds'],
+                           runs[0]['nodes'] / runs[0]['seconds'] / 1e6,
+                           d['voxels'] / d['seconds'] / 1e6))
+        if rs:
+            out.append('- Distance field at N = %d, ours / OpenVDB dense: %s (median %.2f); '
+                       'rates %.1f-%.1f M nodes/s ours, %.1f-%.1f M voxels/s OpenVDB.'
+                       % (n, ', '.join('%s %.2f' % (x[0], x[1]) for x in rs),
+                          statistics.median(x[1] for x in rs), min(x[2] for x in rs),
+                          max(x[2] for x in rs), min(x[3] for x in rs), max(x[3] for x in rs)))
+    b = osdf.get(('bunny', 256))
+    if b:
+        out.append('- Bunny at N = 256: our field %.2f s for %s nodes = %.1f M nodes/s (issue 8 '
+                   'target: 10 M/s, about 1.7 s); peak memory %.0f MB (%s).'
+                   % (b[0]['seconds'], '{:,}'.format(b[0]['nodes']),
+                      b[0]['nodes'] / b[0]['seconds'] / 1e6, b[0].get('rss_mb') or 0,
+                      meta.get('ours_sdf_source', '?').split(';')[0].split(' (')[0]))
+    by = {}
+    for (m, mesh, n), sm in summ.items():
+        if sm and m == method:
+            for k, v in sm['stages'].items():
+                if k != 'total':
+                    by[k] = by.get(k, 0.0) + v
+    tot = sum(by.values())
+    if tot > 0:
+        top = sorted(by.items(), key=lambda kv: -kv[1])[:3]
+        out.append('- Where our time goes (method %s, all meshes and N): %s.'
+                   % (method, ', '.join('%s %.0f %%' % (k, 100 * v / tot) for k, v in top)))
+    sc = group(recs, 'scale')
+    s1 = ours_summary(sc.get(('bunny', ref, 'default'), []))
+    s16 = ours_summary(sc.get(('bunny-x16', ref, 'default'), []))
+    if s1 and s16:
+        out.append('- Scaling at N = %s, bunny x16 / bunny: %.1fx the triangles, total %.1fx, '
+                   'shell stage %.1fx, field %.1fx.'
+                   % (ref, s16['triangles'] / s1['triangles'],
+                      s16['stages']['total'] / s1['stages']['total'],
+                      s16['stages'].get('shell', 0) / max(s1['stages'].get('shell', 0), 1e-9),
+                      s16['stages'].get('sdf', 0) / max(s1['stages'].get('sdf', 0), 1e-9)))
+    elif s1 and sc.get(('bunny-x16', ref, 'default')):
+        out.append('- Scaling at N = %s: the bunny x16 (%s) did not finish the default '
+                   'pipeline in time; see section 3.'
+                   % (ref, failure(sc[('bunny-x16', ref, 'default')])))
+    rays = [r for r in recs if r.get('kind') == 'rays']
+    if rays:
+        best = max(rays, key=lambda r: r['mrays_s'])
+        out.append('- Embree: %.1f M rays/s at best (%s, %d thread%s, %s) = %.0f potential-'
+                   'field evaluations/s of 642 rays.'
+                   % (best['mrays_s'], best['mode'], best['threads'],
+                      '' if best['threads'] == 1 else 's', best.get('mesh', '?'),
+                      best['mrays_s'] * 1e6 / best['dirs']))
+    out.append('')
+    return out
+
+
 def cmd_report(raw, out_path=None):
     recs = [json.loads(line) for line in open(raw) if line.strip()]
     meta = next((r for r in recs if r.get('kind') == 'meta'), {})
@@ -214,6 +301,7 @@ def cmd_report(raw, out_path=None):
     ours = group(recs, 'ours')
     summ = {k: ours_summary(v) for k, v in ours.items()}
     cols = stage_columns(summ.values())
+    header_end = len(md)
 
     # 1. per stage and method
     md.append('## 1. shellmesh per stage\n')
@@ -417,6 +505,7 @@ def cmd_report(raw, out_path=None):
             md.append('- ' + r['text'])
         md.append('')
 
+    md[header_end:header_end] = key_ratios(recs, summ, meta)
     text = '\n'.join(md) + '\n'
     sys.stdout.write(text)
     if out_path:
