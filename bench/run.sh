@@ -36,25 +36,29 @@ say() { echo "bench: $*" >&2; }
 emit() { echo "$1" >>"$RAW"; }
 note() { emit "$(jq -cn --arg t "$1" '{kind: "note", text: $t}')"; }
 
-# timed OUT ERR CMD...: runs CMD under GNU time; sets RC, WALL (s, ns clock), RSS (KB peak).
+# timed OUT ERR CMD...: runs CMD under GNU time; sets RC, WALL (s, ns clock), RSS (KB peak),
+# CPU (user + system s of the process and its children: less distorted than WALL when other
+# jobs share the cores).
 timed() {
     _out=$1 _err=$2
     shift 2
     _t0=$(date +%s.%N)
     set +e
-    "$TIME" -f '%M' -o "$TMP/time" "$@" >"$_out" 2>"$_err"
+    "$TIME" -f '%M %U %S' -o "$TMP/time" "$@" >"$_out" 2>"$_err"
     RC=$?
     set -e
     _t1=$(date +%s.%N)
     WALL=$(awk -v a="$_t0" -v b="$_t1" 'BEGIN { printf "%.6f", b - a }')
-    RSS=$(tail -n 1 "$TMP/time" | tr -cd '0-9')
+    RSS=$(tail -n 1 "$TMP/time" | awk 'NF == 3 { print $1 }')
+    CPU=$(tail -n 1 "$TMP/time" | awk 'NF == 3 { printf "%.2f", $2 + $3 }')
     [ -n "$RSS" ] || RSS=0
+    [ -n "$CPU" ] || CPU=0
 }
 
 slow() { awk -v w="$1" -v s="$SLOW" 'BEGIN { exit !(w > s) }'; }
 
 # ---- the machine and the tools, for the header of the tables
-cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -n 1)
+cpumodel=$(lscpu | sed -n 's/^Model name: *//p' | head -n 1)
 mem=$(free -g | awk '/^Mem:/ { print $2 }')
 load0=$(cut -d ' ' -f 1-3 /proc/loadavg)
 ver() { dpkg-query -W -f='${Version}' "$1" 2>/dev/null || echo '?'; }
@@ -113,10 +117,11 @@ ours() {
             return 0
         fi
         emit "$(jq -c --arg m "$_m" --arg mesh "$_name" --argjson n "$_n" --arg k "$_kind" \
-            --arg v "$_var" --argjson wall "$WALL" --argjson rss "$RSS" '
+            --arg v "$_var" --argjson wall "$WALL" --argjson rss "$RSS" --argjson cpu "$CPU" '
             def nums: with_entries(select(.value | type == "number"));
             {kind: $k, key: (if $k == "scale" then [$mesh, $n, $v] else [$m, $mesh, $n] end),
-             rc: 0, seconds: .seconds, wall: $wall, rss_kb: $rss, tets: .tets, fill: .fill,
+             rc: 0, seconds: .seconds, wall: $wall, cpu: $cpu, rss_kb: $rss, tets: .tets,
+             fill: .fill,
              overlap: .overlap, vertices: .surface_vertices, triangles: .surface_triangles,
              surface_volume: .surface_volume, mean_extrusion: .extrusion.mean,
              crossings: .validation.crossings_initial,
@@ -153,8 +158,9 @@ tetgen_run() {
         _tets=0
         [ -s "$TMP/tg.1.ele" ] && _tets=$(head -n 1 "$TMP/tg.1.ele" | awk '{ print $1 }')
         emit "$(jq -cn --arg mesh "$2" --arg k "$3" --argjson rc "$RC" --argjson wall "$WALL" \
-            --argjson rss "$RSS" --argjson tets "$_tets" \
-            '{kind: $k, key: [$mesh], rc: $rc, wall: $wall, rss_kb: $rss, tets: $tets}')"
+            --argjson rss "$RSS" --argjson tets "$_tets" --argjson cpu "$CPU" \
+            '{kind: $k, key: [$mesh], rc: $rc, wall: $wall, cpu: $cpu, rss_kb: $rss,
+              tets: $tets}')"
         [ "$RC" -eq 0 ] || { say "tetgen $2 failed: $(tail -c 300 "$TMP/tg.log")"; break; }
         slow "$WALL" && break
     done
@@ -182,8 +188,8 @@ EOF
         _vol='{}'
         [ "$_i" -eq 1 ] && _vol=$("$PY" "$TOOLS" tetvol "$TMP/gm.msh")
         emit "$(echo "$_vol" | jq -c --arg mesh "$2" --argjson wall "$WALL" --argjson rss "$RSS" \
-            --argjson depth "$3" --argjson sv "$4" \
-            '. + {kind: "gmsh", key: [$mesh], rc: 0, wall: $wall, rss_kb: $rss,
+            --argjson depth "$3" --argjson sv "$4" --argjson cpu "$CPU" \
+            '. + {kind: "gmsh", key: [$mesh], rc: 0, wall: $wall, cpu: $cpu, rss_kb: $rss,
                   depth: $depth, solid_volume: $sv}')"
         slow "$WALL" && break
     done
@@ -235,14 +241,15 @@ for f in $MESHES; do
                 line=$("$PY" -c "
 import re, sys
 for l in open('$TMP/sdf.out'):
-    m = re.search(r'(\d+)\s*x\s*(\d+)\s*x\s*(\d+)\s+([0-9.]+)', l)
+    m = re.search(r'(\d+)\s*x\s*(\d+)\s*x\s*(\d+)\s+([0-9.]+)(\s+[0-9.]+)?', l)
     if m and not l.startswith('mesh'):
-        a, b, c, s = m.groups(); print(int(a) * int(b) * int(c), s); break")
+        a, b, c, s, u = m.groups()
+        print(int(a) * int(b) * int(c), s, (u or 'null').strip()); break")
                 set -- $line
                 emit "$(jq -cn --arg mesh "$name" --argjson n "$n" --argjson nodes "$1" \
-                    --argjson s "$2" --argjson rss "$RSS" \
+                    --argjson s "$2" --argjson u "$3" --argjson rss "$RSS" \
                     '{kind: "ours_sdf", key: [$mesh, $n], nodes: $nodes, seconds: $s,
-                      rss_mb: ($rss / 1024)}')"
+                      cpu_seconds: $u, rss_mb: ($rss / 1024)}')"
                 continue
             fi
             say "bench_sdf $name N=$n failed: $(head -c 300 "$TMP/sdf.err")"
@@ -307,7 +314,7 @@ fi
 load1=$(cut -d ' ' -f 1-3 /proc/loadavg)
 elapsed=$(($(date +%s) - started))
 emit "$(jq -cn --arg cmd "${BENCH_CMD:-make bench}" --arg date "$(date -u '+%Y-%m-%d %H:%M UTC')" \
-    --arg machine "$cpu, $(nproc) cores, $mem GB RAM, $(uname -sr); load average $load0 at the start, $load1 at the end (the machine is shared)" \
+    --arg machine "$cpumodel, $(nproc) cores, $mem GB RAM, $(uname -sr); load average $load0 at the start, $load1 at the end (the machine is shared)" \
     --arg build "$BUILD (gcc $(gcc -dumpversion), -O2)" --arg commit "$commit" \
     --arg openvdb "$(ver libopenvdb-dev)" --arg sdfsrc "$sdf_source" --argjson ref "$REF" \
     --arg note "Peers: TetGen $(ver tetgen), Gmsh $(gmsh --version 2>&1 | tail -n 1), OpenVDB $(ver libopenvdb-dev), Embree $(ver libembree-dev). Runs per case: $RUNS, fewer when a run took over $SLOW s (OpenVDB dense at N >= 256: 1 run); the whole benchmark took $elapsed s." \

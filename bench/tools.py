@@ -181,6 +181,7 @@ def ours_summary(runs):
             stages.setdefault(k, []).append(v)
     return {'runs': len(ok), 'stages': {k: med(v) for k, v in stages.items()},
             'wall': med([r['wall'] for r in ok]), 'rss': max(r['rss_kb'] for r in ok) / 1024.0,
+            'cpu': med([r.get('cpu') for r in ok]),
             'tets': ok[0].get('tets'), 'fill': ok[0].get('fill'),
             'overlap': ok[0].get('overlap'), 'vertices': ok[0].get('vertices'),
             'triangles': ok[0].get('triangles'), 'mean_extrusion': ok[0].get('mean_extrusion'),
@@ -207,23 +208,32 @@ def key_ratios(recs, summ, meta):
                                                               else None)
     tg = group(recs, 'tetgen')
     gm = group(recs, 'gmsh')
-    r_tg, r_gm = [], []
+    r_tg, r_gm, c_tg, c_gm = [], [], [], []
     for (mesh,), runs in tg.items():
         o = summ.get((method, mesh, ref))
-        tw = med([r['wall'] for r in runs if r.get('rc') == 0])
-        gw = med([r['wall'] for r in gm.get((mesh,), []) if r.get('rc') == 0])
+        ok = [r for r in runs if r.get('rc') == 0]
+        gok = [r for r in gm.get((mesh,), []) if r.get('rc') == 0]
+        tw, tc = med([r['wall'] for r in ok]), med([r.get('cpu') for r in ok])
+        gw, gc = med([r['wall'] for r in gok]), med([r.get('cpu') for r in gok])
         if o and tw:
             ow = o['wall'] - (o['stages'].get('diagnostics') or 0.0)
             r_tg.append((mesh, ow / tw))
+            if tc and o.get('cpu'):
+                c_tg.append(o['cpu'] / tc)
             if gw:
                 r_gm.append((mesh, ow / gw))
+            if gc and o.get('cpu'):
+                c_gm.append(o['cpu'] / gc)
     if r_tg:
-        out.append('- Whole process at N = %s, without our diagnostics stage: ours / TetGen '
-                   '`-pYq` %s (median %.2f); ours / Gmsh one-layer extrusion %s (median %.2f).'
+        out.append('- Whole process at N = %s, wall time without our diagnostics stage: ours / '
+                   'TetGen `-pYq` %s (median %.2f; cpu ratio median %.2f); ours / Gmsh '
+                   'one-layer extrusion %s (median %.2f; cpu ratio median %.2f).'
                    % (ref, ', '.join('%s %.2f' % x for x in r_tg),
                       statistics.median(x[1] for x in r_tg),
+                      statistics.median(c_tg) if c_tg else float('nan'),
                       ', '.join('%s %.2f' % x for x in r_gm),
-                      statistics.median(x[1] for x in r_gm) if r_gm else float('nan')))
+                      statistics.median(x[1] for x in r_gm) if r_gm else float('nan'),
+                      statistics.median(c_gm) if c_gm else float('nan')))
     vdb = group(recs, 'vdb')
     osdf = group(recs, 'ours_sdf')
     for n in sorted({k[1] for k in osdf}):
@@ -231,14 +241,19 @@ def key_ratios(recs, summ, meta):
         for (mesh, nn), runs in osdf.items():
             d = next(iter(vdb.get((mesh, nn, 'dense'), [])), None)
             if nn == n and d and runs[0]['seconds']:
+                oc, dc = runs[0].get('cpu_seconds'), d.get('cpu_seconds')
                 rs.append((mesh, runs[0]['seconds'] / d['seconds'],
                            runs[0]['nodes'] / runs[0]['seconds'] / 1e6,
-                           d['voxels'] / d['seconds'] / 1e6))
+                           d['voxels'] / d['seconds'] / 1e6,
+                           oc / dc if oc and dc else None))
         if rs:
-            out.append('- Distance field at N = %d, ours / OpenVDB dense: %s (median %.2f); '
-                       'rates %.1f-%.1f M nodes/s ours, %.1f-%.1f M voxels/s OpenVDB.'
+            cr = [x[4] for x in rs if x[4] is not None]
+            out.append('- Distance field at N = %d, ours / OpenVDB dense (wall): %s (median '
+                       '%.2f; cpu ratio median %s); rates %.1f-%.1f M nodes/s ours, %.1f-%.1f '
+                       'M voxels/s OpenVDB.'
                        % (n, ', '.join('%s %.2f' % (x[0], x[1]) for x in rs),
-                          statistics.median(x[1] for x in rs), min(x[2] for x in rs),
+                          statistics.median(x[1] for x in rs),
+                          '%.2f' % statistics.median(cr) if cr else '-', min(x[2] for x in rs),
                           max(x[2] for x in rs), min(x[3] for x in rs), max(x[3] for x in rs)))
     b = osdf.get(('bunny', 256))
     if b:
@@ -363,48 +378,59 @@ def cmd_report(raw, out_path=None):
               'extrudes the surface along its normals, one layer, inward, split into 3 tets '
               'per prism, by a `.geo` script `Extrude { Surface{1}; Layers{1, -h}; }` '
               '(gmsh 4.8.4\'s boundary-layer extrusion of a discrete surface; h = our '
-              'mean extrusion length at the same N on that mesh). Gmsh checks nothing: its vol % is '
-              'the summed tet volume over the solid\'s volume, overlaps counted twice. '
-              'Both peers are timed as whole processes (read, mesh, write), like `wall` '
-              'for shellmesh; `ours -diag` is that wall minus our diagnostics stage (the '
-              'sampled fill and quality report, which the peers do not compute), and the '
-              'ratios use it. Ratios are ours / peer (below 1: we are faster).\n')
-    rows = []
+              'mean extrusion length at the same N on that mesh). Gmsh checks nothing: its '
+              'vol % is the summed tet volume over the solid\'s volume, overlaps counted '
+              'twice. All three are timed as whole processes (read, mesh, write). '
+              '`wall -diag` is our wall time minus our diagnostics stage (the sampled fill '
+              'and quality report, which the peers do not compute); the wall ratios use it. '
+              '`cpu` is user + system seconds of the process (ours on 2 threads, the peers '
+              'on 1), less distorted than wall time when other jobs share the cores; our '
+              'cpu includes the diagnostics, so the cpu ratios are upper bounds. '
+              'Ratios are ours / peer (below 1: we are faster).\n')
+    rows_t, rows_g = [], []
     for (mesh,), runs in tg.items():
         s = summ.get((sdf_method, mesh, ref))
-        t = runs[0] if runs else None
-        g = gm.get((mesh,), [None])[0]
-        tw = med([r['wall'] for r in runs if r.get('rc') == 0])
-        gw = med([r['wall'] for r in gm.get((mesh,), []) if r.get('rc') == 0])
+        ok = [r for r in runs if r.get('rc') == 0]
+        gok = [r for r in gm.get((mesh,), []) if r.get('rc') == 0]
+        g = gok[0] if gok else None
+        tw, tc = med([r['wall'] for r in ok]), med([r.get('cpu') for r in ok])
+        gw, gc = med([r['wall'] for r in gok]), med([r.get('cpu') for r in gok])
         ow = s['wall'] if s else None
         ow_nd = ow - (s['stages'].get('diagnostics') or 0.0) if s else None
-        rows.append([mesh, fmt(ow), fmt(ow_nd), fmt(s['tets']) if s else '-',
-                     fmt(s['rss'], 1) if s else '-',
-                     fmt(tw), fmt(t.get('tets')) if t else '-',
-                     fmt(max(r['rss_kb'] for r in runs) / 1024.0, 1),
-                     ratio(ow_nd, tw),
-                     fmt(gw), fmt(g.get('tets')) if g else '-',
-                     fmt(100 * g['volume'] / g['solid_volume'], 1) if g and g.get('volume')
-                     is not None else '-',
-                     fmt(g.get('inverted')) if g else '-', ratio(ow_nd, gw)])
-    md.append(table(['mesh', 'ours s', 'ours -diag s', 'ours tets', 'ours MB', 'TetGen s', 'TetGen tets',
-                     'TetGen MB', 'ours/TetGen', 'Gmsh s', 'Gmsh tets', 'Gmsh vol %',
-                     'Gmsh inverted', 'ours/Gmsh'], rows))
+        oc = s['cpu'] if s else None
+        ours_cols = [fmt(ow), fmt(ow_nd), fmt(oc), fmt(s['tets']) if s else '-',
+                     fmt(s['rss'], 1) if s else '-']
+        rows_t.append([mesh] + ours_cols +
+                      [fmt(tw), fmt(tc), fmt(ok[0].get('tets')) if ok else '-',
+                       fmt(max(r['rss_kb'] for r in ok) / 1024.0, 1) if ok else '-',
+                       ratio(ow_nd, tw), ratio(oc, tc)])
+        rows_g.append([mesh] + ours_cols +
+                      [fmt(gw), fmt(gc), fmt(g.get('tets')) if g else '-',
+                       fmt(max(r['rss_kb'] for r in gok) / 1024.0, 1) if gok else '-',
+                       fmt(100 * g['volume'] / g['solid_volume'], 1) if g and
+                       g.get('volume') is not None else '-',
+                       fmt(g.get('inverted')) if g else '-', ratio(ow_nd, gw), ratio(oc, gc)])
+    ours_head = ['mesh', 'ours wall', 'ours wall -diag', 'ours cpu', 'ours tets', 'ours MB']
+    md.append(table(ours_head + ['TetGen wall', 'TetGen cpu', 'TetGen tets', 'TetGen MB',
+                                 'ours/TetGen wall', 'ours/TetGen cpu'], rows_t))
+    md.append('')
+    md.append(table(ours_head + ['Gmsh wall', 'Gmsh cpu', 'Gmsh tets', 'Gmsh MB', 'Gmsh vol %',
+                                 'Gmsh inverted', 'ours/Gmsh wall', 'ours/Gmsh cpu'], rows_g))
     md.append('')
 
     # distance field vs OpenVDB
     vdb = group(recs, 'vdb')
     osdf = group(recs, 'ours_sdf')
     md.append('\n### Distance field: ours vs OpenVDB mesh-to-volume\n')
-    md.append('OpenVDB %s `tools::meshToVolume` (float grid, 2 TBB threads) at our voxel '
-              'size (h = longest bbox side / (N - 6), our padded grid), timing only the '
-              'conversion, median of the runs: **dense** = the whole interior '
+    md.append('OpenVDB %s `tools::meshToSignedDistanceField` (float grid, 2 TBB threads) at '
+              'our voxel size (h = longest bbox side / (N - 6), our padded grid), timing only '
+              'the conversion, median of the runs: **dense** = the whole interior '
               '(interior band = FLT_MAX) plus 3 voxels outside (our padding): everything an '
               'inward shell needs, but not the far exterior corners of our box, so it has '
               'fewer voxels than our grid has nodes; **narrow** = OpenVDB\'s usual 3-voxel '
               'band on both sides. Rates are grid nodes (ours: all nx ny nz nodes of the box; '
-              'VDB: its active voxels) per '
-              'second. Max error: in cells, at random active voxels against brute force '
+              'VDB: its active voxels) per second of wall time; cpu = CPU seconds of all '
+              'threads. Max error: in cells, at 1000 random active voxels against brute force '
               '(closest point over all triangles). Our SDF: %s.\n'
               % (meta.get('openvdb', '?'), meta.get('ours_sdf_source', '?')))
     rows = []
@@ -412,21 +438,25 @@ def cmd_report(raw, out_path=None):
         o = runs[0]
         d = next(iter(vdb.get((mesh, n, 'dense'), [])), None)
         nb = next(iter(vdb.get((mesh, n, 'narrow'), [])), None)
-        rows.append([mesh, n, fmt(o['nodes']), fmt(o['seconds']),
+        rows.append([mesh, n, fmt(o['nodes']), fmt(o['seconds']), fmt(o.get('cpu_seconds')),
                      fmt(o['nodes'] / o['seconds'] / 1e6, 1) if o['seconds'] else '-',
                      fmt(o.get('rss_mb'), 1),
                      fmt(d['voxels']) if d else '-', fmt(d['seconds']) if d else '-',
+                     fmt(d.get('cpu_seconds')) if d else '-',
                      fmt(d['voxels'] / d['seconds'] / 1e6, 1) if d else '-',
                      fmt(d['rss_kb'] / 1024.0, 1) if d else '-',
                      fmt(d.get('maxerr_cells')) if d else '-',
                      ratio(o['seconds'], d['seconds'] if d else None),
+                     ratio(o.get('cpu_seconds'), d.get('cpu_seconds') if d else None),
                      fmt(nb['voxels']) if nb else '-', fmt(nb['seconds']) if nb else '-',
                      ratio(o['seconds'], nb['seconds'] if nb else None)])
-    md.append(table(['mesh', 'N', 'our nodes', 'ours s', 'ours M/s', 'ours MB', 'VDB dense voxels',
-                     'VDB dense s', 'VDB M/s', 'VDB MB', 'VDB max err', 'ours/VDB dense',
-                     'VDB narrow voxels', 'VDB narrow s', 'ours/VDB narrow'], rows,
-                    ['l'] + ['r'] * 14))
+    md.append(table(['mesh', 'N', 'our nodes', 'ours s', 'ours cpu', 'ours M/s', 'ours MB',
+                     'VDB dense voxels', 'VDB dense s', 'VDB cpu', 'VDB M/s', 'VDB MB',
+                     'VDB max err', 'ours/VDB dense', 'cpu ratio', 'VDB narrow voxels',
+                     'VDB narrow s', 'ours/VDB narrow'], rows, ['l'] + ['r'] * 17))
     md.append('')
+    md.append('\nPeak memory of the VDB process includes about 40 MB of OpenVDB/TBB/Boost '
+              'libraries and the mesh; `grid_mb` in the raw results is the grid alone.\n')
 
     # 3. scaling
     sc = group(recs, 'scale')

@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <fstream>
 #include <limits>
 #include <memory>
@@ -114,6 +115,21 @@ double now()
     return std::chrono::duration<double>(clk::now().time_since_epoch()).count();
 }
 
+/* CPU seconds of all threads of the process */
+double cpu_now()
+{
+    timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
+
+double median(std::vector<double> v)
+{
+    std::sort(v.begin(), v.end());
+    size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
 void usage()
 {
     std::fprintf(stderr, "usage: vdb_sdf [-n RUNS] [-c SAMPLES] [-t THREADS] [-p PAD] "
@@ -198,18 +214,17 @@ int main(int argc, char **argv)
     auto xf = openvdb::math::Transform::createLinearTransform(h);
     xf->postTranslate(origin);
     std::vector<openvdb::Vec4I> quads;
-    std::vector<double> times;
+    std::vector<double> times, cpus;
     openvdb::FloatGrid::Ptr grid;
     for (int r = 0; r < runs; r++) {
         grid.reset();
-        double t0 = now();
+        double t0 = now(), c0 = cpu_now();
         grid = openvdb::tools::meshToSignedDistanceField<openvdb::FloatGrid>(*xf, m.pts, m.tris,
                                                                             quads, ex, in);
         times.push_back(now() - t0);
+        cpus.push_back(cpu_now() - c0);
     }
-    std::sort(times.begin(), times.end());
-    double med = times.size() % 2 ? times[times.size() / 2]
-                                  : 0.5 * (times[times.size() / 2 - 1] + times[times.size() / 2]);
+    double med = median(times), med_cpu = median(cpus);
 
     /* accuracy: |phi| at random active voxels against the brute-force distance */
     double maxerr = -1;
@@ -236,10 +251,11 @@ int main(int argc, char **argv)
             checked++;
         }
     }
-    std::printf("{\"voxels\": %llu, \"seconds\": %.6f, \"runs\": %d, \"h\": %.9g, "
+    std::printf("{\"voxels\": %llu, \"seconds\": %.6f, \"cpu_seconds\": %.6f, \"runs\": %d, "
+                "\"h\": %.9g, "
                 "\"ex_band\": %.6g, \"in_band\": %s, \"our_nodes\": %lld, \"grid_mb\": %.3f, "
                 "\"checked\": %lld, \"maxerr_cells\": %s, \"openvdb\": \"%s\"}\n",
-                (unsigned long long)grid->activeVoxelCount(), med, runs, h, double(ex),
+                (unsigned long long)grid->activeVoxelCount(), med, med_cpu, runs, h, double(ex),
                 dense ? "\"max\"" : "3", our_nodes, double(grid->memUsage()) / 1048576.0, checked,
                 maxerr < 0 ? "null" : std::to_string(maxerr).c_str(),
                 openvdb::getLibraryAbiVersionString());
