@@ -44,6 +44,7 @@ typedef struct sign_scene {
     int8_t *orient;       /* 3 per triangle: +1 if a ray along +axis enters through it */
     size_t ntri;          /* mesh + patch triangles */
     double *pv;           /* patch geometry: 3 * 3 * npatch corner coordinates (cells) */
+    double *pbox;         /* per patch triangle: bbox lo[3], hi[3], area (cells) */
     size_t npatch;
     size_t ncomp;
     double (*box)[6];     /* per boundary component: grown bbox lo[3], hi[3] (cells) */
@@ -351,7 +352,8 @@ static sm_status build_patches(const sm__sdf_ctx *c, const uint32_t *be, size_t 
     comp = sm_malloc_array(m->nv, sizeof *comp);
     ptri = sm_malloc_array(nbe, 3 * sizeof *ptri);
     s->pv = sm_malloc_array(nbe, 9 * sizeof *s->pv);
-    if (!par || !comp || !ptri || !s->pv) {
+    s->pbox = sm_malloc_array(nbe, 7 * sizeof *s->pbox);
+    if (!par || !comp || !ptri || !s->pv || !s->pbox) {
         st = SM_ENOMEM;
         goto done;
     }
@@ -413,7 +415,12 @@ static sm_status build_patches(const sm__sdf_ctx *c, const uint32_t *be, size_t 
         nx = e1[1] * e2[2] - e1[2] * e2[1];
         ny = e1[2] * e2[0] - e1[0] * e2[2];
         nz = e1[0] * e2[1] - e1[1] * e2[0];
-        area[k] += 0.5 * sqrt(nx * nx + ny * ny + nz * nz);
+        for (a = 0; a < 3; a++) {
+            s->pbox[7 * i + (size_t)a] = fmin(p0[a], fmin(p1[a], p2[a]));
+            s->pbox[7 * i + 3 + (size_t)a] = fmax(p0[a], fmax(p1[a], p2[a]));
+        }
+        s->pbox[7 * i + 6] = 0.5 * sqrt(nx * nx + ny * ny + nz * nz);
+        area[k] += s->pbox[7 * i + 6];
     }
     /* A patch of area A seen from distance d spans a solid angle <= A / d^2. Outside every
      * box grown by R = sqrt(ncomp A / 2 pi) each component adds < 1 / (2 ncomp) to |w_P|,
@@ -537,8 +544,23 @@ done:
     return st;
 }
 
-/* w_P at the nodes inside the patch boxes; the decision there becomes count - w_P >= 1/2.
- * Bit 7 marks a node decided here, bit 6 is its inside flag. */
+/* Upper bound of one patch triangle's |solid angle| / 4 pi at x: area / (4 pi d^2) with d the
+ * distance from x to the triangle's bbox (infinite inside the bbox). */
+static double patch_bound(const double *bb, const double x[3])
+{
+    double d2 = 0.0, e;
+    int a;
+    for (a = 0; a < 3; a++) {
+        e = bb[a] - x[a] > x[a] - bb[3 + a] ? bb[a] - x[a] : x[a] - bb[3 + a];
+        if (e > 0.0)
+            d2 += e * e;
+    }
+    return d2 > 0.0 ? bb[6] / (4.0 * M_PI * d2) : HUGE_VAL;
+}
+
+/* Nodes inside the patch boxes whose per-triangle bound allows |w_P| >= 1/2 get the exact
+ * w_P; the decision there is count - w_P >= 1/2. Bit 7 marks a node decided here, bit 6 is
+ * its inside flag; all other nodes keep the integer count's decision. */
 static sm_status patch_correction(const sm__sdf_ctx *c, const sign_scene *s, uint8_t *votes)
 {
     const int n[3] = {c->nx, c->ny, c->nz};
@@ -562,9 +584,16 @@ static sm_status patch_correction(const sm__sdf_ctx *c, const sign_scene *s, uin
             for (j = lo[1]; j <= hi[1]; j++)
                 for (i = lo[0]; i <= hi[0]; i++) {
                     size_t q = (size_t)i + (size_t)c->nx * ((size_t)j + (size_t)c->ny * (size_t)k);
-                    double x[3] = {i, j, (double)k}, w = 0.0;
+                    double x[3] = {i, j, (double)k}, w = 0.0, bound = 0.0;
                     size_t t;
                     if (votes[q] & 0x80)
+                        continue;
+                    /* a patch triangle of area A at bbox distance d adds at most
+                     * A / (4 pi d^2) to |w_P|; below 1/2 in all the integer count decides
+                     * (most nodes of the box), else sum the solid angles */
+                    for (t = 0; t < s->npatch && bound < 0.5; t++)
+                        bound += patch_bound(s->pbox + 7 * t, x);
+                    if (bound < 0.5)
                         continue;
                     for (t = 0; t < s->npatch; t++)
                         w += solid_angle(x, s->pv + 9 * t);
@@ -635,6 +664,7 @@ done:
     sm_free(apex);
     sm_free(s.orient);
     sm_free(s.pv);
+    sm_free(s.pbox);
     sm_free(s.box);
     return st;
 }
