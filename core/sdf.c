@@ -248,7 +248,7 @@ static sm_status grid_place(const sm_mesh *m, const sm_sdf_opts *o, sm_grid *g, 
         }
     }
     if (!(L > 0.0) || !isfinite(L)) {
-        sm_report_error(r, "sdf: mesh bounding box has zero extent");
+        sm_report_error(r, "sdf: mesh bounding box has %s extent", L > 0.0 ? "infinite" : "zero");
         return SM_EDEGENERATE;
     }
     g->h = L / (double)(o->resolution - 2 * o->padding);
