@@ -925,10 +925,19 @@ sm_status sm_sdf_build(const sm_mesh *m, const sm_sdf_opts *o, const sm_progress
         tri_prepare(&T[li], c.v + 3 * (size_t)ti[0], c.v + 3 * (size_t)ti[1],
                     c.v + 3 * (size_t)ti[2]);
     }
+    /* in slabs of 4 M nodes with a cancel check between them: at N = 512 the first touch of
+     * the arrays alone takes seconds */
+    for (size_t s0 = 0; s0 < n; s0 += (size_t)1 << 22) {
+        long s1 = (long)(s0 + ((size_t)1 << 22) < n ? s0 + ((size_t)1 << 22) : n);
+        if (sm_progress_canceled(p)) {
+            st = SM_ECANCELED;
+            goto done;
+        }
 #pragma omp parallel for schedule(static) num_threads(c.threads)
-    for (li = 0; li < (long)n; li++) {
-        c.d2[li] = FLT_MAX;
-        c.tri[li] = -1;
+        for (li = (long)s0; li < s1; li++) {
+            c.d2[li] = FLT_MAX;
+            c.tri[li] = -1;
+        }
     }
     sm_progress_update(p, "sdf", 0.05);
 
