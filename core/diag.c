@@ -267,6 +267,118 @@ static sm_status sm__missing_faces(const sm_mesh *s, const sm_tetmesh *m, size_t
     return SM_OK;
 }
 
+static uint32_t sm__uf_find(uint32_t *p, uint32_t x)
+{
+    while (p[x] != x) {
+        p[x] = p[p[x]];
+        x = p[x];
+    }
+    return x;
+}
+
+/* Connected (6-neighbour) regions of interior samples that no tet covers: count, and the
+ * largest SM_DIAG_MAX_VOIDS with volume, centroid and bounding box. */
+static sm_status sm__void_regions(const sm__grid3 *g, const unsigned char *inside,
+                                  const uint16_t *cover, sm_diag *d)
+{
+    const size_t nx = (size_t)g->n[0], ny = (size_t)g->n[1], nz = (size_t)g->n[2];
+    const size_t ns = nx * ny * nz;
+    uint32_t *parent = NULL, *slot = NULL;
+    double (*acc)[10] = NULL; /* count, sum x y z, lo xyz, hi xyz */
+    size_t nreg = 0;
+    sm_status st = SM_OK;
+    d->void_regions = 0;
+    d->nvoids = 0;
+    if (ns > UINT32_MAX)
+        return SM_OK;
+    parent = sm_malloc_array(ns, sizeof(uint32_t));
+    if (!parent)
+        return SM_ENOMEM;
+    for (size_t i = 0; i < ns; i++)
+        parent[i] = (uint32_t)i;
+#define SM__VOID(i) (inside[i] && cover[i] == 0)
+    for (size_t z = 0; z < nz; z++)
+        for (size_t y = 0; y < ny; y++)
+            for (size_t x = 0; x < nx; x++) {
+                size_t i = x + nx * (y + ny * z);
+                if (!SM__VOID(i))
+                    continue;
+                if (x > 0 && SM__VOID(i - 1)) {
+                    uint32_t a = sm__uf_find(parent, (uint32_t)i), b = sm__uf_find(parent, (uint32_t)(i - 1));
+                    if (a != b) parent[a] = b;
+                }
+                if (y > 0 && SM__VOID(i - nx)) {
+                    uint32_t a = sm__uf_find(parent, (uint32_t)i), b = sm__uf_find(parent, (uint32_t)(i - nx));
+                    if (a != b) parent[a] = b;
+                }
+                if (z > 0 && SM__VOID(i - nx * ny)) {
+                    uint32_t a = sm__uf_find(parent, (uint32_t)i), b = sm__uf_find(parent, (uint32_t)(i - nx * ny));
+                    if (a != b) parent[a] = b;
+                }
+            }
+    slot = sm_malloc_array(ns, sizeof(uint32_t));
+    if (!slot) {
+        st = SM_ENOMEM;
+        goto out;
+    }
+    for (size_t i = 0; i < ns; i++)
+        if (SM__VOID(i) && sm__uf_find(parent, (uint32_t)i) == i)
+            slot[i] = (uint32_t)nreg++;
+    d->void_regions = nreg;
+    if (nreg == 0)
+        goto out;
+    acc = sm_calloc_array(nreg, sizeof *acc);
+    if (!acc) {
+        st = SM_ENOMEM;
+        goto out;
+    }
+    for (size_t i = 0; i < ns; i++) {
+        double p[3];
+        double *a;
+        if (!SM__VOID(i))
+            continue;
+        a = acc[slot[sm__uf_find(parent, (uint32_t)i)]];
+        p[0] = g->lo[0] + ((double)(i % nx) + 0.5) * g->h;
+        p[1] = g->lo[1] + ((double)((i / nx) % ny) + 0.5) * g->h;
+        p[2] = g->lo[2] + ((double)(i / (nx * ny)) + 0.5) * g->h;
+        if (a[0] == 0)
+            for (int k = 0; k < 3; k++)
+                a[4 + k] = a[7 + k] = p[k];
+        a[0] += 1;
+        for (int k = 0; k < 3; k++) {
+            a[1 + k] += p[k];
+            a[4 + k] = fmin(a[4 + k], p[k]);
+            a[7 + k] = fmax(a[7 + k], p[k]);
+        }
+    }
+#undef SM__VOID
+    /* the largest regions, by selection (few) */
+    for (size_t k = 0; k < SM_DIAG_MAX_VOIDS && k < nreg; k++) {
+        size_t best = SIZE_MAX;
+        for (size_t r = 0; r < nreg; r++)
+            if (acc[r][0] > 0 && (best == SIZE_MAX || acc[r][0] > acc[best][0]))
+                best = r;
+        if (best == SIZE_MAX)
+            break;
+        {
+            sm_void_region *v = &d->voids[d->nvoids++];
+            double n = acc[best][0];
+            v->volume = n * g->h * g->h * g->h;
+            for (int c = 0; c < 3; c++) {
+                v->centroid[c] = acc[best][1 + c] / n;
+                v->lo[c] = acc[best][4 + c] - 0.5 * g->h;
+                v->hi[c] = acc[best][7 + c] + 0.5 * g->h;
+            }
+        }
+        acc[best][0] = -1;
+    }
+out:
+    sm_free(parent);
+    sm_free(slot);
+    sm_free(acc);
+    return st;
+}
+
 sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int samples,
                           const sm_progress *p, sm_diag *d, sm_report *r)
 {
@@ -379,6 +491,9 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
         nfill += cover[i] >= 1;
         nover += cover[i] >= 2;
     }
+    st = sm__void_regions(&g, inside, cover, d);
+    if (st != SM_OK)
+        goto done;
     for (size_t t = 0; t < m->ntet; t++) {
         int l = m->layer[t];
         if (l >= 0 && l < SM_DIAG_MAX_LAYERS)

@@ -18,6 +18,24 @@ typedef struct sm_stage_time {
     double seconds;
 } sm_stage_time;
 
+#define SM_DIAG_MAX_VOIDS 8      /* largest void regions reported */
+#define SM_DIAG_MAX_OVERLAPS 16  /* overlap locations reported */
+
+typedef struct sm_void_region {
+    double volume;               /* samples * spacing^3 */
+    double centroid[3];
+    double lo[3], hi[3];         /* bounding box of the region's samples */
+} sm_void_region;
+
+typedef struct sm_overlap_site {
+    uint32_t tet_a, tet_b;       /* tets of the two offending boundary faces (raw shell) */
+    double at[3];                /* midpoint of the two tets' centroids */
+} sm_overlap_site;
+
+typedef struct sm_layer_thickness {
+    double min, mean, max;       /* mesh units */
+} sm_layer_thickness;
+
 typedef struct sm_diag {
     size_t surface_vertices, surface_triangles;
     size_t points, tets;
@@ -43,6 +61,16 @@ typedef struct sm_diag {
     int repair_enabled, repair_rounds;
     size_t crossings_initial, crossings_final, surface_crossings, repair_shortened;
     double raw_tet_volume;      /* before the overlap repair */
+    size_t noverlap_sites;      /* <= SM_DIAG_MAX_OVERLAPS, found in the raw shell */
+    sm_overlap_site overlap_sites[SM_DIAG_MAX_OVERLAPS];
+    /* voids: 6-connected regions of interior samples covered by no tet */
+    size_t void_regions;
+    size_t nvoids;              /* <= SM_DIAG_MAX_VOIDS, largest first */
+    sm_void_region voids[SM_DIAG_MAX_VOIDS];
+    /* thickness per layer, and the kept share of the method's own extrusion length (its
+     * estimate of the distance to the medial structure) after the slope limit and repair */
+    sm_layer_thickness layer_thickness[SM_DIAG_MAX_LAYERS];
+    double kept_min, kept_mean;
     int nstages;
     sm_stage_time stages[SM_DIAG_MAX_STAGES];
 } sm_diag;

@@ -38,6 +38,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     double *len0 = NULL, *good = NULL, *fail = NULL;
     sm_tetmesh *tm = NULL, *best = NULL;
     sm_validate_result vr;
+    size_t pairs[2 * SM_DIAG_MAX_OVERLAPS];
     int have_good = 0, grow_steps = 0, shrink_rounds = 0;
 
     *out = NULL;
@@ -76,13 +77,29 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             st = SM_ENOMEM;
             goto done;
         }
-        st = sm_validate_shell(tm, bad, &vr, NULL, 0);
+        st = sm_validate_shell(tm, bad, &vr, round == 0 ? pairs : NULL,
+                               round == 0 ? SM_DIAG_MAX_OVERLAPS : 0);
         if (st != SM_OK)
             goto done;
         vst->rounds = round + 1;
         valid = vr.crossing_pairs == 0 && vr.inverted_tets == 0 && vr.flat_tets == 0 &&
                 vr.wrapped_components == 0 && vr.folded_edges == 0 && vr.folded_points == 0;
         if (round == 0) {
+            vst->nsites = vr.crossing_pairs < SM_DIAG_MAX_OVERLAPS ? vr.crossing_pairs
+                                                                   : SM_DIAG_MAX_OVERLAPS;
+            for (size_t k = 0; k < vst->nsites; k++) {
+                sm_overlap_site *o2 = &vst->sites[k];
+                o2->tet_a = (uint32_t)pairs[2 * k];
+                o2->tet_b = (uint32_t)pairs[2 * k + 1];
+                for (int c = 0; c < 3; c++) {
+                    double sa = 0, sb = 0;
+                    for (int q = 0; q < 4; q++) {
+                        sa += tm->p[3 * (size_t)tm->tet[4 * (size_t)o2->tet_a + (size_t)q] + (size_t)c];
+                        sb += tm->p[3 * (size_t)tm->tet[4 * (size_t)o2->tet_b + (size_t)q] + (size_t)c];
+                    }
+                    o2->at[c] = (sa + sb) / 8.0;
+                }
+            }
             vst->initial_crossings = vr.crossing_pairs + vr.wrapped_components +
                                      vr.folded_edges + vr.folded_points;
             vst->initial_inverted = vr.inverted_tets + vr.flat_tets;

@@ -16,6 +16,8 @@ typedef struct sm_makevalid_stats {
     size_t final_inverted;
     size_t surface_crossings;   /* crossings within the input surface (cannot be repaired) */
     double raw_volume;          /* tet volume of the raw (unrepaired) shell */
+    size_t nsites;              /* crossing face pairs of the raw shell, located */
+    sm_overlap_site sites[SM_DIAG_MAX_OVERLAPS];
     double final_volume;
 } sm_makevalid_stats;
 

@@ -125,6 +125,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sm_shell_opts sho;
     sm_shell_stats sst;
     sm_makevalid_stats mv;
+    double *len_method = NULL; /* the method's own lengths, before the slope limit */
     double t0, lo[3], hi[3], diag;
 
     *out = NULL;
@@ -187,6 +188,12 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sho.spacing = p->spacing;
     sho.ratio = p->ratio;
     sho.weld_tol = p->weld_tol * grid->h;
+    len_method = sm_malloc_array(ex->nv, sizeof(double));
+    if (!len_method) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    memcpy(len_method, ex->len, ex->nv * sizeof(double));
     {
         size_t limited = sm_extrusion_limit_slope(res->surface, ex, p->slope);
         res->diag.slope_limited = limited;
@@ -206,6 +213,36 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     res->diag.surface_crossings = mv.surface_crossings;
     res->diag.repair_shortened = mv.shortened_vertices;
     res->diag.raw_tet_volume = mv.raw_volume;
+    res->diag.noverlap_sites = mv.nsites;
+    memcpy(res->diag.overlap_sites, mv.sites, sizeof mv.sites);
+    {
+        /* thickness per layer, and the share of the method's own length that was kept */
+        double s[SM_DIAG_MAX_LAYERS + 1], kmin = 1e300, ksum = 0;
+        size_t kn = 0;
+        sm_shell_layer_fractions(p->layers, p->spacing, p->ratio, s);
+        for (int l = 0; l < p->layers && l < SM_DIAG_MAX_LAYERS; l++) {
+            sm_layer_thickness *lt = &res->diag.layer_thickness[l];
+            double f = s[l + 1] - s[l], sum = 0;
+            lt->min = 1e300;
+            lt->max = 0;
+            for (size_t i = 0; i < ex->nv; i++) {
+                double th = f * ex->len[i];
+                sum += th;
+                lt->min = fmin(lt->min, th);
+                lt->max = fmax(lt->max, th);
+            }
+            lt->mean = ex->nv ? sum / (double)ex->nv : 0;
+        }
+        for (size_t i = 0; i < ex->nv; i++)
+            if (len_method[i] > 0) {
+                double k = ex->len[i] / len_method[i];
+                kmin = fmin(kmin, k);
+                ksum += k;
+                kn++;
+            }
+        res->diag.kept_min = kn ? kmin : 1.0;
+        res->diag.kept_mean = kn ? ksum / (double)kn : 1.0;
+    }
     st = sm__inner_surface(res->surface, ex, &res->inner);
     if (st != SM_OK)
         goto done;
@@ -247,6 +284,7 @@ done:
     if (st != SM_OK && st != SM_ECANCELED && r && !r->error[0])
         sm_report_error(r, "%s", sm_status_str(st));
     sm_grid_destroy(grid);
+    sm_free(len_method);
     sm_extrusion_destroy(ex);
     sm_result_destroy(res);
     return st;

@@ -32,6 +32,20 @@ static cJSON *size_array(const size_t *v, size_t n)
     return a;
 }
 
+static cJSON *vec3(const double v[3])
+{
+    cJSON *a = cJSON_CreateArray();
+    for (int k = 0; a && k < 3; k++) {
+        cJSON *it = sm__json_number(v[k]);
+        if (!it || !cJSON_AddItemToArray(a, it)) {
+            cJSON_Delete(it);
+            cJSON_Delete(a);
+            return NULL;
+        }
+    }
+    return a;
+}
+
 static int add_obj(cJSON *o, const char *k, cJSON *child)
 {
     if (!child)
@@ -141,6 +155,59 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "surface_crossings", (double)d->surface_crossings);
     ok = ok && add_num(sub, "shortened_vertices", (double)d->repair_shortened);
     ok = ok && add_num(sub, "raw_tet_volume", d->raw_tet_volume);
+    {
+        cJSON *arr = cJSON_CreateArray();
+        ok = ok && add_obj(sub, "overlap_sites", arr);
+        for (size_t i = 0; ok && i < d->noverlap_sites; i++) {
+            cJSON *it = cJSON_CreateObject();
+            ok = it && cJSON_AddItemToArray(arr, it);
+            if (!ok) {
+                cJSON_Delete(it);
+                break;
+            }
+            ok = add_num(it, "tet_a", (double)d->overlap_sites[i].tet_a);
+            ok = ok && add_num(it, "tet_b", (double)d->overlap_sites[i].tet_b);
+            ok = ok && add_obj(it, "at", vec3(d->overlap_sites[i].at));
+        }
+    }
+
+    ok = ok && add_obj(o, "voids", sub = cJSON_CreateObject());
+    ok = ok && add_num(sub, "regions", (double)d->void_regions);
+    {
+        cJSON *arr = cJSON_CreateArray();
+        ok = ok && add_obj(sub, "largest", arr);
+        for (size_t i = 0; ok && i < d->nvoids; i++) {
+            cJSON *it = cJSON_CreateObject();
+            ok = it && cJSON_AddItemToArray(arr, it);
+            if (!ok) {
+                cJSON_Delete(it);
+                break;
+            }
+            ok = add_num(it, "volume", d->voids[i].volume);
+            ok = ok && add_obj(it, "centroid", vec3(d->voids[i].centroid));
+            ok = ok && add_obj(it, "bbox_min", vec3(d->voids[i].lo));
+            ok = ok && add_obj(it, "bbox_max", vec3(d->voids[i].hi));
+        }
+    }
+
+    ok = ok && add_obj(o, "thickness", sub = cJSON_CreateObject());
+    ok = ok && add_num(sub, "kept_min", d->kept_min);
+    ok = ok && add_num(sub, "kept_mean", d->kept_mean);
+    {
+        cJSON *arr = cJSON_CreateArray();
+        ok = ok && add_obj(sub, "per_layer", arr);
+        for (int l = 0; ok && l < d->layers && l < SM_DIAG_MAX_LAYERS; l++) {
+            cJSON *it = cJSON_CreateObject();
+            ok = it && cJSON_AddItemToArray(arr, it);
+            if (!ok) {
+                cJSON_Delete(it);
+                break;
+            }
+            ok = add_num(it, "min", d->layer_thickness[l].min);
+            ok = ok && add_num(it, "mean", d->layer_thickness[l].mean);
+            ok = ok && add_num(it, "max", d->layer_thickness[l].max);
+        }
+    }
 
     ok = ok && add_obj(o, "sampling", sub = cJSON_CreateObject());
     ok = ok && add_num(sub, "samples_inside", (double)d->samples_inside);
