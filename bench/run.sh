@@ -3,7 +3,7 @@
 # same run, scaling with triangles and resolution, Embree ray throughput. Prints Markdown
 # tables and writes them to docs/BENCHMARKS.md. Run by `make bench`; BUILD = build folder.
 # Knobs (environment): BENCH_RUNS (3) runs per case, BENCH_SLOW (2.5) seconds after which a
-# case is not repeated, BENCH_TIMEOUT (75) seconds after which a CLI run is stopped,
+# case is not repeated, BENCH_TIMEOUT (60) seconds after which a CLI run is stopped,
 # BENCH_RES ("64 128 256"), BENCH_METHODS (all the CLI accepts), BENCH_MESHES
 # (tests/data/*.obj), BENCH_SCALING (1; 0 skips part 3), BENCH_OUT (docs/BENCHMARKS.md).
 set -eu
@@ -13,7 +13,7 @@ ROOT=$(pwd)
 CLI="$ROOT/$BUILD/shellmesh"
 RUNS=${BENCH_RUNS:-3}
 SLOW=${BENCH_SLOW:-2.5}
-LIMIT=${BENCH_TIMEOUT:-75}
+LIMIT=${BENCH_TIMEOUT:-60}
 RES=${BENCH_RES:-64 128 256}
 MESHES=${BENCH_MESHES:-$(ls tests/data/*.obj)}
 OUT=${BENCH_OUT:-docs/BENCHMARKS.md}
@@ -283,7 +283,13 @@ if [ "${BENCH_SCALING:-1}" != 0 ] && [ -f tests/data/bunny.obj ]; then
         for n in $RES; do
             say "scaling $name N=$n"
             # a default run stopped at one N: the budget is spent, skip the higher ones
-            if [ "$STOPPED" -eq 0 ]; then
+            # the bunny's default runs of part 1 are the same command: reuse them
+            jq -c --arg m "$first" --argjson n "$n" 'select(.kind == "ours" and
+                .key == [$m, "bunny", $n]) | .kind = "scale" | .key = ["bunny", $n, "default"]' \
+                "$RAW" >"$TMP/reuse.jsonl"
+            if [ "$name" = bunny ] && [ -s "$TMP/reuse.jsonl" ]; then
+                cat "$TMP/reuse.jsonl" >>"$RAW"
+            elif [ "$STOPPED" -eq 0 ]; then
                 ours "$first" "$TMP/$name.obj" "$name" "$n" scale
             else
                 emit "$(jq -cn --arg mesh "$name" --argjson n "$n" \

@@ -262,6 +262,15 @@ def key_ratios(recs, summ, meta):
                    % (b[0]['seconds'], '{:,}'.format(b[0]['nodes']),
                       b[0]['nodes'] / b[0]['seconds'] / 1e6, b[0].get('rss_mb') or 0,
                       meta.get('ours_sdf_source', '?').split(';')[0].split(' (')[0]))
+    nmax = max((k[2] for k in summ), default=None)
+    mem = [(k[0], k[1], sm['rss']) for k, sm in summ.items() if sm and k[2] == nmax]
+    for m in sorted({x[0] for x in mem}):
+        mm = max((x for x in mem if x[0] == m), key=lambda x: x[2])
+        nodes = next(iter(osdf.get((mm[1], nmax), [])), {}).get('nodes')
+        out.append('- Peak memory at N = %s, method %s: at most %.0f MB (%s)%s.'
+                   % (nmax, m, mm[2], mm[1], '; its float32 field alone is %.0f MB (%s nodes '
+                      'x 4 bytes)' % (nodes * 4 / 1048576.0, '{:,}'.format(nodes))
+                      if nodes else ''))
     by = {}
     for (m, mesh, n), sm in summ.items():
         if sm and m == method:
