@@ -390,6 +390,7 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     size_t ns, nin = 0, nfill = 0, nover = 0, inverted = 0, rr_low = 0;
     double tvol = 0, dmin = 180, dmax = 0, dsum = 0, rrmin = 1e300, rrsum = 0;
     size_t hist[SM_DIAG_HIST_BINS] = {0};
+    size_t rrhist[10] = {0};
     size_t tpl[SM_DIAG_MAX_LAYERS] = {0};
     (void)r;
 
@@ -449,6 +450,13 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
         rrsum += rr;
         if (rr < rrmin) rrmin = rr;
         if (rr < 0.1) rr_low++;
+        {
+            int b = (int)(rr * 10.0);
+            if (b > 9) b = 9;
+            if (b < 0) b = 0;
+#pragma omp atomic
+            rrhist[b]++;
+        }
         for (int b = 0; b < SM_DIAG_HIST_BINS; b++)
             if (hloc[b]) {
 #pragma omp atomic
@@ -526,6 +534,7 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     d->min_radius_ratio = m->ntet ? rrmin : 0;
     d->mean_radius_ratio = m->ntet ? rrsum / (double)m->ntet : 0;
     d->radius_ratio_below_01 = rr_low;
+    memcpy(d->radius_ratio_hist, rrhist, sizeof rrhist);
     st = sm__missing_faces(surface, m, &d->boundary_faces_missing);
     sm_progress_update(p, "diagnostics", 1.0);
 done:

@@ -52,6 +52,7 @@ typedef struct sm_diag {
     size_t dihedral_hist[SM_DIAG_HIST_BINS];
     double min_radius_ratio, mean_radius_ratio;  /* 3 r_in / R_circ, 1 = regular */
     size_t radius_ratio_below_01;
+    size_t radius_ratio_hist[10];       /* 10 bins of 0.1 over [0, 1] */
     /* extrusion */
     double min_extrusion, mean_extrusion, max_extrusion;   /* mesh units */
     size_t zero_extrusions;

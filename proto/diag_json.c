@@ -132,6 +132,7 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "min", d->min_radius_ratio);
     ok = ok && add_num(sub, "mean", d->mean_radius_ratio);
     ok = ok && add_num(sub, "below_0_1", (double)d->radius_ratio_below_01);
+    ok = ok && add_obj(sub, "histogram", size_array(d->radius_ratio_hist, 10));
 
     ok = ok && add_obj(o, "extrusion", sub = cJSON_CreateObject());
     ok = ok && add_num(sub, "min", d->min_extrusion);

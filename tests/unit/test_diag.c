@@ -117,6 +117,7 @@ static void test_regular_tet_quality(void)
     CHECK_NEAR(d.min_radius_ratio, 1.0, 1e-9);
     CHECK_NEAR(d.fill, 1.0, d.fill_error_bound);
     CHECK_EQ(d.dihedral_hist[7], 6);
+    CHECK_EQ(d.radius_ratio_hist[9], 1);
     CHECK_EQ(d.boundary_faces_missing, 0);
     /* flip the tet: it counts as inverted and covers nothing */
     { uint32_t x = tm->tet[2]; tm->tet[2] = tm->tet[3]; tm->tet[3] = x; }
