@@ -219,7 +219,8 @@ static void exact_check(const sm_mesh *m, const sm_grid *g, double *maxerr, long
             for (int ii = 0; ii < g->nx; ii++) {
                 struct RTCPointQuery q;
                 pq_data d;
-                double phi = fabs(g->phi[(size_t)ii + (size_t)g->nx * ((size_t)j + (size_t)g->ny * (size_t)k)]);
+                size_t qi = (size_t)ii + (size_t)g->nx * ((size_t)j + (size_t)g->ny * (size_t)k);
+                double phi = fabs(g->phi[qi]);
                 double err;
                 d.m = m;
                 d.x[0] = g->origin[0] + g->h * ii;
@@ -320,8 +321,8 @@ int main(int argc, char **argv)
                     continue;
                 }
                 n = (size_t)g->nx * g->ny * g->nz;
-                printf("%-12s %4d %3d %4dx%3dx%3d %8.3f %7.3f |      %6.3f %6.3f %6.3f %6.3f | %8.2f",
-                       base, res[ir], threads[it], g->nx, g->ny, g->nz, t1 - t0, c1 - c0,
+                printf("%-12s %4d %3d %4dx%3dx%3d %8.3f %7.3f |      %6.3f %6.3f %6.3f %6.3f | "
+                       "%8.2f", base, res[ir], threads[it], g->nx, g->ny, g->nz, t1 - t0, c1 - c0,
                        s.band - c0, s.sweep - s.band, s.refine - s.sweep, s.end - s.refine,
                        (double)n / (t1 - t0) * 1e-6);
                 if (samples) {

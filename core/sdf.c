@@ -723,9 +723,10 @@ static int refine_node(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A, uint8
 
     if (interior && first) {
         const ptrdiff_t sy = c->nx, sz = (ptrdiff_t)c->nx * c->ny;
-        if (c->tri[q - 1] == t0 && c->tri[q + 1] == t0 && c->tri[(ptrdiff_t)q - sy] == t0 &&
-            c->tri[(ptrdiff_t)q + sy] == t0 && c->tri[(ptrdiff_t)q - sz] == t0 && c->tri[(ptrdiff_t)q + sz] == t0)
-            interior = 2;
+        const int32_t *tq = c->tri + q;
+        if (tq[-1] == t0 && tq[1] == t0 && tq[-sy] == t0 && tq[sy] == t0 && tq[-sz] == t0 &&
+            tq[sz] == t0)
+            interior = 2;   /* all 6 axis neighbours agree: see the descent below */
     }
     if (interior == 1) {
         uint32_t any = 0;
