@@ -16,7 +16,9 @@ struct sm_rstream {
     int done;                 /* writer finished */
     int gone;                 /* reader released */
     sm_status st;
-    const sm_tetmesh *mesh;
+    sm_rstream_produce_fn produce;
+    void *ctx;
+    const sm_tetmesh *mesh;   /* sm_rstream_start: the producer is write_mesh(s) */
     sm_tet_format fmt;
     sm_rstream_hooks hooks;
 };
@@ -63,11 +65,17 @@ static int sink_write(void *ud, const void *buf, size_t n)
     return 0;
 }
 
+static sm_status write_mesh(void *ctx, const sm_sink *sink)
+{
+    sm_rstream *s = ctx;
+    return sm_write_tets(s->mesh, s->fmt, sink);
+}
+
 static void *writer_main(void *arg)
 {
     sm_rstream *s = arg;
     sm_sink sink = {sink_write, s};
-    sm_status st = sm_write_tets(s->mesh, s->fmt, &sink);
+    sm_status st = s->produce(s->ctx, &sink);
     int wake = 0, last;
     pthread_mutex_lock(&s->mu);
     s->done = 1;
@@ -85,31 +93,30 @@ static void *writer_main(void *arg)
     return NULL;
 }
 
-sm_status sm_rstream_start(const sm_tetmesh *m, sm_tet_format f, size_t cap,
-                           const sm_rstream_hooks *hooks, sm_rstream **out)
+/* Allocates the stream; the caller fills the producer and starts the thread. */
+static sm_rstream *stream_new(size_t cap, const sm_rstream_hooks *hooks)
 {
-    sm_rstream *s;
-    pthread_t th;
-    pthread_attr_t attr;
-    int rc;
-    *out = NULL;
-    if (cap == 0)
-        return SM_EINVAL;
-    s = sm_calloc_array(1, sizeof *s);
+    sm_rstream *s = sm_calloc_array(1, sizeof *s);
     if (!s)
-        return SM_ENOMEM;
+        return NULL;
     s->ring = sm_malloc_array(cap, 1);
     if (!s->ring) {
         sm_free(s);
-        return SM_ENOMEM;
+        return NULL;
     }
     pthread_mutex_init(&s->mu, NULL);
     pthread_cond_init(&s->cv, NULL);
     s->cap = cap;
     s->refs = 2;
-    s->mesh = m;
-    s->fmt = f;
     s->hooks = *hooks;
+    return s;
+}
+
+static sm_status stream_run(sm_rstream *s, sm_rstream **out)
+{
+    pthread_t th;
+    pthread_attr_t attr;
+    int rc;
     pthread_attr_init(&attr);
     pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
     rc = pthread_create(&th, &attr, writer_main, s);
@@ -123,6 +130,38 @@ sm_status sm_rstream_start(const sm_tetmesh *m, sm_tet_format f, size_t cap,
     }
     *out = s;
     return SM_OK;
+}
+
+sm_status sm_rstream_start(const sm_tetmesh *m, sm_tet_format f, size_t cap,
+                           const sm_rstream_hooks *hooks, sm_rstream **out)
+{
+    sm_rstream *s;
+    *out = NULL;
+    if (cap == 0)
+        return SM_EINVAL;
+    s = stream_new(cap, hooks);
+    if (!s)
+        return SM_ENOMEM;
+    s->mesh = m;
+    s->fmt = f;
+    s->produce = write_mesh;
+    s->ctx = s;
+    return stream_run(s, out);
+}
+
+sm_status sm_rstream_start_fn(sm_rstream_produce_fn produce, void *ctx, size_t cap,
+                              const sm_rstream_hooks *hooks, sm_rstream **out)
+{
+    sm_rstream *s;
+    *out = NULL;
+    if (cap == 0 || !produce)
+        return SM_EINVAL;
+    s = stream_new(cap, hooks);
+    if (!s)
+        return SM_ENOMEM;
+    s->produce = produce;
+    s->ctx = ctx;
+    return stream_run(s, out);
 }
 
 ssize_t sm_rstream_read(sm_rstream *s, char *buf, size_t max, void (*suspend)(void *arg),

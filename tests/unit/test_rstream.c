@@ -1,6 +1,7 @@
 /* Tests of server/rstream.c: the streamed result equals sm_write_tets() output byte for byte
  * through a small ring, with the reader sleeping and being woken; an early release stops the
- * writer with SM_EIO and finalize runs once. */
+ * writer with SM_EIO and finalize runs once; a producer function streams its bytes, and its
+ * failure reaches the reader (-2) and finalize. */
 #include <pthread.h>
 #include <string.h>
 #include "check.h"
@@ -157,4 +158,84 @@ static void early_release_stops_writer(void)
     sm_tetmesh_destroy(m);
 }
 
-TEST_MAIN("rstream", T(streams_exact_bytes), T(early_release_stops_writer))
+/* Producer: `total` bytes of a counting pattern in uneven pieces, then `fail_with`. */
+typedef struct pattern {
+    size_t total;
+    sm_status fail_with;
+} pattern;
+
+static sm_status produce_pattern(void *ctx, const sm_sink *sink)
+{
+    const pattern *pt = ctx;
+    unsigned char piece[777];
+    size_t done = 0;
+    while (done < pt->total) {
+        size_t k = pt->total - done < sizeof piece ? pt->total - done : sizeof piece;
+        for (size_t i = 0; i < k; i++)
+            piece[i] = (unsigned char)((done + i) * 7 % 251);
+        if (sink->write(sink->ud, piece, k) != 0)
+            return SM_EIO;
+        done += k;
+    }
+    return pt->fail_with;
+}
+
+/* Reads the stream to its end into got, sleeping like a suspended connection; returns the
+ * final read result (-1 or -2). */
+static ssize_t drain(sm_rstream *rs, side *sd, mem *got)
+{
+    char buf[1000];
+    for (;;) {
+        ssize_t n = sm_rstream_read(rs, buf, sizeof buf, suspend, sd);
+        if (n < 0)
+            return n;
+        if (n == 0) {
+            pthread_mutex_lock(&sd->mu);
+            while (sd->sleeping)
+                pthread_cond_wait(&sd->cv, &sd->mu);
+            pthread_mutex_unlock(&sd->mu);
+            continue;
+        }
+        mem_write(got, buf, (size_t)n);
+    }
+}
+
+static void producer_streams_and_fails(void)
+{
+    for (int fail = 0; fail < 2; fail++) {
+        pattern pt = {10000, fail ? SM_ENOMEM : SM_OK};
+        mem got = {0};
+        side sd;
+        sm_rstream_hooks hooks = {wake, finalize, &sd};
+        sm_rstream *rs = NULL;
+        size_t bad = 0;
+        memset(&sd, 0, sizeof sd);
+        pthread_mutex_init(&sd.mu, NULL);
+        pthread_cond_init(&sd.cv, NULL);
+        REQUIRE(sm_rstream_start_fn(produce_pattern, &pt, 1500, &hooks, &rs) == SM_OK);
+        CHECK_EQ(drain(rs, &sd, &got), fail ? -2 : -1);
+        sm_rstream_release(rs);
+        pthread_mutex_lock(&sd.mu);
+        while (!sd.finalized)
+            pthread_cond_wait(&sd.cv, &sd.mu);
+        pthread_mutex_unlock(&sd.mu);
+        CHECK_EQ(got.n, pt.total);   /* bytes written before a failure are still delivered */
+        for (size_t i = 0; i < got.n; i++)
+            bad += got.buf[i] != (unsigned char)(i * 7 % 251);
+        CHECK_EQ(bad, 0);
+        CHECK_EQ(sd.finalized, 1);
+        CHECK_EQ(sd.sent, pt.total);
+        CHECK_EQ(sd.st, pt.fail_with);
+        sm_free(got.buf);
+    }
+    {
+        sm_rstream *rs = (sm_rstream *)1;
+        side sd;
+        sm_rstream_hooks hooks = {wake, finalize, &sd};
+        CHECK_EQ(sm_rstream_start_fn(NULL, NULL, 1500, &hooks, &rs), SM_EINVAL);
+        CHECK(rs == NULL);
+    }
+}
+
+TEST_MAIN("rstream", T(streams_exact_bytes), T(early_release_stops_writer),
+          T(producer_streams_and_fails))
