@@ -19,6 +19,7 @@
 #include "framing.h"
 #include "log.h"
 #include "multipart.h"
+#include "pview.h"
 #include "rstream.h"
 #include "worker.h"
 
@@ -36,10 +37,12 @@ struct sm_http {
     atomic_int sse, downloads, waits;
     atomic_size_t upload_bytes;   /* bodies being received, bounded by upload_cap */
     size_t upload_cap;
+    sem_t render_slots;           /* previews rendering at once: --workers */
 };
 
 typedef enum route {
-    R_NONE, R_ROOT, R_SHELL, R_JOB, R_EVENTS, R_RESULT, R_HEALTHZ, R_READYZ, R_METRICS
+    R_NONE, R_ROOT, R_SHELL, R_JOB, R_EVENTS, R_RESULT, R_PREVIEW, R_HEALTHZ, R_READYZ,
+    R_METRICS
 } route;
 
 typedef struct request {
@@ -154,13 +157,15 @@ static enum MHD_Result send_job_error(request *rq, sm_job *job)
     return queue(rq, (unsigned)sm_problem_status(kind), r);
 }
 
-/* ---- streamed result --------------------------------------------------------------------- */
+/* ---- streamed result and preview ---------------------------------------------------------- */
 
 typedef struct download {
     sm_http *h;
     sm_job *job;
     sm_rstream *rs;
     struct MHD_Connection *conn;
+    const char *what;   /* "result" or "preview", for the log */
+    sm_pview pv;        /* preview: what the writer thread renders */
 } download;
 
 static void dl_suspend(void *arg)
@@ -179,10 +184,10 @@ static void dl_finalize(void *ud, size_t sent, sm_status st)
     download *d = ud;
     atomic_fetch_add(&d->h->m->bytes_out, sent);
     if (st != SM_OK)
-        SM_LOGI(d->job->id, "result download ended early after %zu bytes (%s)", sent,
-                sm_status_str(st));
+        SM_LOGI(d->job->id, "%s download ended early after %zu bytes (%s%s%s)", d->what, sent,
+                sm_status_str(st), d->pv.rep.error[0] ? ": " : "", d->pv.rep.error);
     else
-        SM_LOGI(d->job->id, "result sent, %zu bytes", sent);
+        SM_LOGI(d->job->id, "%s sent, %zu bytes", d->what, sent);
     sm_job_unref(d->h->store, d->job);
     atomic_fetch_sub(&d->h->downloads, 1);
     sm_free(d);
@@ -218,40 +223,48 @@ static const char *format_ext(sm_tet_format f)
     }
 }
 
-static enum MHD_Result send_result(request *rq, sm_job *job, sm_tet_format f, unsigned status)
+/* Counts a download against --max-streams and allocates it with its own job reference.
+ * NULL when refused: *ok then holds the answer already queued. */
+static download *download_new(request *rq, sm_job *job, const char *what, enum MHD_Result *ok)
 {
     sm_http *h = rq->h;
-    sm_rstream_hooks hooks;
     download *d;
-    struct MHD_Response *r;
-    char hdr[160];
-    sm_status st;
-    if (!job->result || !job->result->tets)
-        return send_problem(rq, SM_PB_INTERNAL, "job %s succeeded without a mesh", job->id);
     if (atomic_fetch_add(&h->downloads, 1) >= h->cfg->max_streams) {
         atomic_fetch_sub(&h->downloads, 1);
-        return send_problem(rq, SM_PB_TOO_MANY, "%d result downloads are already open "
-                            "(--max-streams); retry shortly", h->cfg->max_streams);
+        *ok = send_problem(rq, SM_PB_TOO_MANY, "%d result and preview downloads are already "
+                           "open (--max-streams); retry shortly", h->cfg->max_streams);
+        return NULL;
     }
     d = sm_calloc_array(1, sizeof *d);
     if (!d) {
         atomic_fetch_sub(&h->downloads, 1);
-        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
+        *ok = send_problem(rq, SM_PB_INTERNAL, "out of memory");
+        return NULL;
     }
     d->h = h;
     d->job = job;
     d->conn = rq->conn;
+    d->what = what;
+    sm_report_init(&d->pv.rep);
     sm_job_ref(h->store, job);
-    hooks.wake = dl_wake;
-    hooks.finalize = dl_finalize;
-    hooks.ud = d;
-    /* job->result is immutable once succeeded; the reference keeps it alive. */
-    st = sm_rstream_start(job->result->tets, f, RESULT_RING, &hooks, &d->rs);
+    return d;
+}
+
+/* Sends the download whose writer has started (st == SM_OK), or undoes download_new. */
+static enum MHD_Result download_send(request *rq, download *d, sm_status st, unsigned status,
+                                     const char *ctype, const char *disposition,
+                                     const char *ext)
+{
+    sm_http *h = rq->h;
+    sm_job *job = d->job;
+    struct MHD_Response *r;
+    char hdr[160];
     if (st != SM_OK) {
+        const char *what = d->what;
         sm_job_unref(h->store, job);
         sm_free(d);
         atomic_fetch_sub(&h->downloads, 1);
-        return send_problem(rq, SM_PB_INTERNAL, "cannot start the result writer: %s",
+        return send_problem(rq, SM_PB_INTERNAL, "cannot start the %s writer: %s", what,
                             sm_status_str(st));
     }
     r = MHD_create_response_from_callback(MHD_SIZE_UNKNOWN, RESULT_BLOCK, dl_read, d, dl_free);
@@ -259,14 +272,61 @@ static enum MHD_Result send_result(request *rq, sm_job *job, sm_tet_format f, un
         sm_rstream_release(d->rs);   /* finalize frees d once the writer stops */
         return MHD_NO;
     }
-    MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_TYPE, sm_tet_format_mime(f));
-    snprintf(hdr, sizeof hdr, "attachment; filename=\"%s.%s\"", job->id, format_ext(f));
+    MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_TYPE, ctype);
+    snprintf(hdr, sizeof hdr, "%s; filename=\"%s.%s\"", disposition, job->id, ext);
     MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_DISPOSITION, hdr);
     snprintf(hdr, sizeof hdr, "/jobs/%s", job->id);
     MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, hdr);
     MHD_add_response_header(r, "X-Job-Id", job->id);
     MHD_add_response_header(r, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
     return queue(rq, status, r);
+}
+
+static void download_hooks(download *d, sm_rstream_hooks *hooks)
+{
+    hooks->wake = dl_wake;
+    hooks->finalize = dl_finalize;
+    hooks->ud = d;
+}
+
+static enum MHD_Result send_result(request *rq, sm_job *job, sm_tet_format f, unsigned status)
+{
+    sm_rstream_hooks hooks;
+    enum MHD_Result ok = MHD_NO;
+    download *d;
+    sm_status st;
+    if (!job->result || !job->result->tets)
+        return send_problem(rq, SM_PB_INTERNAL, "job %s succeeded without a mesh", job->id);
+    d = download_new(rq, job, "result", &ok);
+    if (!d)
+        return ok;
+    download_hooks(d, &hooks);
+    /* job->result is immutable once succeeded; the reference keeps it alive. */
+    st = sm_rstream_start(job->result->tets, f, RESULT_RING, &hooks, &d->rs);
+    return download_send(rq, d, st, status, sm_tet_format_mime(f), "attachment",
+                         format_ext(f));
+}
+
+/* The cut view of a succeeded job: rendered and encoded by the writer thread (at most
+ * --workers at once), then streamed. */
+static enum MHD_Result send_preview(request *rq, sm_job *job, const sm_preview_opts *o)
+{
+    sm_rstream_hooks hooks;
+    enum MHD_Result ok = MHD_NO;
+    download *d;
+    sm_status st;
+    if (!job->result || (!job->result->surface && !job->result->tets))
+        return send_problem(rq, SM_PB_INTERNAL, "job %s succeeded without a mesh", job->id);
+    d = download_new(rq, job, "preview", &ok);
+    if (!d)
+        return ok;
+    d->pv.surface = job->result->surface;
+    d->pv.tets = job->result->tets;
+    d->pv.opts = *o;
+    d->pv.slots = &rq->h->render_slots;
+    download_hooks(d, &hooks);
+    st = sm_rstream_start_fn(sm_pview_produce, &d->pv, RESULT_RING, &hooks, &d->rs);
+    return download_send(rq, d, st, MHD_HTTP_OK, "image/png", "inline", "png");
 }
 
 /* ---- SSE ------------------------------------------------------------------------------- */
@@ -392,6 +452,8 @@ static route parse_route(const char *url, char *id)
             return R_EVENTS;
         if (strcmp(slash, "/result") == 0)
             return R_RESULT;
+        if (strcmp(slash, "/preview.png") == 0)
+            return R_PREVIEW;
     }
     return R_NONE;
 }
@@ -486,6 +548,7 @@ static enum MHD_Result get_root(request *rq)
         "get a tetrahedral shell\",\"openapi\":\"openapi.yaml in the source tree\","
         "\"routes\":{\"submit\":\"POST /shell\",\"status\":\"GET /jobs/{id}\","
         "\"events\":\"GET /jobs/{id}/events\",\"result\":\"GET /jobs/{id}/result\","
+        "\"preview\":\"GET /jobs/{id}/preview.png\","
         "\"cancel\":\"DELETE /jobs/{id}\",\"health\":\"GET /healthz\","
         "\"ready\":\"GET /readyz\",\"metrics\":\"GET /metrics\"}}");
 }
@@ -605,6 +668,44 @@ static enum MHD_Result get_result(request *rq, sm_job *job)
                             st == SM_JOB_FAILED || st == SM_JOB_CANCELED
                                 ? " (see GET /jobs/{id} for the error)" : "");
     return send_result(rq, job, f, MHD_HTTP_OK);
+}
+
+typedef struct preview_query {
+    sm_preview_opts opts;
+    int bad;
+    sm_report rep;
+} preview_query;
+
+static enum MHD_Result each_preview_query(void *cls, enum MHD_ValueKind kind, const char *key,
+                                          const char *value)
+{
+    preview_query *pq = cls;
+    (void)kind;
+    if (pq->bad)
+        return MHD_NO;
+    if (sm_pview_query(&pq->opts, key, value, &pq->rep) != SM_OK) {
+        pq->bad = 1;
+        return MHD_NO;
+    }
+    return MHD_YES;
+}
+
+static enum MHD_Result get_preview(request *rq, sm_job *job)
+{
+    sm_job_state st = sm_job_state_get(rq->h->store, job);
+    preview_query pq;
+    memset(&pq, 0, sizeof pq);
+    sm_preview_opts_default(&pq.opts);
+    sm_report_init(&pq.rep);
+    MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_preview_query, &pq);
+    if (pq.bad)
+        return send_problem(rq, SM_PB_PARAMS, "%s", pq.rep.error);
+    if (st != SM_JOB_SUCCEEDED)
+        return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s%s; the preview exists once "
+                            "it has succeeded", job->id, sm_job_state_name(st),
+                            st == SM_JOB_FAILED || st == SM_JOB_CANCELED
+                                ? " (see GET /jobs/{id} for the error)" : "");
+    return send_preview(rq, job, &pq.opts);
 }
 
 /* POST /shell, after the headers: everything that can be refused without the body. */
@@ -862,6 +963,8 @@ static enum MHD_Result dispatch(request *rq, const char *url, const char *method
         ok = get ? get_job(rq, job, MHD_HTTP_OK) : delete_job(rq, job);
     else if (rq->route == R_EVENTS)
         ok = send_events(rq, job);
+    else if (rq->route == R_PREVIEW)
+        ok = get_preview(rq, job);
     else
         ok = get_result(rq, job);
     sm_job_unref(h->store, job);
@@ -973,6 +1076,11 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
     h = sm_calloc_array(1, sizeof *h);
     if (!h)
         return SM_ENOMEM;
+    if (sem_init(&h->render_slots, 0, cfg->workers > 0 ? (unsigned)cfg->workers : 1) != 0) {
+        snprintf(err, errn, "cannot create the preview semaphore");
+        sm_free(h);
+        return SM_EINTERNAL;
+    }
     h->cfg = cfg;
     /* Bodies in flight: as many as the queue and the workers can hold. */
     h->upload_cap = cfg->max_upload * (size_t)(cfg->queue + cfg->workers);
@@ -990,6 +1098,7 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
     if (!h->d) {
         snprintf(err, errn, "cannot listen on %s:%d (address in use or not permitted?)",
                  cfg->host, cfg->port);
+        sem_destroy(&h->render_slots);
         sm_free(h);
         return SM_EIO;
     }
@@ -1034,5 +1143,6 @@ void sm_http_stop(sm_http *h)
         SM_LOGE(NULL, "%d result writers still running at exit", atomic_load(&h->downloads));
         return;   /* leave h allocated: the writers still reference it */
     }
+    sem_destroy(&h->render_slots);
     sm_free(h);
 }

@@ -565,6 +565,8 @@ char *sm_job_json(sm_store *s, sm_job *j)
         cJSON_AddStringToObject(links, "events", buf);
         snprintf(buf, sizeof buf, "/jobs/%s/result", j->id);
         cJSON_AddStringToObject(links, "result", buf);
+        snprintf(buf, sizeof buf, "/jobs/%s/preview.png", j->id);
+        cJSON_AddStringToObject(links, "preview", buf);
     }
     pthread_mutex_unlock(&s->mu);
     txt = cJSON_PrintUnformatted(o);

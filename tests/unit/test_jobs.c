@@ -99,6 +99,12 @@ static void life_cycle_and_events(void)
     CHECK(cJSON_IsString(cJSON_GetObjectItem(o, "finished_at")));
     CHECK(strstr(cJSON_GetObjectItem(cJSON_GetObjectItem(o, "links"), "result")->valuestring,
                  j->id) != NULL);
+    {
+        char want[64];
+        snprintf(want, sizeof want, "/jobs/%s/preview.png", j->id);
+        CHECK_STR(cJSON_GetObjectItem(cJSON_GetObjectItem(o, "links"), "preview")->valuestring,
+                  want);
+    }
     cJSON_Delete(o);
     sm_free(json);
     sm_store_remove(&s, j);
