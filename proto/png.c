@@ -851,7 +851,7 @@ sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,
     sm_preview_stats stats;
     sm_image *img = NULL;
     double lo[3], hi[3], cut_lo[3], cut_hi[3], ext[3], diag = 0.0, sumw = 0.0, maxh = 0.0, scale;
-    int np, margin, sc, label_h, legend_h, avail_w, avail_h, w, h, nlayers;
+    int np, margin, sc, label_h, legend_h, avail_w, avail_h, w, h, nlayers, legend = o->legend;
     sm_status st_ = SM_OK;
     *out = NULL;
     memset(pn, 0, sizeof pn);
@@ -883,7 +883,6 @@ sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,
     nlayers = max_layer_count(tets);
     sc = o->size >= 1200 ? 3 : o->size >= 500 ? 2 : 1;
     margin = o->size / 40 > 6 ? o->size / 40 : 6;
-    label_h = o->legend ? 10 * sc : 0;
     for (int k = 0; k < np; k++) {
         panel *p = &pn[k];
         p->axis = np == 3 ? k : o->axis;
@@ -895,22 +894,30 @@ sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,
         maxh = fmax(maxh, ext[p->s->va]);
     }
     /* scale: the long side is o->size. The legend wraps, so its height depends on the width,
-     * which depends on the scale: iterate to a fixed point (it grows as the width shrinks). */
-    legend_h = o->legend ? 10 * sc + margin / 2 : 0;
-    for (int iter = 0; iter < 4; iter++) {
-        int need;
-        avail_w = o->size - 2 * margin - (np - 1) * margin;
-        avail_h = o->size - 2 * margin - label_h - legend_h;
-        scale = fmin(avail_w / sumw, avail_h / maxh);
-        w = 2 * margin + (np - 1) * margin;
-        for (int k = 0; k < np; k++)
-            w += (int)ceil(ext[pn[k].s->ua] * scale);
-        if (!o->legend)
+     * which depends on the scale: iterate to a fixed point (it grows as the width shrinks).
+     * Small pictures of many layers have no room for it: when it would leave the drawing
+     * less than a quarter of the long side, the labels and the legend are left out. */
+    for (int pass = 0; pass < 2; pass++) {
+        label_h = legend ? 10 * sc : 0;
+        legend_h = legend ? 10 * sc + margin / 2 : 0;
+        for (int iter = 0; iter < 4; iter++) {
+            int need;
+            avail_w = o->size - 2 * margin - (np - 1) * margin;
+            avail_h = o->size - 2 * margin - label_h - legend_h;
+            scale = fmin(avail_w / sumw, avail_h / maxh);
+            w = 2 * margin + (np - 1) * margin;
+            for (int k = 0; k < np; k++)
+                w += (int)ceil(ext[pn[k].s->ua] * scale);
+            if (!legend)
+                break;
+            need = draw_legend(NULL, 0, 0, w - 2 * margin, sc, nlayers, &stats) + margin / 2;
+            if (need == legend_h)
+                break;
+            legend_h = need;
+        }
+        if (!legend || avail_h >= o->size / 4)
             break;
-        need = draw_legend(NULL, 0, 0, w - 2 * margin, sc, nlayers, &stats) + margin / 2;
-        if (need == legend_h)
-            break;
-        legend_h = need;
+        legend = 0;
     }
     if (!(scale > 0.0) || !isfinite(scale)) {
         sm_report_error(r, "preview: size %d is too small for the legend", o->size);
@@ -962,10 +969,10 @@ sm_status sm_preview_render(const sm_mesh *surface, const sm_tetmesh *tets,
         st_ = draw_panel(img, &pn[k], o);
         if (st_ != SM_OK)
             goto done;
-        if (o->legend)
+        if (legend)
             draw_cut_label(img, &pn[k], diag, o->offset, margin, sc);
     }
-    if (o->legend)
+    if (legend)
         draw_legend(img, margin, h - margin - legend_h + margin / 2, w - 2 * margin, sc, nlayers,
                     &stats);
     stats.width = w;

@@ -31,7 +31,8 @@ typedef struct sm_preview_opts {
     double offset;   /* plane position as a fraction 0..1 of the bbox along the axis (0.5);
                       * for SM_PREVIEW_XYZ the same fraction on every axis */
     int size;        /* pixels on the image's long side, 64..4096 (800) */
-    int legend;      /* 1: cut labels and the colour legend (default 1) */
+    int legend;      /* 1: cut labels and the colour legend (default 1); left out when they
+                      * would leave the drawing under a quarter of the long side */
     int tet_edges;   /* 1: outline every tet section thinly (default 1) */
 } sm_preview_opts;
 

@@ -509,6 +509,42 @@ static void render_far_tet_and_many_layers(void)
     sm_tetmesh_destroy(t2);
 }
 
+/* Small pictures of several layers have no room for the legend: it is left out (the same
+ * pixels as with legend = 0) instead of refusing a size in the documented range; at 800 px
+ * the same mesh keeps it. */
+static void small_size_drops_legend(void)
+{
+    sm_tetmesh *t = make_cells(6, keep_two_rings);
+    sm_mesh *s = unit_cube_surface();
+    sm_preview_opts o, bare;
+    sm_image *img = NULL, *ref = NULL;
+    sm_preview_opts_default(&o);
+    for (int axis = 0; axis <= SM_PREVIEW_XYZ; axis++) {
+        o.axis = axis;
+        o.size = 64;
+        bare = o;
+        bare.legend = 0;
+        REQUIRE(sm_preview_render(s, t, &o, &img, NULL, NULL) == SM_OK);
+        REQUIRE(sm_preview_render(s, t, &bare, &ref, NULL, NULL) == SM_OK);
+        CHECK(img->w == 64 || img->h == 64);
+        CHECK_EQ(img->w, ref->w);
+        CHECK_EQ(img->h, ref->h);
+        CHECK(img->w == ref->w && img->h == ref->h &&
+              memcmp(img->rgb, ref->rgb, (size_t)img->w * (size_t)img->h * 3) == 0);
+        sm_image_destroy(img);
+        sm_image_destroy(ref);
+        o.size = 800;
+        bare.size = 800;
+        REQUIRE(sm_preview_render(s, t, &o, &img, NULL, NULL) == SM_OK);
+        REQUIRE(sm_preview_render(s, t, &bare, &ref, NULL, NULL) == SM_OK);
+        CHECK(img->w < ref->w || img->h > ref->h);   /* room kept for labels and legend */
+        sm_image_destroy(img);
+        sm_image_destroy(ref);
+    }
+    sm_mesh_destroy(s);
+    sm_tetmesh_destroy(t);
+}
+
 static void preview_sink_and_file(void)
 {
     sm_tetmesh *t = make_cells(4, keep_ring);
@@ -625,5 +661,5 @@ static void out_of_memory(void)
 TEST_MAIN("png", T(png_round_trip), T(png_sink_failure_and_chunks), T(parse_cut_specs),
           T(render_known_pixels), T(render_layers_and_legend), T(render_overlap_and_xyz),
           T(render_small_overlap_ringed),
-          T(render_far_tet_and_many_layers),
+          T(render_far_tet_and_many_layers), T(small_size_drops_legend),
           T(preview_sink_and_file), T(bad_input), T(out_of_memory))
