@@ -101,6 +101,11 @@ paths:
         - {$ref: "#/components/parameters/slope"}
         - {$ref: "#/components/parameters/repair"}
         - {$ref: "#/components/parameters/allow_open"}
+        - {$ref: "#/components/parameters/delta"}
+        - {$ref: "#/components/parameters/jump"}
+        - {$ref: "#/components/parameters/gap"}
+        - {$ref: "#/components/parameters/medial"}
+        - {$ref: "#/components/parameters/correction"}
         - {$ref: "#/components/parameters/format"}
       requestBody:
         required: true
@@ -457,6 +462,26 @@ components:
       name: allow_open
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/allow_open"}
+    delta:
+      name: delta
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/delta"}
+    jump:
+      name: jump
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/jump"}
+    gap:
+      name: gap
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/gap"}
+    medial:
+      name: medial
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/medial"}
+    correction:
+      name: correction
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/correction"}
     format:
       name: format
       in: query
@@ -510,9 +535,12 @@ components:
       properties:
         method:
           type: string
-          enum: [sdf]
+          enum: [sdf, aof]
           default: sdf
-          description: Extrusion method (line-stepping in the signed distance field).
+          description: |
+            Extrusion method: `sdf` line-stepping in the signed distance field (report
+            section 2), `aof` line-stepping to the maximum of the average outward flux of
+            grad phi (section 3).
         resolution:
           type: integer
           minimum: 8
@@ -575,6 +603,44 @@ components:
           type: boolean
           default: false
           description: Accept meshes with holes (a warning instead of an error).
+        delta:
+          type: number
+          exclusiveMinimum: 0
+          exclusiveMaximum: 1
+          default: 0.1
+          description: |
+            `aof`: medial threshold on the flux F (F >= delta means on the medial surface;
+            a slab's mid-plane gives 0.35..0.47, an axis 0.73, smooth regions ~0).
+        jump:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 100
+          default: 1
+          description: |
+            `aof`: a medial trace stops where |F(q) - F(p)| / F(p) exceeds this
+            (discontinuity: a seam or junction).
+        gap:
+          type: number
+          minimum: 0
+          maximum: 4
+          default: 0.1
+          description: |
+            `aof`: distance, in grid cells, that end points keep from the medial surface so
+            that the two sides of a sheet do not touch.
+        medial:
+          type: string
+          enum: [fill, trace, ignore]
+          default: fill
+          description: |
+            `aof`: vertices that start on the medial surface (convex and saddle vertices):
+            `fill` takes the harmonic interpolation of the other vertices' end points,
+            `trace` follows the medial surface with the slip-off correction, `ignore` leaves
+            them unextruded (report section 3.2).
+        correction:
+          type: string
+          enum: [binary, linear, none]
+          default: binary
+          description: "`aof`: search for the flux maximum after a slip-off (report section 3.1)."
         format:
           type: string
           enum: [msh, msh-ascii, vtu, vtk, mesh, node, ele]
@@ -657,6 +723,20 @@ components:
             zero: {type: integer}
             shortened: {type: integer}
             slope_limited: {type: integer}
+        method_stats:
+          type: object
+          description: What the extrusion method did (0 where it does not apply).
+          properties:
+            medial_vertices: {type: integer}
+            hit_medial: {type: integer}
+            crossed: {type: integer}
+            corrected: {type: integer}
+            slipped_off: {type: integer}
+            discontinuity: {type: integer}
+            ignored: {type: integer}
+            filled: {type: integer}
+            junctions: {type: integer}
+            snapped: {type: integer}
         weld:
           type: object
           properties:

@@ -96,7 +96,7 @@ static void usage(FILE *f)
         "\n"
         "options:\n"
         "  -o, --output FILE      tet mesh output (required)\n"
-        "  -m, --method NAME      extrusion method: sdf (default sdf)\n"
+        "  -m, --method NAME      extrusion method: sdf (report 2) or aof (report 3) (sdf)\n"
         "  -r, --resolution N     distance field cells along the longest side, 8..512 (128)\n"
         "      --rho R            normal test threshold, cos of accepted angle (0.9)\n"
         "  -l, --layers L         prism layers, 1..64 (1)\n"
@@ -104,7 +104,17 @@ static void usage(FILE *f)
         "      --ratio R          geometric spacing ratio (1.5)\n"
         "      --max-length F     longest extrusion, fraction of the bbox diagonal (0.5)\n"
         "      --weld-tol C       weld distance in grid cells, 0 = off (1.0)\n"
+        "      --slope S          max extrusion length change per unit of surface distance,\n"
+        "                         0 = unlimited (2)\n"
         "      --diag-samples N   fill/overlap sampling cells along the longest side (128)\n"
+        "      --delta D          aof: medial threshold on the flux, (0, 1) (0.1)\n"
+        "      --jump J           aof: stop a medial trace at a flux change of J times its\n"
+        "                         start value, (0, 100] (1)\n"
+        "      --gap G            aof: distance kept from the medial surface, grid cells,\n"
+        "                         [0, 4] (0.1)\n"
+        "      --medial MODE      aof: vertices on the medial surface: fill (trace, then reach\n"
+        "                         toward the neighbours' end points), trace, ignore (fill)\n"
+        "      --correction C     aof: slip-off search: binary, linear, none (binary)\n"
         "      --allow-open       accept meshes with holes (warning instead of error)\n"
         "      --no-repair        keep the raw extrusion: do not shorten extrusions whose\n"
         "                         inner faces cross (overlaps are then reported, not fixed)\n"
@@ -179,6 +189,9 @@ int main(int argc, char **argv)
         {"no-repair", no_argument, 0, 11},
         {"preview", required_argument, 0, 12},   {"cut", required_argument, 0, 13},
         {"preview-size", required_argument, 0, 14},
+        {"delta", required_argument, 0, 15},     {"jump", required_argument, 0, 16},
+        {"medial", required_argument, 0, 17},    {"correction", required_argument, 0, 18},
+        {"slope", required_argument, 0, 19},     {"gap", required_argument, 0, 20},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     const char *preview_path = NULL;
@@ -233,6 +246,12 @@ int main(int argc, char **argv)
             popts.size = (int)v;
             break;
         }
+        case 15: name = "delta"; break;
+        case 16: name = "jump"; break;
+        case 17: name = "medial"; break;
+        case 18: name = "correction"; break;
+        case 19: name = "slope"; break;
+        case 20: name = "gap"; break;
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;

@@ -1,5 +1,6 @@
 /* shellmesh: average outward flux (AOF) of the SDF gradient (report section 3, eq. 12-13),
- * the divergence-based indicator of the medial surface.
+ * the divergence-based indicator of the medial surface, and the extrusion methods built on it:
+ * AOF line-stepping with slip-off correction (sections 3.1, 3.2) and junctions (section 4).
  *
  * Sign convention. phi < 0 inside and grad phi points away from the medial surface on both of
  * its sides (toward the nearest surface point), so grad phi diverges from the medial surface
@@ -18,6 +19,7 @@
  * "Medial" means F >= delta for a small positive delta. */
 #ifndef SM_AOF_H
 #define SM_AOF_H
+#include "extrude.h"
 #include "mesh.h"
 #include "progress.h"
 #include "report.h"
@@ -29,5 +31,48 @@
  * sm_grid_destroy(). Sample it with sm_grid_value() (trilinear). */
 sm_status sm_aof_build(const sm_grid *sdf, int threads, const sm_progress *p, sm_grid **out,
                        sm_report *r);
+
+typedef struct sm_aof_opts {
+    double delta;        /* medial threshold on F (0.1) */
+    double jump;         /* discontinuity stop: |F(q) - F(p)| / F(p) > jump (1.0) */
+    sm_medial_mode medial;
+    sm_correction correction;
+    double step;         /* step length; 0 = h / 2 (report eq. 5) */
+    double max_length;   /* absolute cap on the extrusion length (mesh units) */
+    double gap;          /* non-medial end points stop this far (mesh units) before the
+                            medial surface (0) */
+    int keep_traces;
+} sm_aof_opts;
+
+void sm_aof_opts_default(sm_aof_opts *o);
+
+/* Report Fig. 5 / Fig. 11: AOF line-stepping of every vertex p of m (repaired, closed,
+ * outward) in the SDF g with AOF field f (from sm_aof_build(g)), with step h / 2 along the
+ * inward direction d (-grad phi(p), or the vertex normal where that leaves the inward cone).
+ * Every trace stops where phi stops decreasing (it would cross the medial surface), leaves
+ * the solid, or reaches max_length.
+ * - Non-medial vertices (F(p) < delta) step until F >= delta, keep stepping while F rises,
+ *   then take the F maximum on the bracketing segment (golden-section search; 3.2, Fig. 11).
+ * - Medial vertices (F(p) >= delta): per o->medial. TRACE steps along the medial surface;
+ *   when F falls below delta at the next position q' (slip-off), it searches the F maximum on
+ *   q' .. q' - 2 step unit(grad phi(q')) (linear or binary, Fig. 8-9), back-projects it onto
+ *   the step sphere around q (eq. 14-19) and stops if F is still below delta there; it also
+ *   stops when |F(q') - F(p)| / F(p) > jump (a discontinuity: seam or junction). IGNORE
+ *   leaves them at length 0 (3.2). FILL (default) traces them, then moves each medial vertex
+ *   that is connected through medial vertices to a non-medial one to the harmonic
+ *   interpolation of the end points (umbrella weights, non-medial end points fixed), where
+ *   the straight segment to it stays in the solid with phi decreasing and inside the inward
+ *   cone of its triangles. Why: a trace along a sheet ends far deeper than the neighbours'
+ *   end points on both sides of that sheet (a box edge reaches the junction line while its
+ *   neighbours stop one edge length deep), which folds the inner triangles over; the
+ *   interpolated end keeps the inner surface consistent with the tessellation.
+ * - Non-medial end points are placed at the phi kink (sub-cell, see kink() in
+ *   extrude_aof.c) and pulled back by gap, so that end points from the two sides of a sheet
+ *   do not touch or cross.
+ * The end point q gives dir = unit(q - p) and len = |q - p| (the report's final correction).
+ * Sets *out = NULL first; stats may be NULL. */
+sm_status sm_extrude_aof(const sm_mesh *m, const sm_grid *g, const sm_grid *f,
+                         const sm_aof_opts *o, const sm_progress *p, sm_extrusion **out,
+                         sm_method_stats *stats, sm_report *r);
 
 #endif

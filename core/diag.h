@@ -18,6 +18,20 @@ typedef struct sm_stage_time {
     double seconds;
 } sm_stage_time;
 
+/* What an extrusion method did (core/aof.h); 0 for the fields a method does not use. */
+typedef struct sm_method_stats {
+    size_t medial;          /* vertices that start on the medial surface (F(p) >= delta) */
+    size_t hit_medial;      /* non-medial traces that reached the medial surface */
+    size_t crossed;         /* traces stopped because phi stopped decreasing */
+    size_t corrected;       /* slip-off direction corrections that kept a trace on (3.1) */
+    size_t slipped_off;     /* medial traces stopped because they slipped off */
+    size_t discontinuity;   /* medial traces stopped at an AOF discontinuity */
+    size_t ignored;         /* medial vertices left at length 0 (medial = ignore) */
+    size_t filled;          /* medial vertices given their neighbours' end points */
+    size_t junctions;       /* junction points found (method junctions) */
+    size_t snapped;         /* medial vertices that took a point of E u J */
+} sm_method_stats;
+
 typedef struct sm_diag {
     size_t surface_vertices, surface_triangles;
     size_t points, tets;
@@ -39,6 +53,10 @@ typedef struct sm_diag {
     size_t zero_extrusions;
     size_t welded_points, dropped_tets, shortened_vertices;
     size_t slope_limited;       /* lengths reduced by the slope limit */
+    sm_method_stats method;
+    /* pre-processing (core/preprocess.h) */
+    int preprocess_enabled;
+    size_t preprocess_splits, preprocess_flips;
     /* validation and overlap repair (core/makevalid.h) */
     int repair_enabled, repair_rounds;
     size_t crossings_initial, crossings_final, surface_crossings, repair_shortened;

@@ -2,6 +2,7 @@
  * repair -> layers, split, weld -> diagnostics, timing every stage. */
 #include "pipeline.h"
 #include "alloc.h"
+#include "aof.h"
 #include "extrude.h"
 #include "sdf.h"
 #include "makevalid.h"
@@ -33,6 +34,11 @@ void sm_params_default(sm_params *p)
     p->keep_traces = 0;
     p->fix_overlaps = 1;
     p->slope = 2.0;
+    p->delta = 0.1;
+    p->jump = 1.0;
+    p->gap = 0.1;
+    p->medial = SM_MEDIAL_FILL;
+    p->correction = SM_CORRECTION_BINARY;
     sm_repair_opts_default(&p->repair);
 }
 
@@ -41,16 +47,69 @@ const char *sm_method_name(sm_method m)
     switch (m) {
     case SM_METHOD_SDF:
         return "sdf";
+    case SM_METHOD_AOF:
+        return "aof";
     }
     return "unknown";
 }
 
 int sm_method_from_name(const char *name, sm_method *out)
 {
-    if (name && strcmp(name, "sdf") == 0) {
-        *out = SM_METHOD_SDF;
-        return 0;
+    static const sm_method all[] = {SM_METHOD_SDF, SM_METHOD_AOF};
+    for (size_t i = 0; name && i < sizeof all / sizeof all[0]; i++)
+        if (strcmp(name, sm_method_name(all[i])) == 0) {
+            *out = all[i];
+            return 0;
+        }
+    return -1;
+}
+
+const char *sm_medial_mode_name(sm_medial_mode m)
+{
+    switch (m) {
+    case SM_MEDIAL_FILL:
+        return "fill";
+    case SM_MEDIAL_TRACE:
+        return "trace";
+    case SM_MEDIAL_IGNORE:
+        return "ignore";
     }
+    return "unknown";
+}
+
+int sm_medial_mode_from_name(const char *name, sm_medial_mode *out)
+{
+    static const sm_medial_mode all[] = {SM_MEDIAL_FILL, SM_MEDIAL_TRACE, SM_MEDIAL_IGNORE};
+    for (size_t i = 0; name && i < sizeof all / sizeof all[0]; i++)
+        if (strcmp(name, sm_medial_mode_name(all[i])) == 0) {
+            *out = all[i];
+            return 0;
+        }
+    return -1;
+}
+
+const char *sm_correction_name(sm_correction c)
+{
+    switch (c) {
+    case SM_CORRECTION_BINARY:
+        return "binary";
+    case SM_CORRECTION_LINEAR:
+        return "linear";
+    case SM_CORRECTION_NONE:
+        return "none";
+    }
+    return "unknown";
+}
+
+int sm_correction_from_name(const char *name, sm_correction *out)
+{
+    static const sm_correction all[] = {SM_CORRECTION_BINARY, SM_CORRECTION_LINEAR,
+                                        SM_CORRECTION_NONE};
+    for (size_t i = 0; name && i < sizeof all / sizeof all[0]; i++)
+        if (strcmp(name, sm_correction_name(all[i])) == 0) {
+            *out = all[i];
+            return 0;
+        }
     return -1;
 }
 
@@ -64,7 +123,8 @@ int sm_method_from_name(const char *name, sm_method *out)
 
 sm_status sm_params_validate(const sm_params *p, sm_report *r)
 {
-    SM__RANGE(p->method == SM_METHOD_SDF, "method: unknown method (allowed: sdf)");
+    SM__RANGE(p->method == SM_METHOD_SDF || p->method == SM_METHOD_AOF,
+              "method: unknown method (allowed: sdf, aof)");
     SM__RANGE(p->resolution >= 8 && p->resolution <= 512,
               "resolution: %d is out of range (allowed: 8 to 512)", p->resolution);
     SM__RANGE(p->rho > -1.0 && p->rho < 1.0, "rho: %g is out of range (allowed: -1 < rho < 1)",
@@ -85,6 +145,18 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
     SM__RANGE(p->fix_overlaps == 0 || p->fix_overlaps == 1, "repair: must be true or false");
     SM__RANGE(p->slope >= 0.0 && p->slope <= 100.0,
               "slope: %g is out of range (allowed: 0 to 100; 0 = no limit)", p->slope);
+    SM__RANGE(p->delta > 0.0 && p->delta < 1.0,
+              "delta: %g is out of range (allowed: 0 < delta < 1)", p->delta);
+    SM__RANGE(p->jump > 0.0 && p->jump <= 100.0,
+              "jump: %g is out of range (allowed: 0 < jump <= 100)", p->jump);
+    SM__RANGE(p->gap >= 0.0 && p->gap <= 4.0,
+              "gap: %g is out of range (allowed: 0 to 4 grid cells)", p->gap);
+    SM__RANGE(p->medial == SM_MEDIAL_FILL || p->medial == SM_MEDIAL_TRACE ||
+                  p->medial == SM_MEDIAL_IGNORE,
+              "medial: unknown (allowed: fill, trace, ignore)");
+    SM__RANGE(p->correction == SM_CORRECTION_BINARY || p->correction == SM_CORRECTION_LINEAR ||
+                  p->correction == SM_CORRECTION_NONE,
+              "correction: unknown (allowed: binary, linear, none)");
     SM__RANGE(p->diag_samples >= 16 && p->diag_samples <= 1024,
               "diag_samples: %d is out of range (allowed: 16 to 1024)", p->diag_samples);
     return SM_OK;
@@ -118,7 +190,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
 {
     sm_status st;
     sm_result *res = NULL;
-    sm_grid *grid = NULL;
+    sm_grid *grid = NULL, *flux = NULL;
     sm_extrusion *ex = NULL;
     sm_sdf_opts so;
     sm_extrude_opts eo;
@@ -170,12 +242,31 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sm_mesh_bbox(res->surface, lo, hi);
     diag = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
                 (hi[2] - lo[2]) * (hi[2] - lo[2]));
-    memset(&eo, 0, sizeof eo);
-    eo.rho = p->rho;
-    eo.step = 0.5 * grid->h;
-    eo.max_length = p->max_length * diag;
-    eo.keep_traces = p->keep_traces;
-    st = sm_extrude_sdf(res->surface, grid, &eo, pr, &ex, r);
+    if (p->method == SM_METHOD_SDF) {
+        memset(&eo, 0, sizeof eo);
+        eo.rho = p->rho;
+        eo.step = 0.5 * grid->h;
+        eo.max_length = p->max_length * diag;
+        eo.keep_traces = p->keep_traces;
+        st = sm_extrude_sdf(res->surface, grid, &eo, pr, &ex, r);
+    } else {
+        sm_aof_opts ao;
+        st = sm_aof_build(grid, p->threads, pr, &flux, r);
+        if (st != SM_OK)
+            goto done;
+        sm_diag_add_time(&res->diag, "aof", sm__now() - t0);
+        t0 = sm__now();
+        sm_aof_opts_default(&ao);
+        ao.delta = p->delta;
+        ao.jump = p->jump;
+        ao.medial = p->medial;
+        ao.correction = p->correction;
+        ao.step = 0.5 * grid->h;
+        ao.max_length = p->max_length * diag;
+        ao.keep_traces = p->keep_traces;
+        ao.gap = p->gap * grid->h;
+        st = sm_extrude_aof(res->surface, grid, flux, &ao, pr, &ex, &res->diag.method, r);
+    }
     if (st != SM_OK)
         goto done;
     sm_diag_add_time(&res->diag, "extrude", sm__now() - t0);
@@ -247,6 +338,7 @@ done:
     if (st != SM_OK && st != SM_ECANCELED && r && !r->error[0])
         sm_report_error(r, "%s", sm_status_str(st));
     sm_grid_destroy(grid);
+    sm_grid_destroy(flux);
     sm_extrusion_destroy(ex);
     sm_result_destroy(res);
     return st;

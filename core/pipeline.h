@@ -10,8 +10,25 @@
 #include "report.h"
 
 typedef enum sm_method {
-    SM_METHOD_SDF = 0   /* line-stepping in the signed distance field, report section 2 */
+    SM_METHOD_SDF = 0,  /* line-stepping in the signed distance field, report section 2 */
+    SM_METHOD_AOF       /* line-stepping in the AOF field, report section 3 (core/aof.h) */
 } sm_method;
+
+/* AOF methods: what happens to vertices that start on the medial surface (F(p) >= delta:
+ * convex and saddle vertices). */
+typedef enum sm_medial_mode {
+    SM_MEDIAL_FILL = 0,  /* default: the harmonic interpolation of the non-medial vertices'
+                            end points where valid, else TRACE */
+    SM_MEDIAL_TRACE,     /* step along the medial surface with the slip-off correction (3.1) */
+    SM_MEDIAL_IGNORE     /* report 3.2: not extruded (length 0) */
+} sm_medial_mode;
+
+/* AOF methods: search for the flux maximum after a slip-off (report 3.1). */
+typedef enum sm_correction {
+    SM_CORRECTION_BINARY = 0,  /* bisection on the flux slope (Fig. 9) */
+    SM_CORRECTION_LINEAR,      /* evenly spaced samples (Fig. 8) */
+    SM_CORRECTION_NONE         /* no correction: a slip-off stops the trace */
+} sm_correction;
 
 typedef enum sm_spacing {
     SM_SPACING_UNIFORM = 0,
@@ -33,6 +50,12 @@ typedef struct sm_params {
     double slope;        /* max extrusion length change per unit of surface distance (2.0);
                             0 = unlimited */
     int fix_overlaps;    /* 1: shorten extrusions until the shell validates (default 1) */
+    /* AOF methods (core/aof.h) */
+    double delta;        /* medial threshold on the flux F, (0, 1) (0.1) */
+    double jump;         /* discontinuity stop |F(q) - F(p)| / F(p) > jump, (0, 100] (1.0) */
+    double gap;          /* distance kept from the medial surface, grid cells, [0, 4] (0.1) */
+    sm_medial_mode medial;
+    sm_correction correction;
     sm_repair_opts repair;
 } sm_params;
 
@@ -58,14 +81,19 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r);
 
 /* Runs the pipeline on a copy of input. Sets *out = NULL first; the caller frees the result
  * with sm_result_destroy(). Warnings (repairs, clamped values) go to r. Reports progress
- * stages "repair", "sdf", "extrude", "shell", "weld", "diagnostics"; checks the cancel flag
- * between and inside stages (SM_ECANCELED). */
+ * stages "repair", "sdf", "aof" (AOF methods), "extrude", "shell", "weld", "diagnostics";
+ * checks the cancel flag between and inside stages (SM_ECANCELED). */
 sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_progress *pr,
                           sm_result **out, sm_report *r);
 void sm_result_destroy(sm_result *res);
 
 const char *sm_method_name(sm_method m);
-/* "sdf" -> SM_METHOD_SDF; returns -1 when unknown. */
+/* "sdf" -> SM_METHOD_SDF, "aof" -> SM_METHOD_AOF; returns -1 when unknown. */
 int sm_method_from_name(const char *name, sm_method *out);
+/* "fill" "trace" "ignore"; "binary" "linear" "none"; -1 when unknown. */
+const char *sm_medial_mode_name(sm_medial_mode m);
+int sm_medial_mode_from_name(const char *name, sm_medial_mode *out);
+const char *sm_correction_name(sm_correction c);
+int sm_correction_from_name(const char *name, sm_correction *out);
 
 #endif

@@ -127,6 +127,18 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "shortened", (double)d->shortened_vertices);
     ok = ok && add_num(sub, "slope_limited", (double)d->slope_limited);
 
+    ok = ok && add_obj(o, "method_stats", sub = cJSON_CreateObject());
+    ok = ok && add_num(sub, "medial_vertices", (double)d->method.medial);
+    ok = ok && add_num(sub, "hit_medial", (double)d->method.hit_medial);
+    ok = ok && add_num(sub, "crossed", (double)d->method.crossed);
+    ok = ok && add_num(sub, "corrected", (double)d->method.corrected);
+    ok = ok && add_num(sub, "slipped_off", (double)d->method.slipped_off);
+    ok = ok && add_num(sub, "discontinuity", (double)d->method.discontinuity);
+    ok = ok && add_num(sub, "ignored", (double)d->method.ignored);
+    ok = ok && add_num(sub, "filled", (double)d->method.filled);
+    ok = ok && add_num(sub, "junctions", (double)d->method.junctions);
+    ok = ok && add_num(sub, "snapped", (double)d->method.snapped);
+
     ok = ok && add_obj(o, "weld", sub = cJSON_CreateObject());
     ok = ok && add_num(sub, "merged_points", (double)d->welded_points);
     ok = ok && add_num(sub, "dropped_tets", (double)d->dropped_tets);

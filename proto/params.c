@@ -11,7 +11,7 @@
 #include <string.h>
 #include "../core/alloc.h"
 
-typedef enum { K_INT, K_NUM, K_BOOL, K_METHOD, K_SPACING, K_FORMAT } kind;
+typedef enum { K_INT, K_NUM, K_BOOL, K_METHOD, K_SPACING, K_MEDIAL, K_CORRECTION, K_FORMAT } kind;
 
 typedef struct pdef {
     const char *name;
@@ -37,6 +37,11 @@ static const pdef defs[] = {
     {"slope", K_NUM, 0, 100, 0, 0, OFF(slope), 0},
     {"repair", K_BOOL, 0, 1, 0, 0, OFF(fix_overlaps), 0},
     {"allow_open", K_BOOL, 0, 1, 0, 0, OFF(repair.allow_open), 0},
+    {"delta", K_NUM, 0, 1, 1, 1, OFF(delta), 0},
+    {"jump", K_NUM, 0, 100, 1, 0, OFF(jump), 0},
+    {"gap", K_NUM, 0, 4, 0, 0, OFF(gap), 0},
+    {"medial", K_MEDIAL, 0, 0, 0, 0, 0, 0},
+    {"correction", K_CORRECTION, 0, 0, 0, 0, 0, 0},
     {"format", K_FORMAT, 0, 0, 0, 0, 0, 0},
     {"threads", K_INT, 0, 256, 0, 0, OFF(threads), 1},
 };
@@ -108,7 +113,13 @@ static void range_text(const pdef *d, char *buf, size_t n)
         snprintf(buf, n, "true or false");
         break;
     case K_METHOD:
-        snprintf(buf, n, "one of \"sdf\"");
+        snprintf(buf, n, "one of \"sdf\", \"aof\"");
+        break;
+    case K_MEDIAL:
+        snprintf(buf, n, "one of \"fill\", \"trace\", \"ignore\"");
+        break;
+    case K_CORRECTION:
+        snprintf(buf, n, "one of \"binary\", \"linear\", \"none\"");
         break;
     case K_SPACING:
         snprintf(buf, n, "one of \"uniform\", \"geometric\"");
@@ -187,6 +198,20 @@ static sm_status set_word(const pdef *d, const char *s, sm_params *p, sm_tet_for
         p->method = m;
         return SM_OK;
     }
+    if (d->k == K_MEDIAL) {
+        sm_medial_mode m;
+        if (sm_medial_mode_from_name(s, &m) != 0)
+            return bad(d, got, r);
+        p->medial = m;
+        return SM_OK;
+    }
+    if (d->k == K_CORRECTION) {
+        sm_correction c;
+        if (sm_correction_from_name(s, &c) != 0)
+            return bad(d, got, r);
+        p->correction = c;
+        return SM_OK;
+    }
     if (d->k == K_SPACING) {
         if (strcmp(s, "uniform") == 0)
             p->spacing = SM_SPACING_UNIFORM;
@@ -211,7 +236,8 @@ static const pdef *lookup(const char *name, const sm_tet_format *fmt, int text, 
     if (!d || (d->k == K_FORMAT && !fmt) || (d->text_only && !text)) {
         sm_report_error(r, "unknown parameter '%.64s' (known: method, resolution, rho, layers, "
                            "spacing, ratio, max_length, weld_tol, diag_samples, slope, "
-                           "repair, allow_open%s)", name, fmt ? ", format" : "");
+                           "repair, allow_open, delta, jump, gap, medial, correction%s)", name,
+                       fmt ? ", format" : "");
         return NULL;
     }
     return d;
@@ -246,7 +272,8 @@ static sm_status set_json(const pdef *d, const cJSON *it, sm_params *p, sm_tet_f
             *int_field(p, d) = cJSON_IsTrue(it) ? 1 : 0;
             return SM_OK;
         }
-    } else if (d->k == K_METHOD || d->k == K_SPACING || d->k == K_FORMAT) {
+    } else if (d->k == K_METHOD || d->k == K_SPACING || d->k == K_MEDIAL ||
+               d->k == K_CORRECTION || d->k == K_FORMAT) {
         if (cJSON_IsString(it))
             return set_word(d, it->valuestring, p, fmt, r);
     } else if (cJSON_IsNumber(it)) {
@@ -304,13 +331,21 @@ done:
 sm_status sm_params_check(const sm_params *p, sm_report *r)
 {
     char got[64];
-    if ((int)p->method != SM_METHOD_SDF) {
+    if ((int)p->method != SM_METHOD_SDF && (int)p->method != SM_METHOD_AOF) {
         snprintf(got, sizeof got, "%d", (int)p->method);
         return bad(find_def("method"), got, r);
     }
     if (p->spacing != SM_SPACING_UNIFORM && p->spacing != SM_SPACING_GEOMETRIC) {
         snprintf(got, sizeof got, "%d", (int)p->spacing);
         return bad(find_def("spacing"), got, r);
+    }
+    if (strcmp(sm_medial_mode_name(p->medial), "unknown") == 0) {
+        snprintf(got, sizeof got, "%d", (int)p->medial);
+        return bad(find_def("medial"), got, r);
+    }
+    if (strcmp(sm_correction_name(p->correction), "unknown") == 0) {
+        snprintf(got, sizeof got, "%d", (int)p->correction);
+        return bad(find_def("correction"), got, r);
     }
     for (size_t i = 0; i < NDEFS; i++) {
         const pdef *d = &defs[i];
@@ -328,7 +363,8 @@ sm_status sm_params_check(const sm_params *p, sm_report *r)
 
 const char *sm_params_help(void)
 {
-    return "  method        \"sdf\" (sdf)\n"
+    return "  method        \"sdf\" (line-stepping, report 2) or \"aof\" (flux, report 3)\n"
+           "                (sdf)\n"
            "  resolution    SDF cells along the longest side, integer 8..512 (128)\n"
            "  rho           normal test threshold, cosine of the accepted angle, (-1, 1) (0.9)\n"
            "  layers        prism layers, integer 1..64 (1)\n"
@@ -341,6 +377,14 @@ const char *sm_params_help(void)
            "                [0, 100], 0 = unlimited (2)\n"
            "  repair        shorten extrusions until the shell validates, boolean (true)\n"
            "  allow_open    accept meshes with holes, boolean (false)\n"
+           "  delta         aof: medial threshold on the flux, (0, 1) (0.1)\n"
+           "  jump          aof: stop a medial trace where the flux changes by more than\n"
+           "                jump times its start value, (0, 100] (1)\n"
+           "  gap           aof: distance kept from the medial surface in grid cells,\n"
+           "                [0, 4] (0.1)\n"
+           "  medial        aof: vertices on the medial surface: \"fill\" (trace, then reach\n"
+           "                toward the neighbours' end points), \"trace\", \"ignore\" (fill)\n"
+           "  correction    aof: slip-off search: \"binary\", \"linear\", \"none\" (binary)\n"
            "  format        msh msh-ascii vtu vtk mesh node ele (msh)\n";
 }
 
@@ -385,6 +429,11 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && add_number(o, "slope", p->slope);
     ok = ok && cJSON_AddBoolToObject(o, "repair", p->fix_overlaps != 0);
     ok = ok && cJSON_AddBoolToObject(o, "allow_open", p->repair.allow_open != 0);
+    ok = ok && add_number(o, "delta", p->delta);
+    ok = ok && add_number(o, "jump", p->jump);
+    ok = ok && add_number(o, "gap", p->gap);
+    ok = ok && cJSON_AddStringToObject(o, "medial", sm_medial_mode_name(p->medial));
+    ok = ok && cJSON_AddStringToObject(o, "correction", sm_correction_name(p->correction));
     if (fmt != SM_TET_UNKNOWN)
         ok = ok && cJSON_AddStringToObject(o, "format", sm__tet_format_name(fmt));
     if (!ok) {

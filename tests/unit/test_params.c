@@ -86,7 +86,7 @@ static void wrong_types_and_words(void)
     CHECK_EQ(from_json("{\"layers\":\"3\"}", &p, &f, &r), SM_EINVAL);
     CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got a string)");
     CHECK_EQ(from_json("{\"method\":\"voronoi\"}", &p, &f, &r), SM_EINVAL);
-    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\" (got \"voronoi\")");
+    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\", \"aof\" (got \"voronoi\")");
     CHECK_EQ(from_json("{\"spacing\":null}", &p, &f, &r), SM_EINVAL);
     CHECK(strstr(r.error, "(got null)") != NULL);
     CHECK_EQ(from_json("{\"repair\":1}", &p, &f, &r), SM_EINVAL);
@@ -234,8 +234,61 @@ static void help_lists_every_json_name(void)
         CHECK(strstr(h, names[i]) != NULL);
 }
 
+/* The AOF method's parameters (core/aof.h): JSON and text forms, ranges, words. */
+static void aof_parameters(void)
+{
+    sm_params p;
+    sm_tet_format f = SM_TET_MSH;
+    sm_report r;
+    char *js = NULL;
+    const char *s = "{\"method\":\"aof\",\"delta\":0.25,\"jump\":3,\"gap\":0.5,"
+                    "\"medial\":\"ignore\",\"correction\":\"linear\"}";
+    CHECK_EQ(from_json(s, &p, &f, &r), SM_OK);
+    CHECK_EQ(p.method, SM_METHOD_AOF);
+    CHECK_NEAR(p.delta, 0.25, 0);
+    CHECK_NEAR(p.jump, 3, 0);
+    CHECK_NEAR(p.gap, 0.5, 0);
+    CHECK_EQ(p.medial, SM_MEDIAL_IGNORE);
+    CHECK_EQ(p.correction, SM_CORRECTION_LINEAR);
+    CHECK_EQ(sm_params_validate(&p, &r), SM_OK);
+    CHECK_EQ(sm_params_to_json(&p, SM_TET_UNKNOWN, &js), SM_OK);
+    CHECK(js && strstr(js, "\"medial\":\"ignore\"") && strstr(js, "\"correction\":\"linear\"") &&
+          strstr(js, "\"gap\":0.5") && strstr(js, "\"method\":\"aof\""));
+    sm_free(js);
+    sm_params_default(&p);
+    CHECK_EQ(p.medial, SM_MEDIAL_FILL);
+    CHECK_EQ(p.correction, SM_CORRECTION_BINARY);
+    CHECK_NEAR(p.delta, 0.1, 0);
+    CHECK_NEAR(p.gap, 0.1, 0);
+    CHECK_EQ(sm_params_set(&p, NULL, "medial", "trace", &r), SM_OK);
+    CHECK_EQ(p.medial, SM_MEDIAL_TRACE);
+    CHECK_EQ(sm_params_set(&p, NULL, "correction", "none", &r), SM_OK);
+    CHECK_EQ(p.correction, SM_CORRECTION_NONE);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, NULL, "medial", "skip", &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'medial' must be one of \"fill\", \"trace\", \"ignore\" (got \"skip\")");
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, NULL, "correction", "ternary", &r), SM_EINVAL);
+    CHECK(strstr(r.error, "\"binary\", \"linear\", \"none\"") != NULL);
+    CHECK_EQ(from_json("{\"delta\":0}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'delta' must be a number in (0, 1) (got 0)");
+    CHECK_EQ(from_json("{\"jump\":100.5}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'jump' must be a number in (0, 100] (got 100.5)");
+    CHECK_EQ(from_json("{\"gap\":-1}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'gap' must be a number in [0, 4] (got -1)");
+    CHECK_EQ(from_json("{\"medial\":1}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "'medial'") && strstr(r.error, "a number"));
+    sm_params_default(&p);
+    p.medial = (sm_medial_mode)7;
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_check(&p, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "'medial'") != NULL);
+    CHECK_EQ(sm_params_validate(&p, &r), SM_EINVAL);
+}
+
 TEST_MAIN("params", T(json_sets_every_field), T(empty_object_keeps_defaults),
           T(out_of_range_names_field_and_range), T(wrong_types_and_words),
           T(unknown_duplicate_and_cli_only_keys), T(malformed_json_is_eparse_with_offset),
           T(text_form), T(json_round_trip), T(check_catches_bad_structs),
-          T(format_names_agree_with_writers), T(help_lists_every_json_name))
+          T(format_names_agree_with_writers), T(help_lists_every_json_name),
+          T(aof_parameters))

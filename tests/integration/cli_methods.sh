@@ -1,0 +1,53 @@
+#!/bin/sh
+# Every extrusion method other than the default on every test mesh, through the CLI: a valid
+# shell (checked independently by tests/integration/check_shell.py: positive tets, surface
+# kept, fill/overlap agree with a Monte Carlo estimate, known volumes) and the method's own
+# statistics in the diagnostics. Then the AOF method's medial modes and corrections.
+set -eu
+BUILD=${BUILD:-build}
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+fail=0
+check() { # name method-args...
+    name=$1; shift
+    tag=$(echo "$name $*" | tr -c 'a-z0-9\n' '_')
+    if ! "$BUILD/shellmesh" "tests/data/$name.obj" -o "$tmp/$tag.vtu" \
+            --diagnostics "$tmp/$tag.json" --quiet "$@"; then
+        echo "ERROR: shellmesh $* failed on $name"; fail=1; return
+    fi
+    /usr/bin/python3 tests/integration/check_shell.py "tests/data/$name.obj" \
+        "$tmp/$tag.vtu" "$tmp/$tag.json" 1 "$vol" || { echo "  ($name $*)"; fail=1; }
+}
+for spec in box:2.8000 cylinder:2.2555 pointy:3.5484 sphere:4.1527 torus:2.3837 \
+            tube:2.3025 bunny:194.288; do
+    name=${spec%%:*}
+    vol=${spec#*:}
+    for method in ${METHODS:-aof}; do
+        check "$name" --method "$method"
+        j="$tmp/$(echo "$name --method $method" | tr -c 'a-z0-9\n' '_').json"
+        [ -f "$j" ] || continue
+        jq -e --arg m "$method" '.method == $m and .params.method == $m' "$j" >/dev/null ||
+            { echo "ERROR: $name: method not recorded"; fail=1; }
+        # every trace either hit the medial surface or is accounted for
+        jq -e '.method_stats | .hit_medial + .medial_vertices > 0' "$j" >/dev/null ||
+            { echo "ERROR: $name $method: no method statistics"; fail=1; }
+        jq -e '.extrusion.zero == 0 or .method_stats.ignored > 0' "$j" >/dev/null ||
+            { echo "ERROR: $name $method: zero-length extrusions"; fail=1; }
+    done
+done
+# medial modes and slip-off searches on the shapes with convex edges
+for spec in box:2.8000 cylinder:2.2555; do
+    name=${spec%%:*}
+    vol=${spec#*:}
+    check "$name" --method aof --medial trace --correction linear
+    check "$name" --method aof --medial trace --correction none
+done
+# report 3.2, ignoring medial vertices: every edge and corner vertex of the box stays at length
+# 0, so the 12 corner triangles (three medial vertices each) get no prism at all; the
+# diagnostics say so
+"$BUILD/shellmesh" tests/data/box.obj -o "$tmp/ign.vtu" --diagnostics "$tmp/ign.json" \
+    --quiet --method aof --medial ignore --no-repair
+jq -e '.method_stats.ignored == .method_stats.medial_vertices and .method_stats.ignored == 92
+       and .extrusion.zero == 92 and .boundary_faces_missing == 12' "$tmp/ign.json" \
+    >/dev/null || { echo "ERROR: box: ignore mode"; jq -c '[.method_stats, .extrusion, .boundary_faces_missing]' "$tmp/ign.json"; fail=1; }
+exit $fail
