@@ -106,6 +106,10 @@ paths:
         - {$ref: "#/components/parameters/gap"}
         - {$ref: "#/components/parameters/medial"}
         - {$ref: "#/components/parameters/correction"}
+        - {$ref: "#/components/parameters/preprocess"}
+        - {$ref: "#/components/parameters/split_area"}
+        - {$ref: "#/components/parameters/flip_angle"}
+        - {$ref: "#/components/parameters/preprocess_rounds"}
         - {$ref: "#/components/parameters/format"}
       requestBody:
         required: true
@@ -482,6 +486,22 @@ components:
       name: correction
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/correction"}
+    preprocess:
+      name: preprocess
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/preprocess"}
+    split_area:
+      name: split_area
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/split_area"}
+    flip_angle:
+      name: flip_angle
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/flip_angle"}
+    preprocess_rounds:
+      name: preprocess_rounds
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/preprocess_rounds"}
     format:
       name: format
       in: query
@@ -641,6 +661,31 @@ components:
           enum: [binary, linear, none]
           default: binary
           description: "`aof`: search for the flux maximum after a slip-off (report section 3.1)."
+        preprocess:
+          type: boolean
+          default: false
+          description: |
+            Pre-process the surface first (report section 2.1): split triangles above
+            `split_area` at their edge midpoints, then Delaunay-flip planar edges, iterated.
+            The shell is then built on the pre-processed surface.
+        split_area:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 1
+          default: 0.001
+          description: Split triangles larger than this times the squared bounding-box diagonal.
+        flip_angle:
+          type: number
+          minimum: 0
+          maximum: 10
+          default: 0.001
+          description: Degrees; only edges whose triangles are this close to coplanar flip.
+        preprocess_rounds:
+          type: integer
+          minimum: 1
+          maximum: 8
+          default: 2
+          description: Split rounds, each followed by flips to a fixpoint.
         format:
           type: string
           enum: [msh, msh-ascii, vtu, vtk, mesh, node, ele]
@@ -737,6 +782,13 @@ components:
             filled: {type: integer}
             junctions: {type: integer}
             snapped: {type: integer}
+        preprocess:
+          type: object
+          description: Surface pre-processing (report section 2.1).
+          properties:
+            enabled: {type: boolean}
+            splits: {type: integer}
+            flips: {type: integer}
         weld:
           type: object
           properties:

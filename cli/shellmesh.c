@@ -115,11 +115,19 @@ static void usage(FILE *f)
         "      --medial MODE      aof: vertices on the medial surface: fill (trace, then reach\n"
         "                         toward the neighbours' end points), trace, ignore (fill)\n"
         "      --correction C     aof: slip-off search: binary, linear, none (binary)\n"
+        "      --preprocess       split triangles above --split-area, then Delaunay flips of\n"
+        "                         planar edges, --preprocess-rounds times (report 2.1)\n"
+        "      --split-area A     preprocess: area threshold, fraction of the squared bbox\n"
+        "                         diagonal, (0, 1] (0.001)\n"
+        "      --flip-angle D     preprocess: edges flatter than D degrees may flip (0.001)\n"
+        "      --preprocess-rounds N  preprocess: split rounds, 1..8 (2)\n"
         "      --allow-open       accept meshes with holes (warning instead of error)\n"
         "      --no-repair        keep the raw extrusion: do not shorten extrusions whose\n"
         "                         inner faces cross (overlaps are then reported, not fixed)\n"
         "  -d, --diagnostics FILE write the diagnostics JSON object to FILE ('-' = stdout)\n"
         "      --inner FILE       write the innermost extruded surface (.obj .ply .drc)\n"
+        "      --surface FILE     write the surface the shell is built on (after repair and\n"
+        "                         --preprocess; .obj .ply .drc)\n"
         "      --traces FILE      write each vertex's extrusion trace as OBJ polylines\n"
         "      --preview FILE     write a cut-view PNG: tet sections coloured by layer, surface\n"
         "                         outline, voids (pink, hatched) and overlaps (magenta)\n"
@@ -192,9 +200,12 @@ int main(int argc, char **argv)
         {"delta", required_argument, 0, 15},     {"jump", required_argument, 0, 16},
         {"medial", required_argument, 0, 17},    {"correction", required_argument, 0, 18},
         {"slope", required_argument, 0, 19},     {"gap", required_argument, 0, 20},
+        {"preprocess", no_argument, 0, 21},      {"split-area", required_argument, 0, 22},
+        {"flip-angle", required_argument, 0, 23}, {"preprocess-rounds", required_argument, 0, 24},
+        {"surface", required_argument, 0, 25},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
-    const char *preview_path = NULL;
+    const char *preview_path = NULL, *surface_path = NULL;
     sm_preview_opts popts;
     int ascii = 0, quiet = 0, c, rc = EXIT_OK;
     sm_params params;
@@ -252,6 +263,11 @@ int main(int argc, char **argv)
         case 18: name = "correction"; break;
         case 19: name = "slope"; break;
         case 20: name = "gap"; break;
+        case 21: params.preprocess = 1; break;
+        case 22: name = "split_area"; break;
+        case 23: name = "flip_angle"; break;
+        case 24: name = "preprocess_rounds"; break;
+        case 25: surface_path = optarg; break;
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;
@@ -326,6 +342,11 @@ int main(int argc, char **argv)
     }
     if (inner_path && sm_write_surface_file(res->inner, inner_path, &rep) != SM_OK) {
         fprintf(stderr, "shellmesh: %s: %s\n", inner_path, rep.error[0] ? rep.error : "cannot write");
+        rc = EXIT_OUTPUT;
+        goto done;
+    }
+    if (surface_path && sm_write_surface_file(res->surface, surface_path, &rep) != SM_OK) {
+        fprintf(stderr, "shellmesh: %s: %s\n", surface_path, rep.error[0] ? rep.error : "cannot write");
         rc = EXIT_OUTPUT;
         goto done;
     }

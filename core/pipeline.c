@@ -6,6 +6,7 @@
 #include "extrude.h"
 #include "sdf.h"
 #include "makevalid.h"
+#include "preprocess.h"
 #include "shell.h"
 #include <math.h>
 #include <string.h>
@@ -37,6 +38,10 @@ void sm_params_default(sm_params *p)
     p->delta = 0.1;
     p->jump = 1.0;
     p->gap = 0.1;
+    p->preprocess = 0;
+    p->split_area = 0.001;
+    p->flip_angle = 0.001;
+    p->preprocess_rounds = 2;
     p->medial = SM_MEDIAL_FILL;
     p->correction = SM_CORRECTION_BINARY;
     sm_repair_opts_default(&p->repair);
@@ -157,6 +162,14 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
     SM__RANGE(p->correction == SM_CORRECTION_BINARY || p->correction == SM_CORRECTION_LINEAR ||
                   p->correction == SM_CORRECTION_NONE,
               "correction: unknown (allowed: binary, linear, none)");
+    SM__RANGE(p->preprocess == 0 || p->preprocess == 1, "preprocess: must be true or false");
+    SM__RANGE(p->split_area > 0.0 && p->split_area <= 1.0,
+              "split_area: %g is out of range (allowed: 0 < split_area <= 1, relative to the "
+              "squared bounding-box diagonal)", p->split_area);
+    SM__RANGE(p->flip_angle >= 0.0 && p->flip_angle <= 10.0,
+              "flip_angle: %g is out of range (allowed: 0 to 10 degrees)", p->flip_angle);
+    SM__RANGE(p->preprocess_rounds >= 1 && p->preprocess_rounds <= 8,
+              "preprocess_rounds: %d is out of range (allowed: 1 to 8)", p->preprocess_rounds);
     SM__RANGE(p->diag_samples >= 16 && p->diag_samples <= 1024,
               "diag_samples: %d is out of range (allowed: 16 to 1024)", p->diag_samples);
     return SM_OK;
@@ -227,6 +240,28 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sm_progress_update(pr, "repair", 1.0);
     sm_diag_add_time(&res->diag, "repair", sm__now() - t0);
     SM__CHECK_CANCEL();
+
+    if (p->preprocess) {
+        sm_preprocess_opts po;
+        sm_preprocess_stats ps;
+        t0 = sm__now();
+        sm_progress_update(pr, "preprocess", 0.0);
+        sm_mesh_bbox(res->surface, lo, hi);
+        diag = (hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+               (hi[2] - lo[2]) * (hi[2] - lo[2]);
+        po.max_area = p->split_area * diag;
+        po.flip_angle = p->flip_angle * M_PI / 180.0;
+        po.rounds = p->preprocess_rounds;
+        st = sm_preprocess(res->surface, &po, &ps, r);
+        if (st != SM_OK)
+            goto done;
+        res->diag.preprocess_enabled = 1;
+        res->diag.preprocess_splits = ps.splits;
+        res->diag.preprocess_flips = ps.flips;
+        sm_progress_update(pr, "preprocess", 1.0);
+        sm_diag_add_time(&res->diag, "preprocess", sm__now() - t0);
+        SM__CHECK_CANCEL();
+    }
 
     t0 = sm__now();
     sm_sdf_opts_default(&so);

@@ -56,6 +56,12 @@ typedef struct sm_params {
     double gap;          /* distance kept from the medial surface, grid cells, [0, 4] (0.1) */
     sm_medial_mode medial;
     sm_correction correction;
+    /* surface pre-processing, report section 2.1 (core/preprocess.h) */
+    int preprocess;      /* 1: split big triangles and flip planar edges first (default 0) */
+    double split_area;   /* split triangles larger than split_area * (bbox diagonal)^2,
+                            (0, 1] (0.001) */
+    double flip_angle;   /* degrees: edges flatter than this may be flipped, [0, 10] (0.001) */
+    int preprocess_rounds; /* split rounds, 1..8 (2) */
     sm_repair_opts repair;
 } sm_params;
 
@@ -81,7 +87,8 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r);
 
 /* Runs the pipeline on a copy of input. Sets *out = NULL first; the caller frees the result
  * with sm_result_destroy(). Warnings (repairs, clamped values) go to r. Reports progress
- * stages "repair", "sdf", "aof" (AOF methods), "extrude", "shell", "weld", "diagnostics";
+ * stages "repair", "preprocess" (if on), "sdf", "aof" (AOF methods), "extrude", "shell",
+ * "weld", "diagnostics";
  * checks the cancel flag between and inside stages (SM_ECANCELED). */
 sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_progress *pr,
                           sm_result **out, sm_report *r);

@@ -139,6 +139,11 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "junctions", (double)d->method.junctions);
     ok = ok && add_num(sub, "snapped", (double)d->method.snapped);
 
+    ok = ok && add_obj(o, "preprocess", sub = cJSON_CreateObject());
+    ok = ok && cJSON_AddBoolToObject(sub, "enabled", d->preprocess_enabled != 0);
+    ok = ok && add_num(sub, "splits", (double)d->preprocess_splits);
+    ok = ok && add_num(sub, "flips", (double)d->preprocess_flips);
+
     ok = ok && add_obj(o, "weld", sub = cJSON_CreateObject());
     ok = ok && add_num(sub, "merged_points", (double)d->welded_points);
     ok = ok && add_num(sub, "dropped_tets", (double)d->dropped_tets);

@@ -50,4 +50,20 @@ done
 jq -e '.method_stats.ignored == .method_stats.medial_vertices and .method_stats.ignored == 92
        and .extrusion.zero == 92 and .boundary_faces_missing == 12' "$tmp/ign.json" \
     >/dev/null || { echo "ERROR: box: ignore mode"; jq -c '[.method_stats, .extrusion, .boundary_faces_missing]' "$tmp/ign.json"; fail=1; }
+# pre-processing (report 2.1): the shell is built on the pre-processed surface, written with
+# --surface; the check runs against that surface (same volume, more triangles)
+for spec in box:2.8000 cylinder:2.2555 tube:2.3025; do
+    name=${spec%%:*}
+    vol=${spec#*:}
+    for method in sdf aof; do
+        if ! "$BUILD/shellmesh" "tests/data/$name.obj" -o "$tmp/pp.vtu" --method "$method" \
+                --preprocess --surface "$tmp/pp.obj" --diagnostics "$tmp/pp.json" --quiet; then
+            echo "ERROR: --preprocess failed on $name"; fail=1; continue
+        fi
+        /usr/bin/python3 tests/integration/check_shell.py "$tmp/pp.obj" "$tmp/pp.vtu" \
+            "$tmp/pp.json" 1 "$vol" || { echo "  ($name --preprocess $method)"; fail=1; }
+        jq -e '.preprocess.enabled and .preprocess.splits > 0 and .params.preprocess' \
+            "$tmp/pp.json" >/dev/null || { echo "ERROR: $name: preprocess diagnostics"; fail=1; }
+    done
+done
 exit $fail

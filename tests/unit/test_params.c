@@ -286,9 +286,41 @@ static void aof_parameters(void)
     CHECK_EQ(sm_params_validate(&p, &r), SM_EINVAL);
 }
 
+/* Pre-processing parameters (core/preprocess.h). */
+static void preprocess_parameters(void)
+{
+    sm_params p;
+    sm_tet_format f = SM_TET_MSH;
+    sm_report r;
+    const char *s = "{\"preprocess\":true,\"split_area\":0.01,\"flip_angle\":0.5,"
+                    "\"preprocess_rounds\":3}";
+    CHECK_EQ(from_json(s, &p, &f, &r), SM_OK);
+    CHECK_EQ(p.preprocess, 1);
+    CHECK_NEAR(p.split_area, 0.01, 0);
+    CHECK_NEAR(p.flip_angle, 0.5, 0);
+    CHECK_EQ(p.preprocess_rounds, 3);
+    CHECK_EQ(sm_params_validate(&p, &r), SM_OK);
+    sm_params_default(&p);
+    CHECK_EQ(p.preprocess, 0);
+    CHECK_NEAR(p.split_area, 0.001, 0);
+    CHECK_NEAR(p.flip_angle, 0.001, 0);
+    CHECK_EQ(p.preprocess_rounds, 2);
+    CHECK_EQ(from_json("{\"split_area\":0}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'split_area' must be a number in (0, 1] (got 0)");
+    CHECK_EQ(from_json("{\"flip_angle\":11}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'flip_angle' must be a number in [0, 10] (got 11)");
+    CHECK_EQ(from_json("{\"preprocess_rounds\":0}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'preprocess_rounds' must be an integer in 1..8 (got 0)");
+    CHECK_EQ(from_json("{\"preprocess\":1}", &p, &f, &r), SM_EINVAL);
+    sm_params_default(&p);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, NULL, "preprocess", "true", &r), SM_OK);
+    CHECK_EQ(p.preprocess, 1);
+}
+
 TEST_MAIN("params", T(json_sets_every_field), T(empty_object_keeps_defaults),
           T(out_of_range_names_field_and_range), T(wrong_types_and_words),
           T(unknown_duplicate_and_cli_only_keys), T(malformed_json_is_eparse_with_offset),
           T(text_form), T(json_round_trip), T(check_catches_bad_structs),
           T(format_names_agree_with_writers), T(help_lists_every_json_name),
-          T(aof_parameters))
+          T(aof_parameters), T(preprocess_parameters))
