@@ -101,6 +101,15 @@ paths:
         - {$ref: "#/components/parameters/slope"}
         - {$ref: "#/components/parameters/repair"}
         - {$ref: "#/components/parameters/allow_open"}
+        - {$ref: "#/components/parameters/delta"}
+        - {$ref: "#/components/parameters/jump"}
+        - {$ref: "#/components/parameters/gap"}
+        - {$ref: "#/components/parameters/medial"}
+        - {$ref: "#/components/parameters/correction"}
+        - {$ref: "#/components/parameters/preprocess"}
+        - {$ref: "#/components/parameters/split_area"}
+        - {$ref: "#/components/parameters/flip_angle"}
+        - {$ref: "#/components/parameters/preprocess_rounds"}
         - {$ref: "#/components/parameters/format"}
       requestBody:
         required: true
@@ -457,6 +466,42 @@ components:
       name: allow_open
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/allow_open"}
+    delta:
+      name: delta
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/delta"}
+    jump:
+      name: jump
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/jump"}
+    gap:
+      name: gap
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/gap"}
+    medial:
+      name: medial
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/medial"}
+    correction:
+      name: correction
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/correction"}
+    preprocess:
+      name: preprocess
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/preprocess"}
+    split_area:
+      name: split_area
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/split_area"}
+    flip_angle:
+      name: flip_angle
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/flip_angle"}
+    preprocess_rounds:
+      name: preprocess_rounds
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/preprocess_rounds"}
     format:
       name: format
       in: query
@@ -510,9 +555,12 @@ components:
       properties:
         method:
           type: string
-          enum: [sdf]
+          enum: [sdf, aof]
           default: sdf
-          description: Extrusion method (line-stepping in the signed distance field).
+          description: |
+            Extrusion method: `sdf` line-stepping in the signed distance field (report
+            section 2), `aof` line-stepping to the maximum of the average outward flux of
+            grad phi (section 3).
         resolution:
           type: integer
           minimum: 8
@@ -575,6 +623,69 @@ components:
           type: boolean
           default: false
           description: Accept meshes with holes (a warning instead of an error).
+        delta:
+          type: number
+          exclusiveMinimum: 0
+          exclusiveMaximum: 1
+          default: 0.1
+          description: |
+            `aof`: medial threshold on the flux F (F >= delta means on the medial surface;
+            a slab's mid-plane gives 0.35..0.47, an axis 0.73, smooth regions ~0).
+        jump:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 100
+          default: 1
+          description: |
+            `aof`: a medial trace stops where |F(q) - F(p)| / F(p) exceeds this
+            (discontinuity: a seam or junction).
+        gap:
+          type: number
+          minimum: 0
+          maximum: 4
+          default: 0.1
+          description: |
+            `aof`: distance, in grid cells, that end points keep from the medial surface so
+            that the two sides of a sheet do not touch.
+        medial:
+          type: string
+          enum: [fill, trace, ignore]
+          default: fill
+          description: |
+            `aof`: vertices that start on the medial surface (convex and saddle vertices):
+            `fill` takes the harmonic interpolation of the other vertices' end points,
+            `trace` follows the medial surface with the slip-off correction, `ignore` leaves
+            them unextruded (report section 3.2).
+        correction:
+          type: string
+          enum: [binary, linear, none]
+          default: binary
+          description: "`aof`: search for the flux maximum after a slip-off (report section 3.1)."
+        preprocess:
+          type: boolean
+          default: false
+          description: |
+            Pre-process the surface first (report section 2.1): split triangles above
+            `split_area` at their edge midpoints, then Delaunay-flip planar edges, iterated.
+            The shell is then built on the pre-processed surface.
+        split_area:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 1
+          default: 0.001
+          description: Split triangles larger than this times the squared bounding-box diagonal.
+        flip_angle:
+          type: number
+          minimum: 0
+          maximum: 10
+          default: 0.001
+          description: Degrees; only edges whose triangles are this close to coplanar flip.
+        preprocess_rounds:
+          type: integer
+          minimum: 1
+          maximum: 8
+          default: 2
+          description: Split rounds, each followed by flips to a fixpoint.
         format:
           type: string
           enum: [msh, msh-ascii, vtu, vtk, mesh, node, ele]
@@ -657,6 +768,27 @@ components:
             zero: {type: integer}
             shortened: {type: integer}
             slope_limited: {type: integer}
+        method_stats:
+          type: object
+          description: What the extrusion method did (0 where it does not apply).
+          properties:
+            medial_vertices: {type: integer}
+            hit_medial: {type: integer}
+            crossed: {type: integer}
+            corrected: {type: integer}
+            slipped_off: {type: integer}
+            discontinuity: {type: integer}
+            ignored: {type: integer}
+            filled: {type: integer}
+            junctions: {type: integer}
+            snapped: {type: integer}
+        preprocess:
+          type: object
+          description: Surface pre-processing (report section 2.1).
+          properties:
+            enabled: {type: boolean}
+            splits: {type: integer}
+            flips: {type: integer}
         weld:
           type: object
           properties:

@@ -96,7 +96,7 @@ static void usage(FILE *f)
         "\n"
         "options:\n"
         "  -o, --output FILE      tet mesh output (required)\n"
-        "  -m, --method NAME      extrusion method: sdf (default sdf)\n"
+        "  -m, --method NAME      extrusion method: sdf (report 2) or aof (report 3) (sdf)\n"
         "  -r, --resolution N     distance field cells along the longest side, 8..512 (128)\n"
         "      --rho R            normal test threshold, cos of accepted angle (0.9)\n"
         "  -l, --layers L         prism layers, 1..64 (1)\n"
@@ -104,12 +104,30 @@ static void usage(FILE *f)
         "      --ratio R          geometric spacing ratio (1.5)\n"
         "      --max-length F     longest extrusion, fraction of the bbox diagonal (0.5)\n"
         "      --weld-tol C       weld distance in grid cells, 0 = off (1.0)\n"
+        "      --slope S          max extrusion length change per unit of surface distance,\n"
+        "                         0 = unlimited (2)\n"
         "      --diag-samples N   fill/overlap sampling cells along the longest side (128)\n"
+        "      --delta D          aof: medial threshold on the flux, (0, 1) (0.1)\n"
+        "      --jump J           aof: stop a medial trace at a flux change of J times its\n"
+        "                         start value, (0, 100] (1)\n"
+        "      --gap G            aof: distance kept from the medial surface, grid cells,\n"
+        "                         [0, 4] (0.1)\n"
+        "      --medial MODE      aof: vertices on the medial surface: fill (trace, then reach\n"
+        "                         toward the neighbours' end points), trace, ignore (fill)\n"
+        "      --correction C     aof: slip-off search: binary, linear, none (binary)\n"
+        "      --preprocess       split triangles above --split-area, then Delaunay flips of\n"
+        "                         planar edges, --preprocess-rounds times (report 2.1)\n"
+        "      --split-area A     preprocess: area threshold, fraction of the squared bbox\n"
+        "                         diagonal, (0, 1] (0.001)\n"
+        "      --flip-angle D     preprocess: edges flatter than D degrees may flip (0.001)\n"
+        "      --preprocess-rounds N  preprocess: split rounds, 1..8 (2)\n"
         "      --allow-open       accept meshes with holes (warning instead of error)\n"
         "      --no-repair        keep the raw extrusion: do not shorten extrusions whose\n"
         "                         inner faces cross (overlaps are then reported, not fixed)\n"
         "  -d, --diagnostics FILE write the diagnostics JSON object to FILE ('-' = stdout)\n"
         "      --inner FILE       write the innermost extruded surface (.obj .ply .drc)\n"
+        "      --surface FILE     write the surface the shell is built on (after repair and\n"
+        "                         --preprocess; .obj .ply .drc)\n"
         "      --traces FILE      write each vertex's extrusion trace as OBJ polylines\n"
         "      --preview FILE     write a cut-view PNG: tet sections coloured by layer, surface\n"
         "                         outline, voids (pink, hatched) and overlaps (magenta)\n"
@@ -179,9 +197,15 @@ int main(int argc, char **argv)
         {"no-repair", no_argument, 0, 11},
         {"preview", required_argument, 0, 12},   {"cut", required_argument, 0, 13},
         {"preview-size", required_argument, 0, 14},
+        {"delta", required_argument, 0, 15},     {"jump", required_argument, 0, 16},
+        {"medial", required_argument, 0, 17},    {"correction", required_argument, 0, 18},
+        {"slope", required_argument, 0, 19},     {"gap", required_argument, 0, 20},
+        {"preprocess", no_argument, 0, 21},      {"split-area", required_argument, 0, 22},
+        {"flip-angle", required_argument, 0, 23}, {"preprocess-rounds", required_argument, 0, 24},
+        {"surface", required_argument, 0, 25},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
-    const char *preview_path = NULL;
+    const char *preview_path = NULL, *surface_path = NULL;
     sm_preview_opts popts;
     int ascii = 0, quiet = 0, c, rc = EXIT_OK;
     sm_params params;
@@ -233,6 +257,17 @@ int main(int argc, char **argv)
             popts.size = (int)v;
             break;
         }
+        case 15: name = "delta"; break;
+        case 16: name = "jump"; break;
+        case 17: name = "medial"; break;
+        case 18: name = "correction"; break;
+        case 19: name = "slope"; break;
+        case 20: name = "gap"; break;
+        case 21: params.preprocess = 1; break;
+        case 22: name = "split_area"; break;
+        case 23: name = "flip_angle"; break;
+        case 24: name = "preprocess_rounds"; break;
+        case 25: surface_path = optarg; break;
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;
@@ -307,6 +342,11 @@ int main(int argc, char **argv)
     }
     if (inner_path && sm_write_surface_file(res->inner, inner_path, &rep) != SM_OK) {
         fprintf(stderr, "shellmesh: %s: %s\n", inner_path, rep.error[0] ? rep.error : "cannot write");
+        rc = EXIT_OUTPUT;
+        goto done;
+    }
+    if (surface_path && sm_write_surface_file(res->surface, surface_path, &rep) != SM_OK) {
+        fprintf(stderr, "shellmesh: %s: %s\n", surface_path, rep.error[0] ? rep.error : "cannot write");
         rc = EXIT_OUTPUT;
         goto done;
     }
