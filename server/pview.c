@@ -10,7 +10,10 @@ sm_status sm_pview_query(sm_preview_opts *o, const char *key, const char *value,
         value = "";
     if (strcmp(key, "cut") == 0) {
         sm_preview_opts t = *o;
-        if (sm_preview_parse_cut(value, &t, NULL) != SM_OK) {
+        const char *frac = strchr(value, ':');
+        /* a plain decimal fraction: strtod's hex floats and "inf" are not part of the API */
+        if ((frac && frac[1 + strspn(frac + 1, "0123456789.eE+-")] != '\0') ||
+            sm_preview_parse_cut(value, &t, NULL) != SM_OK) {
             sm_report_error(r, "parameter 'cut' must be x, y, z or xyz, optionally followed "
                             "by :fraction with the fraction in [0, 1] (e.g. z:0.5) (got "
                             "\"%.64s\")", value);

@@ -48,7 +48,8 @@ static sm_mesh *box(void)
 static void query_cut(void)
 {
     static const char *const bad[] = {"", "q", "w:0.5", "z:", "z:2", "z:-0.1", "z:0.5x",
-                                      "xy", "xyz:nan", "Z"};
+                                      "xy", "xyz:nan", "Z", "z:0x0.8", "z:0.5 ",
+                                      "z:.5:"};
     sm_preview_opts o;
     sm_report r;
     sm_preview_opts_default(&o);
@@ -58,6 +59,9 @@ static void query_cut(void)
     CHECK_EQ(sm_pview_query(&o, "cut", "z", NULL), SM_OK);
     CHECK_EQ(o.axis, 2);
     CHECK_NEAR(o.offset, 0.25, 0);   /* an axis alone keeps the offset */
+    CHECK_EQ(sm_pview_query(&o, "cut", "y:5e-1", NULL), SM_OK);
+    CHECK_EQ(o.axis, 1);
+    CHECK_NEAR(o.offset, 0.5, 0);
     CHECK_EQ(sm_pview_query(&o, "cut", "xyz:1", NULL), SM_OK);
     CHECK_EQ(o.axis, SM_PREVIEW_XYZ);
     CHECK_NEAR(o.offset, 1.0, 0);
