@@ -7,7 +7,8 @@ info:
     `shelld` turns a closed triangle surface mesh (Draco-compressed) into a thick volumetric
     shell of tetrahedra. Submit a mesh with `POST /shell`, follow the job with
     `GET /jobs/{id}` or the Server-Sent Events of `GET /jobs/{id}/events`, then download the
-    tet mesh from `GET /jobs/{id}/result`. `POST /shell?wait=true` does it in one request.
+    tet mesh from `GET /jobs/{id}/result` (and a cut-view picture of it from
+    `GET /jobs/{id}/preview.png`). `POST /shell?wait=true` does it in one request.
 
     Every error is an RFC 9457 problem document (`application/problem+json`) whose `type`
     is `urn:shellmesh:problem:<slug>` and whose `detail` says precisely what was wrong
@@ -320,6 +321,72 @@ paths:
               schema: {$ref: "#/components/schemas/Problem"}
         "422":
           description: Unknown `format` or another query parameter.
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "429": {$ref: "#/components/responses/TooManyStreams"}
+        "500": {$ref: "#/components/responses/Internal"}
+  /jobs/{id}/preview.png:
+    parameters:
+      - {$ref: "#/components/parameters/id"}
+    get:
+      tags: [jobs]
+      operationId: getJobPreview
+      summary: A cut-view picture of a succeeded job's shell (PNG, streamed)
+      description: |
+        The sections of the tets on a plane through the repaired surface's bounding box
+        (or three planes, across x, y and z, side by side), filled by layer, with the
+        surface outline in black, voids light pink with red hatching, overlaps magenta,
+        cut labels and a colour legend (left out on pictures too small for them). The
+        same picture as `shellmesh --preview`. Rendered from the stored result by a
+        writer thread (at most `--workers` pictures render at once, others wait their
+        turn), then streamed in chunks; it counts as a download for `--max-streams`.
+        A picture is at most `3 * size^2` bytes of pixels before compression.
+      parameters:
+        - name: cut
+          in: query
+          description: |
+            Plane: `x`, `y` or `z`, optionally `:fraction` of the bounding box along that
+            axis in [0, 1]; or `xyz[:fraction]` for three cuts at the same fraction.
+          schema:
+            type: string
+            pattern: "^(x|y|z|xyz)(:[0-9.eE+-]+)?$"
+            default: "z:0.5"
+          examples:
+            middle: {value: "z:0.5"}
+            three: {value: xyz}
+            side: {value: "x:0.3"}
+        - name: size
+          in: query
+          description: Pixels on the picture's long side.
+          schema: {type: integer, minimum: 64, maximum: 2048, default: 800}
+      responses:
+        "200":
+          description: The picture, 8-bit RGB PNG, its long side `size` pixels.
+          headers:
+            Location: {$ref: "#/components/headers/JobLocation"}
+            X-Job-Id: {$ref: "#/components/headers/XJobId"}
+            Content-Disposition:
+              description: "`inline; filename=\"<id>.png\"`"
+              schema: {type: string}
+          content:
+            image/png:
+              schema:
+                type: string
+                contentMediaType: image/png
+        "400": {$ref: "#/components/responses/BadRequest"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "409":
+          description: The job is queued, running, failed or canceled (no result).
+          content:
+            application/problem+json:
+              schema: {$ref: "#/components/schemas/Problem"}
+        "422":
+          description: |
+            `cut` or `size` out of range (the detail names the parameter and its allowed
+            values, e.g. `parameter 'size' must be an integer in 64..2048 (got "4096")`),
+            or another query parameter.
           content:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
@@ -723,11 +790,12 @@ components:
         error: {$ref: "#/components/schemas/Problem"}
         links:
           type: object
-          required: [self, events, result]
+          required: [self, events, result, preview]
           properties:
             self: {type: string}
             events: {type: string}
             result: {type: string}
+            preview: {type: string, description: "`/jobs/{id}/preview.png`"}
     Diagnostics:
       type: object
       description: |

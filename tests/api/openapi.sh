@@ -41,6 +41,9 @@ for f in msh msh-ascii vtu vtk mesh node ele; do
     obs GET $J/result "$URL/jobs/$ID/result?format=$f"
 done
 obs GET $J/result "$URL/jobs/$ID/result?format=stl"
+obs GET $J/preview.png "$URL/jobs/$ID/preview.png?cut=xyz:0.4&size=200"
+obs GET $J/preview.png "$URL/jobs/$ID/preview.png?size=9999"
+obs GET $J/preview.png "$URL/jobs/0123456789abcdef0123456789abcdef/preview.png"
 obs POST /shell -F "mesh=@$DRC" -F 'params={"resolution":32,"format":"vtu"}' "$URL/shell?wait=true"
 obs POST /shell -H 'Content-Type: application/x-draco' --data-binary "@$DRC" "$URL/shell?wait=true&resolution=32&format=mesh"
 obs POST /shell -H 'Content-Type: application/x-draco' --data-binary "@$DRC" "$URL/shell?wait=true&resolution=32&allow_open=true"
@@ -66,6 +69,7 @@ obs POST /shell -F "mesh=@$DRC" -F 'params={"resolution":32}' "$URL/shell"
 Q=$(jq -r .id "$TMP/obs.body")
 obs POST /shell -F "mesh=@$DRC" -F 'params={"resolution":32}' "$URL/shell"
 obs GET $J/result "$URL/jobs/$LONG/result"
+obs GET $J/preview.png "$URL/jobs/$LONG/preview.png"
 obs DELETE $J "$URL/jobs/$Q"
 obs DELETE $J "$URL/jobs/$LONG"
 wait_state "$LONG" canceled 20
