@@ -44,6 +44,9 @@ CLI := $(B)/shellmesh
 SHELLD := $(if $(wildcard server/main.c),$(B)/shelld,)
 
 .PHONY: all deps test unit integration run bench clean
+# keep intermediate objects (test and bench objects are otherwise deleted after linking,
+# which also prints after the test summary)
+.SECONDARY:
 all: deps $(CLI) $(SHELLD) $(UNIT_BIN) $(BENCH_BIN)
 
 deps:
