@@ -555,12 +555,14 @@ components:
       properties:
         method:
           type: string
-          enum: [sdf, aof]
+          enum: [sdf, aof, junctions]
           default: sdf
           description: |
             Extrusion method: `sdf` line-stepping in the signed distance field (report
             section 2), `aof` line-stepping to the maximum of the average outward flux of
-            grad phi (section 3).
+            grad phi (section 3), `junctions` aof for the non-medial vertices and, for the
+            medial ones, the closest reachable point of their end points and the medial
+            surface's junction points (section 4).
         resolution:
           type: integer
           minimum: 8
@@ -629,7 +631,7 @@ components:
           exclusiveMaximum: 1
           default: 0.1
           description: |
-            `aof`: medial threshold on the flux F (F >= delta means on the medial surface;
+            `aof`, `junctions`: medial threshold on the flux F (F >= delta means on the medial surface;
             a slab's mid-plane gives 0.35..0.47, an axis 0.73, smooth regions ~0).
         jump:
           type: number

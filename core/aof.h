@@ -75,4 +75,30 @@ sm_status sm_extrude_aof(const sm_mesh *m, const sm_grid *g, const sm_grid *f,
                          const sm_aof_opts *o, const sm_progress *p, sm_extrusion **out,
                          sm_method_stats *stats, sm_report *r);
 
+/* Report section 4: AOF line-stepping of the non-medial vertices (their end points form E),
+ * junction points J of the medial surface (sm_aof_junctions), and every medial vertex takes
+ * the closest point of E u J that it can reach (straight segment inside the solid with phi
+ * decreasing, inside the inward cone of its triangles); where none is reachable it keeps its
+ * medial trace. (The report words the last step "for each non-medial surface vertex"; the
+ * non-medial ones have their own end point, so it is read as the medial ones.) Same
+ * ownership rules as sm_extrude_aof; stats->junctions = |J|, stats->snapped = medial
+ * vertices that took a point of E u J. */
+sm_status sm_extrude_junctions(const sm_mesh *m, const sm_grid *g, const sm_grid *f,
+                               const sm_aof_opts *o, const sm_progress *p,
+                               sm_extrusion **out, sm_method_stats *stats, sm_report *r);
+
+/* Junction points of the medial surface (report section 4, with the critical-point heuristic
+ * it quotes): grid cells inside the solid in which each of the three components of the
+ * node gradients (central differences) changes sign among the 8 corners, refined inside the
+ * cell to the zero of the trilinear gradient (Newton; the F maximum of the cell where Newton
+ * fails), kept where F >= min_aof, and clustered within 1.5 cells of the strongest
+ * candidate (F-weighted centroid).
+ * Sub-cell accurate, unlike the 26-neighbour minima the report shows to be noisy (Fig. 14).
+ * Sets *pts (3 * *n doubles, free with sm_free) to NULL first. threads: 0 = default. */
+sm_status sm_aof_junctions(const sm_grid *g, const sm_grid *f, double min_aof, int threads,
+                           double **pts, size_t *n, sm_report *r);
+/* min_aof of the junctions method: above the ideal sheet value 0.472, so that seams,
+ * junctions and medial points pass and sheets do not. */
+#define SM_AOF_JUNCTION_MIN 0.5
+
 #endif

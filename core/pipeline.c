@@ -54,13 +54,15 @@ const char *sm_method_name(sm_method m)
         return "sdf";
     case SM_METHOD_AOF:
         return "aof";
+    case SM_METHOD_JUNCTIONS:
+        return "junctions";
     }
     return "unknown";
 }
 
 int sm_method_from_name(const char *name, sm_method *out)
 {
-    static const sm_method all[] = {SM_METHOD_SDF, SM_METHOD_AOF};
+    static const sm_method all[] = {SM_METHOD_SDF, SM_METHOD_AOF, SM_METHOD_JUNCTIONS};
     for (size_t i = 0; name && i < sizeof all / sizeof all[0]; i++)
         if (strcmp(name, sm_method_name(all[i])) == 0) {
             *out = all[i];
@@ -128,8 +130,9 @@ int sm_correction_from_name(const char *name, sm_correction *out)
 
 sm_status sm_params_validate(const sm_params *p, sm_report *r)
 {
-    SM__RANGE(p->method == SM_METHOD_SDF || p->method == SM_METHOD_AOF,
-              "method: unknown method (allowed: sdf, aof)");
+    SM__RANGE(p->method == SM_METHOD_SDF || p->method == SM_METHOD_AOF ||
+                  p->method == SM_METHOD_JUNCTIONS,
+              "method: unknown method (allowed: sdf, aof, junctions)");
     SM__RANGE(p->resolution >= 8 && p->resolution <= 512,
               "resolution: %d is out of range (allowed: 8 to 512)", p->resolution);
     SM__RANGE(p->rho > -1.0 && p->rho < 1.0, "rho: %g is out of range (allowed: -1 < rho < 1)",
@@ -300,7 +303,11 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
         ao.max_length = p->max_length * diag;
         ao.keep_traces = p->keep_traces;
         ao.gap = p->gap * grid->h;
-        st = sm_extrude_aof(res->surface, grid, flux, &ao, pr, &ex, &res->diag.method, r);
+        if (p->method == SM_METHOD_JUNCTIONS)
+            st = sm_extrude_junctions(res->surface, grid, flux, &ao, pr, &ex, &res->diag.method,
+                                      r);
+        else
+            st = sm_extrude_aof(res->surface, grid, flux, &ao, pr, &ex, &res->diag.method, r);
     }
     if (st != SM_OK)
         goto done;

@@ -11,7 +11,8 @@
 
 typedef enum sm_method {
     SM_METHOD_SDF = 0,  /* line-stepping in the signed distance field, report section 2 */
-    SM_METHOD_AOF       /* line-stepping in the AOF field, report section 3 (core/aof.h) */
+    SM_METHOD_AOF,      /* line-stepping in the AOF field, report section 3 (core/aof.h) */
+    SM_METHOD_JUNCTIONS /* AOF stepping plus medial junction points, report section 4 */
 } sm_method;
 
 /* AOF methods: what happens to vertices that start on the medial surface (F(p) >= delta:
@@ -50,7 +51,7 @@ typedef struct sm_params {
     double slope;        /* max extrusion length change per unit of surface distance (2.0);
                             0 = unlimited */
     int fix_overlaps;    /* 1: shorten extrusions until the shell validates (default 1) */
-    /* AOF methods (core/aof.h) */
+    /* AOF methods aof and junctions (core/aof.h) */
     double delta;        /* medial threshold on the flux F, (0, 1) (0.1) */
     double jump;         /* discontinuity stop |F(q) - F(p)| / F(p) > jump, (0, 100] (1.0) */
     double gap;          /* distance kept from the medial surface, grid cells, [0, 4] (0.1) */
@@ -95,7 +96,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
 void sm_result_destroy(sm_result *res);
 
 const char *sm_method_name(sm_method m);
-/* "sdf" -> SM_METHOD_SDF, "aof" -> SM_METHOD_AOF; returns -1 when unknown. */
+/* "sdf" -> SM_METHOD_SDF, "aof", "junctions"; returns -1 when unknown. */
 int sm_method_from_name(const char *name, sm_method *out);
 /* "fill" "trace" "ignore"; "binary" "linear" "none"; -1 when unknown. */
 const char *sm_medial_mode_name(sm_medial_mode m);

@@ -117,7 +117,7 @@ static void range_text(const pdef *d, char *buf, size_t n)
         snprintf(buf, n, "true or false");
         break;
     case K_METHOD:
-        snprintf(buf, n, "one of \"sdf\", \"aof\"");
+        snprintf(buf, n, "one of \"sdf\", \"aof\", \"junctions\"");
         break;
     case K_MEDIAL:
         snprintf(buf, n, "one of \"fill\", \"trace\", \"ignore\"");
@@ -336,7 +336,7 @@ done:
 sm_status sm_params_check(const sm_params *p, sm_report *r)
 {
     char got[64];
-    if ((int)p->method != SM_METHOD_SDF && (int)p->method != SM_METHOD_AOF) {
+    if (strcmp(sm_method_name(p->method), "unknown") == 0) {
         snprintf(got, sizeof got, "%d", (int)p->method);
         return bad(find_def("method"), got, r);
     }
@@ -368,8 +368,8 @@ sm_status sm_params_check(const sm_params *p, sm_report *r)
 
 const char *sm_params_help(void)
 {
-    return "  method        \"sdf\" (line-stepping, report 2) or \"aof\" (flux, report 3)\n"
-           "                (sdf)\n"
+    return "  method        \"sdf\" (line-stepping, report 2), \"aof\" (flux, report 3) or\n"
+           "                \"junctions\" (aof plus junction points, report 4) (sdf)\n"
            "  resolution    SDF cells along the longest side, integer 8..512 (128)\n"
            "  rho           normal test threshold, cosine of the accepted angle, (-1, 1) (0.9)\n"
            "  layers        prism layers, integer 1..64 (1)\n"

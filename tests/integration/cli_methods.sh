@@ -22,7 +22,7 @@ for spec in box:2.8000 cylinder:2.2555 pointy:3.5484 sphere:4.1527 torus:2.3837 
             tube:2.3025 bunny:194.288; do
     name=${spec%%:*}
     vol=${spec#*:}
-    for method in ${METHODS:-aof}; do
+    for method in ${METHODS:-aof junctions}; do
         check "$name" --method "$method"
         j="$tmp/$(echo "$name --method $method" | tr -c 'a-z0-9\n' '_').json"
         [ -f "$j" ] || continue
@@ -33,6 +33,10 @@ for spec in box:2.8000 cylinder:2.2555 pointy:3.5484 sphere:4.1527 torus:2.3837 
             { echo "ERROR: $name $method: no method statistics"; fail=1; }
         jq -e '.extrusion.zero == 0 or .method_stats.ignored > 0' "$j" >/dev/null ||
             { echo "ERROR: $name $method: zero-length extrusions"; fail=1; }
+        if [ "$method" = junctions ]; then
+            jq -e '.method_stats | .junctions > 0 and .snapped <= .medial_vertices' "$j" \
+                >/dev/null || { echo "ERROR: $name: no junctions"; fail=1; }
+        fi
     done
 done
 # medial modes and slip-off searches on the shapes with convex edges

@@ -86,7 +86,7 @@ static void wrong_types_and_words(void)
     CHECK_EQ(from_json("{\"layers\":\"3\"}", &p, &f, &r), SM_EINVAL);
     CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got a string)");
     CHECK_EQ(from_json("{\"method\":\"voronoi\"}", &p, &f, &r), SM_EINVAL);
-    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\", \"aof\" (got \"voronoi\")");
+    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\", \"aof\", \"junctions\" (got \"voronoi\")");
     CHECK_EQ(from_json("{\"spacing\":null}", &p, &f, &r), SM_EINVAL);
     CHECK(strstr(r.error, "(got null)") != NULL);
     CHECK_EQ(from_json("{\"repair\":1}", &p, &f, &r), SM_EINVAL);
