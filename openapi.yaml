@@ -107,6 +107,7 @@ paths:
         - {$ref: "#/components/parameters/gap"}
         - {$ref: "#/components/parameters/medial"}
         - {$ref: "#/components/parameters/correction"}
+        - {$ref: "#/components/parameters/unfold"}
         - {$ref: "#/components/parameters/preprocess"}
         - {$ref: "#/components/parameters/split_area"}
         - {$ref: "#/components/parameters/flip_angle"}
@@ -553,6 +554,10 @@ components:
       name: correction
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/correction"}
+    unfold:
+      name: unfold
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/unfold"}
     preprocess:
       name: preprocess
       in: query
@@ -730,6 +735,13 @@ components:
           enum: [binary, linear, none]
           default: binary
           description: "`aof`: search for the flux maximum after a slip-off (report section 3.1)."
+        unfold:
+          type: boolean
+          default: true
+          description: |
+            `aof`, `junctions`: untangle folded inner triangles (vertices of an inner
+            triangle turned over against its surface triangle move to the mean of their
+            neighbours' end points).
         preprocess:
           type: boolean
           default: false
@@ -850,6 +862,7 @@ components:
             discontinuity: {type: integer}
             ignored: {type: integer}
             filled: {type: integer}
+            unfolded: {type: integer}
             junctions: {type: integer}
             snapped: {type: integer}
         preprocess:

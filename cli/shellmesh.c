@@ -116,6 +116,8 @@ static void usage(FILE *f)
         "      --medial MODE      aof: vertices on the medial surface: fill (trace, then reach\n"
         "                         toward the neighbours' end points), trace, ignore (fill)\n"
         "      --correction C     aof: slip-off search: binary, linear, none (binary)\n"
+        "      --no-unfold        aof: keep folded inner triangles (they are untangled by\n"
+        "                         moving their vertices toward the neighbours' end points)\n"
         "      --preprocess       split triangles above --split-area, then Delaunay flips of\n"
         "                         planar edges, --preprocess-rounds times (report 2.1)\n"
         "      --split-area A     preprocess: area threshold, fraction of the squared bbox\n"
@@ -203,7 +205,7 @@ int main(int argc, char **argv)
         {"slope", required_argument, 0, 19},     {"gap", required_argument, 0, 20},
         {"preprocess", no_argument, 0, 21},      {"split-area", required_argument, 0, 22},
         {"flip-angle", required_argument, 0, 23}, {"preprocess-rounds", required_argument, 0, 24},
-        {"surface", required_argument, 0, 25},
+        {"surface", required_argument, 0, 25},   {"no-unfold", no_argument, 0, 26},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     const char *preview_path = NULL, *surface_path = NULL;
@@ -269,6 +271,7 @@ int main(int argc, char **argv)
         case 23: name = "flip_angle"; break;
         case 24: name = "preprocess_rounds"; break;
         case 25: surface_path = optarg; break;
+        case 26: params.unfold = 0; break;
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;

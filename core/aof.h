@@ -41,6 +41,7 @@ typedef struct sm_aof_opts {
     double max_length;   /* absolute cap on the extrusion length (mesh units) */
     double gap;          /* non-medial end points stop this far (mesh units) before the
                             medial surface (0) */
+    int unfold;          /* 1: untangle folded inner triangles afterwards (1) */
     int keep_traces;
 } sm_aof_opts;
 
@@ -66,6 +67,14 @@ void sm_aof_opts_default(sm_aof_opts *o);
  *   end points on both sides of that sheet (a box edge reaches the junction line while its
  *   neighbours stop one edge length deep), which folds the inner triangles over; the
  *   interpolated end keeps the inner surface consistent with the tessellation.
+ * - Unfolding (o->unfold, after the above): an inner triangle is folded when its normal is
+ *   turned by more than 84 degrees (cosine <= 0.1) from its surface triangle's while its
+ *   area is above 10 % of the surface triangle's (smaller ones are collapsed onto a seam or
+ *   a point, which the weld handles). Up to 10 Jacobi rounds move every vertex of a folded
+ *   triangle to the mean of its neighbours' end points, where that end is reachable as for
+ *   FILL. Folds come from neighbours whose end points lie on different medial features
+ *   (an arm's axis and the central junction of the pointy shape); they would make inverted
+ *   prisms and crossings that the overlap repair can only remove by shortening.
  * - Non-medial end points are placed at the phi kink (sub-cell, see kink() in
  *   extrude_aof.c) and pulled back by gap, so that end points from the two sides of a sheet
  *   do not touch or cross.

@@ -61,6 +61,11 @@ sm_status sm__aof_collect_traces(const sm__aof_ctx *c, const sm__aof_trace *tr,
                                  sm_extrusion *e);
 void sm__aof_traces_free(sm__aof_trace *tr, size_t nv);
 
+/* Unfolding (aof.h): up to 10 Jacobi rounds in which every vertex of a folded inner triangle
+ * moves to the mean of its neighbours' end points where that end is reachable. Returns the
+ * number of moves, (size_t)-1 when out of memory. */
+size_t sm__aof_unfold(const sm__aof_ctx *c, sm__aof_trace *tr, sm_extrusion *e);
+
 /* Sets vertex i's extrusion toward end point q (len = |q - p|, dir = unit(q - p); a zero
  * length keeps the current dir). */
 void sm__aof_set_end(const sm_mesh *m, sm_extrusion *e, size_t i, const double q[3]);

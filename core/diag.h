@@ -45,6 +45,7 @@ typedef struct sm_method_stats {
     size_t discontinuity;   /* medial traces stopped at an AOF discontinuity */
     size_t ignored;         /* medial vertices left at length 0 (medial = ignore) */
     size_t filled;          /* medial vertices given their neighbours' end points */
+    size_t unfolded;        /* moves of vertices of folded inner triangles */
     size_t junctions;       /* junction points found (method junctions) */
     size_t snapped;         /* medial vertices that took a point of E u J */
 } sm_method_stats;

@@ -24,6 +24,7 @@ void sm_aof_opts_default(sm_aof_opts *o)
     o->step = 0.0;
     o->max_length = HUGE_VAL;
     o->gap = 0.0;
+    o->unfold = 1;
     o->keep_traces = 0;
 }
 
@@ -548,6 +549,39 @@ void sm__aof_traces_free(sm__aof_trace *tr, size_t nv)
     sm_free(tr);
 }
 
+/* Vertex adjacency through triangle edges, CSR: the neighbours of v are adj[off[v] ..
+ * off[v + 1]), each edge listed once per triangle (twice on a closed surface; the umbrella
+ * weights stay uniform). 0 on success. */
+static int vertex_adjacency(const sm_mesh *m, size_t **off_out, size_t **adj_out)
+{
+    size_t *off = sm_calloc_array(m->nv + 1, sizeof(size_t));
+    size_t *adj = sm_malloc_array(m->nt, 6 * sizeof(size_t));
+    size_t *pos = sm_malloc_array(m->nv, sizeof(size_t));
+    *off_out = *adj_out = NULL;
+    if (!off || !adj || !pos) {
+        sm_free(off);
+        sm_free(adj);
+        sm_free(pos);
+        return -1;
+    }
+    for (size_t t = 0; t < m->nt; t++)
+        for (int k = 0; k < 3; k++)
+            off[m->t[3 * t + (size_t)k] + 1] += 2;
+    for (size_t i = 0; i < m->nv; i++)
+        off[i + 1] += off[i];
+    memcpy(pos, off, m->nv * sizeof(size_t));
+    for (size_t t = 0; t < m->nt; t++)
+        for (int k = 0; k < 3; k++) {
+            size_t a = m->t[3 * t + (size_t)k], b = m->t[3 * t + (size_t)(k + 1) % 3];
+            adj[pos[a]++] = b;
+            adj[pos[b]++] = a;
+        }
+    sm_free(pos);
+    *off_out = off;
+    *adj_out = adj;
+    return 0;
+}
+
 /* FILL (aof.h): medial vertices connected (through medial vertices) to a non-medial one get
  * the harmonic interpolation of the end points, non-medial end points held fixed, where the
  * straight extrusion to it is valid. Returns the number of vertices moved, or (size_t)-1
@@ -561,29 +595,13 @@ static size_t fill_medial(const sm__aof_ctx *c, sm__aof_trace *tr, sm_extrusion 
     unsigned char *reach = NULL;
     size_t head = 0, tail = 0;
 
-    off = sm_calloc_array(nv + 1, sizeof(size_t));
-    adj = sm_malloc_array(m->nt, 6 * sizeof(size_t));
     queue = sm_malloc_array(nv, sizeof(size_t));
     x = sm_malloc_array(nv, 3 * sizeof(double));
     reach = sm_calloc_array(nv, 1);
-    if (!off || !adj || !queue || !x || !reach) {
+    if (!queue || !x || !reach || vertex_adjacency(m, &off, &adj) != 0) {
         filled = (size_t)-1;
         goto done;
     }
-    /* vertex adjacency through triangle edges (each edge listed once per triangle) */
-    for (size_t t = 0; t < m->nt; t++)
-        for (int k = 0; k < 3; k++)
-            off[m->t[3 * t + (size_t)k] + 1] += 2;
-    for (size_t i = 0; i < nv; i++)
-        off[i + 1] += off[i];
-    for (size_t i = 0; i < nv; i++)
-        queue[i] = off[i];
-    for (size_t t = 0; t < m->nt; t++)
-        for (int k = 0; k < 3; k++) {
-            size_t a = m->t[3 * t + (size_t)k], b = m->t[3 * t + (size_t)(k + 1) % 3];
-            adj[queue[a]++] = b;
-            adj[queue[b]++] = a;
-        }
     /* medial vertices reachable from a non-medial one */
     for (size_t i = 0; i < nv; i++) {
         memcpy(x + 3 * i, tr[i].end, 3 * sizeof(double));
@@ -621,9 +639,7 @@ static size_t fill_medial(const sm__aof_ctx *c, sm__aof_trace *tr, sm_extrusion 
             break;
     }
     for (size_t v = 0; v < nv; v++) {
-        if (reach[v] != 1)
-            continue;
-        if (!sm__aof_segment_ok(c, v, x + 3 * v))
+        if (reach[v] != 1 || !sm__aof_segment_ok(c, v, x + 3 * v))
             continue;
         sm__aof_set_end(m, e, v, x + 3 * v);
         sm__aof_trace_replace(c, tr + v, v, x + 3 * v);
@@ -636,6 +652,86 @@ done:
     sm_free(x);
     sm_free(reach);
     return filled;
+}
+
+/* Is the inner triangle of t folded over: the cosine between its normal and the surface
+ * triangle's at most UNFOLD_COS, with an area above 10 % of the surface triangle's?
+ * (Smaller inner triangles are collapsed onto a seam or point, which welding handles; moving
+ * them costs fill: cylinder 99.7 -> 98.3 %.) */
+#define UNFOLD_COS 0.1
+#define UNFOLD_AREA2 1e-2   /* squared area ratio: 10 % */
+#define UNFOLD_ITERS 10
+
+static int folded(const sm_mesh *m, const double *x, size_t t)
+{
+    const uint32_t *q = m->t + 3 * t;
+    double u[3], w[3], no[3], ni[3], nn, ii;
+    for (int k = 0; k < 3; k++) {
+        u[k] = m->v[3 * (size_t)q[1] + (size_t)k] - m->v[3 * (size_t)q[0] + (size_t)k];
+        w[k] = m->v[3 * (size_t)q[2] + (size_t)k] - m->v[3 * (size_t)q[0] + (size_t)k];
+    }
+    no[0] = u[1] * w[2] - u[2] * w[1];
+    no[1] = u[2] * w[0] - u[0] * w[2];
+    no[2] = u[0] * w[1] - u[1] * w[0];
+    for (int k = 0; k < 3; k++) {
+        u[k] = x[3 * (size_t)q[1] + (size_t)k] - x[3 * (size_t)q[0] + (size_t)k];
+        w[k] = x[3 * (size_t)q[2] + (size_t)k] - x[3 * (size_t)q[0] + (size_t)k];
+    }
+    ni[0] = u[1] * w[2] - u[2] * w[1];
+    ni[1] = u[2] * w[0] - u[0] * w[2];
+    ni[2] = u[0] * w[1] - u[1] * w[0];
+    nn = dot3(no, no);
+    ii = dot3(ni, ni);
+    return ii > UNFOLD_AREA2 * nn && dot3(ni, no) <= UNFOLD_COS * sqrt(ii * nn);
+}
+
+size_t sm__aof_unfold(const sm__aof_ctx *c, sm__aof_trace *tr, sm_extrusion *e)
+{
+    const sm_mesh *m = c->m;
+    const size_t nv = m->nv;
+    size_t *off = NULL, *adj = NULL, moved = 0;
+    unsigned char *bad = sm_malloc_array(nv, 1);
+    double *x = sm_malloc_array(nv, 3 * sizeof(double));
+    if (!bad || !x || vertex_adjacency(m, &off, &adj) != 0) {
+        moved = (size_t)-1;
+        goto done;
+    }
+    for (int it = 0; it < UNFOLD_ITERS; it++) {
+        size_t nbad = 0;
+        for (size_t i = 0; i < nv; i++)
+            axpy(m->v + 3 * i, e->len[i], e->dir + 3 * i, x + 3 * i);
+        memset(bad, 0, nv);
+        for (size_t t = 0; t < m->nt; t++)
+            if (folded(m, x, t)) {
+                for (int k = 0; k < 3; k++)
+                    bad[m->t[3 * t + (size_t)k]] = 1;
+                nbad++;
+            }
+        if (!nbad)
+            break;
+        /* Jacobi step: every vertex of a folded triangle moves to its neighbours' mean */
+        for (size_t v = 0; v < nv; v++) {
+            double s[3] = {0, 0, 0}, n = (double)(off[v + 1] - off[v]);
+            if (!bad[v] || n == 0)
+                continue;
+            for (size_t k = off[v]; k < off[v + 1]; k++)
+                for (int a = 0; a < 3; a++)
+                    s[a] += x[3 * adj[k] + (size_t)a];
+            for (int a = 0; a < 3; a++)
+                s[a] /= n;
+            if (!sm__aof_segment_ok(c, v, s))
+                continue;
+            sm__aof_set_end(m, e, v, s);
+            sm__aof_trace_replace(c, tr + v, v, s);
+            moved++;
+        }
+    }
+done:
+    sm_free(off);
+    sm_free(adj);
+    sm_free(bad);
+    sm_free(x);
+    return moved;
 }
 
 sm_status sm_extrude_aof(const sm_mesh *m, const sm_grid *g, const sm_grid *f,
@@ -677,6 +773,14 @@ sm_status sm_extrude_aof(const sm_mesh *m, const sm_grid *g, const sm_grid *f,
             goto done;
         }
         ms.filled = n;
+    }
+    if (o->unfold) {
+        size_t n = sm__aof_unfold(&c, tr, e);
+        if (n == (size_t)-1) {
+            st = SM_ENOMEM;
+            goto done;
+        }
+        ms.unfolded = n;
     }
     st = sm__aof_collect_traces(&c, tr, e);
     if (st != SM_OK)

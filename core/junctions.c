@@ -469,6 +469,14 @@ sm_status sm_extrude_junctions(const sm_mesh *m, const sm_grid *g, const sm_grid
     }
     ms.junctions = nj;
     ms.snapped = snapped;
+    if (o->unfold) {
+        size_t nu = sm__aof_unfold(&c, tr, e);
+        if (nu == (size_t)-1) {
+            st = SM_ENOMEM;
+            goto done;
+        }
+        ms.unfolded = nu;
+    }
     st = sm__aof_collect_traces(&c, tr, e);
     if (st != SM_OK)
         goto done;

@@ -38,6 +38,7 @@ void sm_params_default(sm_params *p)
     p->delta = 0.1;
     p->jump = 1.0;
     p->gap = 0.1;
+    p->unfold = 1;
     p->preprocess = 0;
     p->split_area = 0.001;
     p->flip_angle = 0.001;
@@ -165,6 +166,7 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
     SM__RANGE(p->correction == SM_CORRECTION_BINARY || p->correction == SM_CORRECTION_LINEAR ||
                   p->correction == SM_CORRECTION_NONE,
               "correction: unknown (allowed: binary, linear, none)");
+    SM__RANGE(p->unfold == 0 || p->unfold == 1, "unfold: must be true or false");
     SM__RANGE(p->preprocess == 0 || p->preprocess == 1, "preprocess: must be true or false");
     SM__RANGE(p->split_area > 0.0 && p->split_area <= 1.0,
               "split_area: %g is out of range (allowed: 0 < split_area <= 1, relative to the "
@@ -304,6 +306,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
         ao.max_length = p->max_length * diag;
         ao.keep_traces = p->keep_traces;
         ao.gap = p->gap * grid->h;
+        ao.unfold = p->unfold;
         if (p->method == SM_METHOD_JUNCTIONS)
             st = sm_extrude_junctions(res->surface, grid, flux, &ao, pr, &ex, &res->diag.method,
                                       r);

@@ -57,6 +57,7 @@ typedef struct sm_params {
     double gap;          /* distance kept from the medial surface, grid cells, [0, 4] (0.1) */
     sm_medial_mode medial;
     sm_correction correction;
+    int unfold;          /* 1: untangle folded inner triangles (default 1) */
     /* surface pre-processing, report section 2.1 (core/preprocess.h) */
     int preprocess;      /* 1: split big triangles and flip planar edges first (default 0) */
     double split_area;   /* split triangles larger than split_area * (bbox diagonal)^2,

@@ -151,6 +151,7 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "discontinuity", (double)d->method.discontinuity);
     ok = ok && add_num(sub, "ignored", (double)d->method.ignored);
     ok = ok && add_num(sub, "filled", (double)d->method.filled);
+    ok = ok && add_num(sub, "unfolded", (double)d->method.unfolded);
     ok = ok && add_num(sub, "junctions", (double)d->method.junctions);
     ok = ok && add_num(sub, "snapped", (double)d->method.snapped);
 

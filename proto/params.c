@@ -42,6 +42,7 @@ static const pdef defs[] = {
     {"gap", K_NUM, 0, 4, 0, 0, OFF(gap), 0},
     {"medial", K_MEDIAL, 0, 0, 0, 0, 0, 0},
     {"correction", K_CORRECTION, 0, 0, 0, 0, 0, 0},
+    {"unfold", K_BOOL, 0, 1, 0, 0, OFF(unfold), 0},
     {"preprocess", K_BOOL, 0, 1, 0, 0, OFF(preprocess), 0},
     {"split_area", K_NUM, 0, 1, 1, 0, OFF(split_area), 0},
     {"flip_angle", K_NUM, 0, 10, 0, 0, OFF(flip_angle), 0},
@@ -240,8 +241,8 @@ static const pdef *lookup(const char *name, const sm_tet_format *fmt, int text, 
     if (!d || (d->k == K_FORMAT && !fmt) || (d->text_only && !text)) {
         sm_report_error(r, "unknown parameter '%.64s' (known: method, resolution, rho, layers, "
                            "spacing, ratio, max_length, weld_tol, diag_samples, slope, "
-                           "repair, allow_open, delta, jump, gap, medial, correction, preprocess, "
-                           "split_area, flip_angle, preprocess_rounds%s)", name,
+                           "repair, allow_open, delta, jump, gap, medial, correction, unfold, "
+                           "preprocess, split_area, flip_angle, preprocess_rounds%s)", name,
                        fmt ? ", format" : "");
         return NULL;
     }
@@ -390,6 +391,7 @@ const char *sm_params_help(void)
            "  medial        aof: vertices on the medial surface: \"fill\" (trace, then reach\n"
            "                toward the neighbours' end points), \"trace\", \"ignore\" (fill)\n"
            "  correction    aof: slip-off search: \"binary\", \"linear\", \"none\" (binary)\n"
+           "  unfold        aof: untangle folded inner triangles, boolean (true)\n"
            "  preprocess    split big triangles, flip planar edges first, boolean (false)\n"
            "  split_area    preprocess: split triangles larger than this times the squared\n"
            "                bbox diagonal, (0, 1] (0.001)\n"
@@ -445,6 +447,7 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && add_number(o, "gap", p->gap);
     ok = ok && cJSON_AddStringToObject(o, "medial", sm_medial_mode_name(p->medial));
     ok = ok && cJSON_AddStringToObject(o, "correction", sm_correction_name(p->correction));
+    ok = ok && cJSON_AddBoolToObject(o, "unfold", p->unfold != 0);
     ok = ok && cJSON_AddBoolToObject(o, "preprocess", p->preprocess != 0);
     ok = ok && add_number(o, "split_area", p->split_area);
     ok = ok && add_number(o, "flip_angle", p->flip_angle);

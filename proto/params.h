@@ -1,7 +1,7 @@
 /* shellmesh: request parameters <-> sm_params (core/pipeline.h) and the output format, as
  * JSON objects (daemon, diagnostics) and as name=value strings (query strings, CLI flags).
  * Names: method resolution rho layers spacing ratio max_length weld_tol diag_samples slope
- * repair allow_open delta jump gap medial correction preprocess split_area flip_angle
+ * repair allow_open delta jump gap medial correction unfold preprocess split_area flip_angle
  * preprocess_rounds format; "threads" only through
  * sm_params_set() (CLI flags, not JSON). */
 #ifndef SM_PARAMS_H

@@ -45,6 +45,7 @@ for spec in box:2.8000 cylinder:2.2555; do
     vol=${spec#*:}
     check "$name" --method aof --medial trace --correction linear
     check "$name" --method aof --medial trace --correction none
+    check "$name" --method aof --no-unfold
 done
 # report 3.2, ignoring medial vertices: every edge and corner vertex of the box stays at length
 # 0, so the 12 corner triangles (three medial vertices each) get no prism at all; the

@@ -47,6 +47,7 @@ static sm_extrusion *run(const fixture *x, sm_medial_mode mode, double gap_cells
     o.step = 0.5 * x->g->h;
     o.gap = gap_cells * x->g->h;
     o.max_length = 5.0;
+    o.unfold = 0;   /* the stepping itself; unfolding is tested on its own */
     REQUIRE(sm_extrude_aof(x->m, x->g, x->f, &o, NULL, &e, st, &r) == SM_OK);
     return e;
 }
@@ -279,6 +280,65 @@ static void test_slip_off_correction(void)
     CHECK(el < 2.6 / 32);
 }
 
+/* Inner triangles turned over (cosine to the surface triangle's normal <= 0.1, area above
+ * 10 % of it) on the pointy shape: the arm necks end on the arm axes, the concave vertices
+ * between the arms at the central junction; unfolding removes (nearly) all. */
+static size_t count_folded(const sm_mesh *m, const sm_extrusion *e)
+{
+    size_t n = 0;
+    for (size_t t = 0; t < m->nt; t++) {
+        double x[3][3], u[3], w[3], no[3], ni[3];
+        const uint32_t *q = m->t + 3 * t;
+        for (int j = 0; j < 3; j++)
+            for (int k = 0; k < 3; k++)
+                x[j][k] = m->v[3 * (size_t)q[j] + (size_t)k] + e->len[q[j]] * e->dir[3 * (size_t)q[j] + (size_t)k];
+        for (int k = 0; k < 3; k++) {
+            u[k] = m->v[3 * (size_t)q[1] + (size_t)k] - m->v[3 * (size_t)q[0] + (size_t)k];
+            w[k] = m->v[3 * (size_t)q[2] + (size_t)k] - m->v[3 * (size_t)q[0] + (size_t)k];
+        }
+        no[0] = u[1] * w[2] - u[2] * w[1], no[1] = u[2] * w[0] - u[0] * w[2], no[2] = u[0] * w[1] - u[1] * w[0];
+        for (int k = 0; k < 3; k++) {
+            u[k] = x[1][k] - x[0][k];
+            w[k] = x[2][k] - x[0][k];
+        }
+        ni[0] = u[1] * w[2] - u[2] * w[1], ni[1] = u[2] * w[0] - u[0] * w[2], ni[2] = u[0] * w[1] - u[1] * w[0];
+        double nn = no[0] * no[0] + no[1] * no[1] + no[2] * no[2];
+        double ii = ni[0] * ni[0] + ni[1] * ni[1] + ni[2] * ni[2];
+        double d = no[0] * ni[0] + no[1] * ni[1] + no[2] * ni[2];
+        n += ii > 1e-2 * nn && d <= 0.1 * sqrt(ii * nn);
+    }
+    return n;
+}
+
+static void test_unfold(void)
+{
+    fixture x = load("pointy.obj", 96);
+    sm_aof_opts o;
+    sm_method_stats s0, s1;
+    sm_extrusion *e0 = NULL, *e1 = NULL;
+    size_t f0, f1, zero = 0;
+    sm_aof_opts_default(&o);
+    o.max_length = 5.0;
+    o.unfold = 0;
+    REQUIRE(sm_extrude_aof(x.m, x.g, x.f, &o, NULL, &e0, &s0, NULL) == SM_OK);
+    o.unfold = 1;
+    REQUIRE(sm_extrude_aof(x.m, x.g, x.f, &o, NULL, &e1, &s1, NULL) == SM_OK);
+    f0 = count_folded(x.m, e0);
+    f1 = count_folded(x.m, e1);
+    for (size_t i = 0; i < x.m->nv; i++)
+        zero += e1->len[i] <= 0;
+    printf("  pointy: %zu folded inner triangles without unfolding, %zu with (%zu moves)\n", f0,
+           f1, s1.unfolded);
+    CHECK(f0 > 50);
+    CHECK(f1 * 10 < f0);
+    CHECK_EQ(s0.unfolded, 0);
+    CHECK(s1.unfolded > 0);
+    CHECK_EQ(zero, 0);
+    sm_extrusion_destroy(e0);
+    sm_extrusion_destroy(e1);
+    unload(&x);
+}
+
 static void test_mismatched_field(void)
 {
     fixture x = load("sphere.obj", 32);
@@ -301,4 +361,4 @@ static void test_mismatched_field(void)
 
 TEST_MAIN("extrude_aof", T(test_box_face_vertices_reach_medial_surface), T(test_box_medial_modes),
           T(test_sphere_and_cylinder), T(test_traces), T(test_slip_off_correction),
-          T(test_mismatched_field))
+          T(test_unfold), T(test_mismatched_field))

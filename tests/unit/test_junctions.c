@@ -131,6 +131,7 @@ static void test_extrude_junctions_box(void)
     size_t zero = 0, same = 0, faces = 0;
     sm_aof_opts_default(&o);
     o.max_length = 5.0;
+    o.unfold = 0;   /* unfolding would move face vertices next to the snapped ones */
     REQUIRE(sm_extrude_junctions(x.m, x.g, x.f, &o, NULL, &e, &st, NULL) == SM_OK);
     REQUIRE(sm_extrude_aof(x.m, x.g, x.f, &o, NULL, &ea, NULL, NULL) == SM_OK);
     for (size_t i = 0; i < x.m->nv; i++) {

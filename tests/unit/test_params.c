@@ -258,10 +258,13 @@ static void aof_parameters(void)
     sm_params_default(&p);
     CHECK_EQ(p.medial, SM_MEDIAL_FILL);
     CHECK_EQ(p.correction, SM_CORRECTION_BINARY);
+    CHECK_EQ(p.unfold, 1);
     CHECK_NEAR(p.delta, 0.1, 0);
     CHECK_NEAR(p.gap, 0.1, 0);
     CHECK_EQ(sm_params_set(&p, NULL, "medial", "trace", &r), SM_OK);
     CHECK_EQ(p.medial, SM_MEDIAL_TRACE);
+    CHECK_EQ(sm_params_set(&p, NULL, "unfold", "false", &r), SM_OK);
+    CHECK_EQ(p.unfold, 0);
     CHECK_EQ(sm_params_set(&p, NULL, "correction", "none", &r), SM_OK);
     CHECK_EQ(p.correction, SM_CORRECTION_NONE);
     sm_report_init(&r);
