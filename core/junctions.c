@@ -202,7 +202,8 @@ sm_status sm_aof_junctions(const sm_grid *g, const sm_grid *f, double min_aof, i
         goto done;
     }
     /* merge candidates closer than a cell: strongest first (deterministic order) */
-    qsort(cand, ncand, sizeof *cand, cmp_desc_f);
+    if (ncand)
+        qsort(cand, ncand, sizeof *cand, cmp_desc_f);
     keep = sm_malloc_array(ncand, sizeof *keep);
     if (!keep) {
         st = SM_ENOMEM;
@@ -438,7 +439,8 @@ sm_status sm_extrude_junctions(const sm_mesh *m, const sm_grid *g, const sm_grid
     for (size_t i = 0; i < m->nv; i++)
         if (!tr[i].medial && e->len[i] > 0)
             memcpy(P + 3 * np++, tr[i].end, 3 * sizeof(double));
-    memcpy(P + 3 * np, J, nj * 3 * sizeof(double));
+    if (nj)
+        memcpy(P + 3 * np, J, nj * 3 * sizeof(double));
     np += nj;
     st = pgrid_build(&G, P, np, 4.0 * g->h);
     if (st != SM_OK)
