@@ -204,3 +204,15 @@ double sm_det3(const double a[3], const double b[3], const double c[3], const do
     return u[0] * (v[1] * w[2] - v[2] * w[1]) - u[1] * (v[0] * w[2] - v[2] * w[0]) +
            u[2] * (v[0] * w[1] - v[1] * w[0]);
 }
+
+int sm_tet_flat_or_inverted(const double a[3], const double b[3], const double c[3],
+                            const double d[3])
+{
+    double det = sm_det3(a, b, c, d), l1 = 0, l2 = 0, l3 = 0;
+    for (int k = 0; k < 3; k++) {
+        l1 += (b[k] - a[k]) * (b[k] - a[k]);
+        l2 += (c[k] - a[k]) * (c[k] - a[k]);
+        l3 += (d[k] - a[k]) * (d[k] - a[k]);
+    }
+    return det <= SM_TET_FLAT_REL * sqrt(l1 * l2 * l3);
+}

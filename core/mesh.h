@@ -48,6 +48,13 @@ typedef struct sm_tetmesh {
 sm_status sm_tetmesh_create(size_t np, size_t ntet, sm_tetmesh **out);
 void sm_tetmesh_destroy(sm_tetmesh *m);
 
+/* 1 if tet (a, b, c, d) is inverted or flatter than SM_TET_FLAT_REL: its 6 V relative to
+ * the product of its three edges at a. Beyond that the orientation computed in double
+ * precision is not trustworthy and the tet is useless as an element. */
+#define SM_TET_FLAT_REL 1e-10
+int sm_tet_flat_or_inverted(const double a[3], const double b[3], const double c[3],
+                            const double d[3]);
+
 /* 6 * signed volume of tet (a, b, c, d): det(b - a, c - a, d - a). */
 double sm_det3(const double a[3], const double b[3], const double c[3], const double d[3]);
 

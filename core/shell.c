@@ -5,9 +5,6 @@
 #include <math.h>
 #include <string.h>
 
-/* A tet flatter than this (6 V relative to the product of its three edges from vertex 0)
- * counts as inverted: beyond it the orientation is not trustworthy in double precision. */
-#define SM__FLAT_REL 1e-10
 #define SM__FIX_ROUNDS 48
 #define SM__FIX_FACTOR 0.6
 
@@ -90,18 +87,6 @@ static void sm__point(const sm_mesh *m, const sm_extrusion *e, const double *s, 
         out[k] = m->v[3 * v + (size_t)k] + f * e->dir[3 * v + (size_t)k];
 }
 
-static int sm__flat_or_inverted(const double a[3], const double b[3], const double c[3],
-                                const double d[3])
-{
-    double det = sm_det3(a, b, c, d), l1 = 0, l2 = 0, l3 = 0;
-    for (int k = 0; k < 3; k++) {
-        l1 += (b[k] - a[k]) * (b[k] - a[k]);
-        l2 += (c[k] - a[k]) * (c[k] - a[k]);
-        l3 += (d[k] - a[k]) * (d[k] - a[k]);
-    }
-    return det <= SM__FLAT_REL * sqrt(l1 * l2 * l3);
-}
-
 /* Point identity of layer point (l, v): layer 0 and zero-length extrusions are the surface
  * vertex itself. */
 static size_t sm__ident(const sm_extrusion *e, size_t nv, size_t l, size_t v)
@@ -147,7 +132,7 @@ sm_status sm_shell_fix_inverted(const sm_mesh *m, const sm_shell_opts *o, sm_ext
                     for (int a = 0; a < 4; a++)
                         for (int b = a + 1; b < 4; b++)
                             rep |= id[a] == id[b];
-                    if (rep || !sm__flat_or_inverted(p[0], p[1], p[2], p[3]))
+                    if (rep || !sm_tet_flat_or_inverted(p[0], p[1], p[2], p[3]))
                         continue;
                     bad++;
                     for (int k = 0; k < 4; k++)
@@ -328,7 +313,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                         dropped++;
                         continue;
                     }
-                    if (sm__flat_or_inverted(pos + 3 * id[0], pos + 3 * id[1], pos + 3 * id[2],
+                    if (sm_tet_flat_or_inverted(pos + 3 * id[0], pos + 3 * id[1], pos + 3 * id[2],
                                              pos + 3 * id[3])) {
                         /* undo welds of this tet's points if that restores it */
                         int any = 0;

@@ -147,21 +147,6 @@ static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_
     return 0;
 }
 
-/* A tet flatter than this (6 V relative to the product of its three edges at vertex 0) is
- * treated like an inverted one: its orientation is exact but it is useless as an element. */
-#define SM__FLAT_REL 1e-10
-
-static int sm__flat(const double *a, const double *b, const double *c, const double *d)
-{
-    double det = sm_det3(a, b, c, d), l1 = 0, l2 = 0, l3 = 0;
-    for (int k = 0; k < 3; k++) {
-        l1 += (b[k] - a[k]) * (b[k] - a[k]);
-        l2 += (c[k] - a[k]) * (c[k] - a[k]);
-        l3 += (d[k] - a[k]) * (d[k] - a[k]);
-    }
-    return det <= SM__FLAT_REL * sqrt(l1 * l2 * l3);
-}
-
 /* Union-find root with path halving. */
 static uint32_t sm__find(uint32_t *parent, uint32_t x)
 {
@@ -480,7 +465,7 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
         const double *q0 = m->p + 3 * (size_t)tv[0], *q1 = m->p + 3 * (size_t)tv[1],
                      *q2 = m->p + 3 * (size_t)tv[2], *q3 = m->p + 3 * (size_t)tv[3];
         int inv = sm_orient3d(q0, q1, q2, q3) <= 0;
-        int flat = !inv && sm__flat(q0, q1, q2, q3);
+        int flat = !inv && sm_tet_flat_or_inverted(q0, q1, q2, q3);
         res->inverted_tets += (size_t)inv;
         res->flat_tets += (size_t)flat;
         if (inv || flat) {
