@@ -96,8 +96,8 @@ static void usage(FILE *f)
         "\n"
         "options:\n"
         "  -o, --output FILE      tet mesh output (required)\n"
-        "  -m, --method NAME      extrusion method: sdf (report 2), aof (report 3) or\n"
-        "                         junctions (report 4) (sdf)\n"
+        "  -m, --method NAME      extrusion method: sdf (report 2), aof (report 3),\n"
+        "                         junctions (report 4) or force (report 5) (sdf)\n"
         "  -r, --resolution N     distance field cells along the longest side, 8..512 (128)\n"
         "      --rho R            normal test threshold, cos of accepted angle (0.9)\n"
         "  -l, --layers L         prism layers, 1..64 (1)\n"
@@ -118,6 +118,11 @@ static void usage(FILE *f)
         "      --correction C     aof: slip-off search: binary, linear, none (binary)\n"
         "      --no-unfold        aof: keep folded inner triangles (they are untangled by\n"
         "                         moving their vertices toward the neighbours' end points)\n"
+        "      --smooth N         force: curvature-flow iterations on the SDF, 0..400 (50)\n"
+        "      --stop-grad F      force: stop where |grad phi| < F times its start value (0.001)\n"
+        "      --no-junction-stop force: end at the trace's end, not at the first junction\n"
+        "                         the trace meets\n"
+        "      --merge-tol S      force: traces meet within S steps, (0, 8] (0.5)\n"
         "      --preprocess       split triangles above --split-area, then Delaunay flips of\n"
         "                         planar edges, --preprocess-rounds times (report 2.1)\n"
         "      --split-area A     preprocess: area threshold, fraction of the squared bbox\n"
@@ -206,6 +211,8 @@ int main(int argc, char **argv)
         {"preprocess", no_argument, 0, 21},      {"split-area", required_argument, 0, 22},
         {"flip-angle", required_argument, 0, 23}, {"preprocess-rounds", required_argument, 0, 24},
         {"surface", required_argument, 0, 25},   {"no-unfold", no_argument, 0, 26},
+        {"smooth", required_argument, 0, 27},    {"stop-grad", required_argument, 0, 28},
+        {"no-junction-stop", no_argument, 0, 29}, {"merge-tol", required_argument, 0, 30},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     const char *preview_path = NULL, *surface_path = NULL;
@@ -272,6 +279,10 @@ int main(int argc, char **argv)
         case 24: name = "preprocess_rounds"; break;
         case 25: surface_path = optarg; break;
         case 26: params.unfold = 0; break;
+        case 27: name = "smooth"; break;
+        case 28: name = "stop_grad"; break;
+        case 29: params.stop_at_junction = 0; break;
+        case 30: name = "merge_tol"; break;
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;

@@ -48,6 +48,9 @@ typedef struct sm_method_stats {
     size_t unfolded;        /* moves of vertices of folded inner triangles */
     size_t junctions;       /* junction points found (method junctions) */
     size_t snapped;         /* medial vertices that took a point of E u J */
+    size_t merged;          /* traces that met another trace (method force) */
+    size_t reversed;        /* traces stopped where the gradient reversed (method force) */
+    size_t stalled;         /* traces stopped where |grad phi| faded (method force) */
 } sm_method_stats;
 
 typedef struct sm_diag {

@@ -4,6 +4,7 @@
 #include "alloc.h"
 #include "aof.h"
 #include "extrude.h"
+#include "force.h"
 #include "sdf.h"
 #include "makevalid.h"
 #include "preprocess.h"
@@ -39,6 +40,10 @@ void sm_params_default(sm_params *p)
     p->jump = 1.0;
     p->gap = 0.1;
     p->unfold = 1;
+    p->smooth = 50;
+    p->stop_grad = 1e-3;
+    p->stop_at_junction = 1;
+    p->merge_tol = 0.5;
     p->preprocess = 0;
     p->split_area = 0.001;
     p->flip_angle = 0.001;
@@ -57,13 +62,16 @@ const char *sm_method_name(sm_method m)
         return "aof";
     case SM_METHOD_JUNCTIONS:
         return "junctions";
+    case SM_METHOD_FORCE:
+        return "force";
     }
     return "unknown";
 }
 
 int sm_method_from_name(const char *name, sm_method *out)
 {
-    static const sm_method all[] = {SM_METHOD_SDF, SM_METHOD_AOF, SM_METHOD_JUNCTIONS};
+    static const sm_method all[] = {SM_METHOD_SDF, SM_METHOD_AOF, SM_METHOD_JUNCTIONS,
+                                    SM_METHOD_FORCE};
     for (size_t i = 0; name && i < sizeof all / sizeof all[0]; i++)
         if (strcmp(name, sm_method_name(all[i])) == 0) {
             *out = all[i];
@@ -132,8 +140,8 @@ int sm_correction_from_name(const char *name, sm_correction *out)
 sm_status sm_params_validate(const sm_params *p, sm_report *r)
 {
     SM__RANGE(p->method == SM_METHOD_SDF || p->method == SM_METHOD_AOF ||
-                  p->method == SM_METHOD_JUNCTIONS,
-              "method: unknown method (allowed: sdf, aof, junctions)");
+                  p->method == SM_METHOD_JUNCTIONS || p->method == SM_METHOD_FORCE,
+              "method: unknown method (allowed: sdf, aof, junctions, force)");
     SM__RANGE(p->resolution >= 8 && p->resolution <= 512,
               "resolution: %d is out of range (allowed: 8 to 512)", p->resolution);
     SM__RANGE(p->rho > -1.0 && p->rho < 1.0, "rho: %g is out of range (allowed: -1 < rho < 1)",
@@ -167,6 +175,14 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
                   p->correction == SM_CORRECTION_NONE,
               "correction: unknown (allowed: binary, linear, none)");
     SM__RANGE(p->unfold == 0 || p->unfold == 1, "unfold: must be true or false");
+    SM__RANGE(p->smooth >= 0 && p->smooth <= 400,
+              "smooth: %d is out of range (allowed: 0 to 400 iterations)", p->smooth);
+    SM__RANGE(p->stop_grad > 0.0 && p->stop_grad < 1.0,
+              "stop_grad: %g is out of range (allowed: 0 < stop_grad < 1)", p->stop_grad);
+    SM__RANGE(p->stop_at_junction == 0 || p->stop_at_junction == 1,
+              "stop_at_junction: must be true or false");
+    SM__RANGE(p->merge_tol > 0.0 && p->merge_tol <= 8.0,
+              "merge_tol: %g is out of range (allowed: 0 < merge_tol <= 8 steps)", p->merge_tol);
     SM__RANGE(p->preprocess == 0 || p->preprocess == 1, "preprocess: must be true or false");
     SM__RANGE(p->split_area > 0.0 && p->split_area <= 1.0,
               "split_area: %g is out of range (allowed: 0 < split_area <= 1, relative to the "
@@ -290,6 +306,19 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
         eo.max_length = p->max_length * diag;
         eo.keep_traces = p->keep_traces;
         st = sm_extrude_sdf(res->surface, grid, &eo, pr, &ex, r);
+    } else if (p->method == SM_METHOD_FORCE) {
+        sm_force_opts fo;
+        sm_force_opts_default(&fo);
+        fo.smooth = p->smooth;
+        fo.stop_grad = p->stop_grad;
+        fo.stop_at_junction = p->stop_at_junction;
+        fo.merge_tol = p->merge_tol;
+        fo.step = 0.5 * grid->h;
+        fo.max_length = p->max_length * diag;
+        fo.unfold = p->unfold;
+        fo.keep_traces = p->keep_traces;
+        fo.threads = p->threads;
+        st = sm_extrude_force(res->surface, grid, &fo, pr, &ex, &res->diag.method, r);
     } else {
         sm_aof_opts ao;
         st = sm_aof_build(grid, p->threads, pr, &flux, r);

@@ -12,7 +12,8 @@
 typedef enum sm_method {
     SM_METHOD_SDF = 0,  /* line-stepping in the signed distance field, report section 2 */
     SM_METHOD_AOF,      /* line-stepping in the AOF field, report section 3 (core/aof.h) */
-    SM_METHOD_JUNCTIONS /* AOF stepping plus medial junction points, report section 4 */
+    SM_METHOD_JUNCTIONS, /* AOF stepping plus medial junction points, report section 4 */
+    SM_METHOD_FORCE     /* force-following in the smoothed SDF, report section 5 (force.h) */
 } sm_method;
 
 /* AOF methods: what happens to vertices that start on the medial surface (F(p) >= delta:
@@ -58,6 +59,12 @@ typedef struct sm_params {
     sm_medial_mode medial;
     sm_correction correction;
     int unfold;          /* 1: untangle folded inner triangles (default 1) */
+    /* method force (core/force.h) */
+    int smooth;          /* curvature-flow iterations on the SDF, 0..400 (50) */
+    double stop_grad;    /* stop where |grad phi| < stop_grad * its start value, (0, 1)
+                            (0.001) */
+    int stop_at_junction; /* 1: end at the first junction the trace meets (default 1) */
+    double merge_tol;    /* traces meet within merge_tol steps, (0, 8] (0.5) */
     /* surface pre-processing, report section 2.1 (core/preprocess.h) */
     int preprocess;      /* 1: split big triangles and flip planar edges first (default 0) */
     double split_area;   /* split triangles larger than split_area * (bbox diagonal)^2,
@@ -89,7 +96,8 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r);
 
 /* Runs the pipeline on a copy of input. Sets *out = NULL first; the caller frees the result
  * with sm_result_destroy(). Warnings (repairs, clamped values) go to r. Reports progress
- * stages "repair", "preprocess" (if on), "sdf", "aof" (AOF methods), "extrude", "shell",
+ * stages "repair", "preprocess" (if on), "sdf", "aof" (AOF methods), "smooth" (force),
+ * "extrude", "shell",
  * "weld", "diagnostics";
  * checks the cancel flag between and inside stages (SM_ECANCELED). */
 sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_progress *pr,
@@ -97,7 +105,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
 void sm_result_destroy(sm_result *res);
 
 const char *sm_method_name(sm_method m);
-/* "sdf" -> SM_METHOD_SDF, "aof", "junctions"; returns -1 when unknown. */
+/* "sdf" -> SM_METHOD_SDF, "aof", "junctions", "force"; returns -1 when unknown. */
 int sm_method_from_name(const char *name, sm_method *out);
 /* "fill" "trace" "ignore"; "binary" "linear" "none"; -1 when unknown. */
 const char *sm_medial_mode_name(sm_medial_mode m);

@@ -154,6 +154,9 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "unfolded", (double)d->method.unfolded);
     ok = ok && add_num(sub, "junctions", (double)d->method.junctions);
     ok = ok && add_num(sub, "snapped", (double)d->method.snapped);
+    ok = ok && add_num(sub, "merged", (double)d->method.merged);
+    ok = ok && add_num(sub, "reversed", (double)d->method.reversed);
+    ok = ok && add_num(sub, "stalled", (double)d->method.stalled);
 
     ok = ok && add_obj(o, "preprocess", sub = cJSON_CreateObject());
     ok = ok && cJSON_AddBoolToObject(sub, "enabled", d->preprocess_enabled != 0);

@@ -43,6 +43,10 @@ static const pdef defs[] = {
     {"medial", K_MEDIAL, 0, 0, 0, 0, 0, 0},
     {"correction", K_CORRECTION, 0, 0, 0, 0, 0, 0},
     {"unfold", K_BOOL, 0, 1, 0, 0, OFF(unfold), 0},
+    {"smooth", K_INT, 0, 400, 0, 0, OFF(smooth), 0},
+    {"stop_grad", K_NUM, 0, 1, 1, 1, OFF(stop_grad), 0},
+    {"stop_at_junction", K_BOOL, 0, 1, 0, 0, OFF(stop_at_junction), 0},
+    {"merge_tol", K_NUM, 0, 8, 1, 0, OFF(merge_tol), 0},
     {"preprocess", K_BOOL, 0, 1, 0, 0, OFF(preprocess), 0},
     {"split_area", K_NUM, 0, 1, 1, 0, OFF(split_area), 0},
     {"flip_angle", K_NUM, 0, 10, 0, 0, OFF(flip_angle), 0},
@@ -118,7 +122,7 @@ static void range_text(const pdef *d, char *buf, size_t n)
         snprintf(buf, n, "true or false");
         break;
     case K_METHOD:
-        snprintf(buf, n, "one of \"sdf\", \"aof\", \"junctions\"");
+        snprintf(buf, n, "one of \"sdf\", \"aof\", \"junctions\", \"force\"");
         break;
     case K_MEDIAL:
         snprintf(buf, n, "one of \"fill\", \"trace\", \"ignore\"");
@@ -369,8 +373,9 @@ sm_status sm_params_check(const sm_params *p, sm_report *r)
 
 const char *sm_params_help(void)
 {
-    return "  method        \"sdf\" (line-stepping, report 2), \"aof\" (flux, report 3) or\n"
-           "                \"junctions\" (aof plus junction points, report 4) (sdf)\n"
+    return "  method        \"sdf\" (line-stepping, report 2), \"aof\" (flux, report 3),\n"
+           "                \"junctions\" (aof plus junction points, report 4) or \"force\"\n"
+           "                (force-following in the smoothed SDF, report 5) (sdf)\n"
            "  resolution    SDF cells along the longest side, integer 8..512 (128)\n"
            "  rho           normal test threshold, cosine of the accepted angle, (-1, 1) (0.9)\n"
            "  layers        prism layers, integer 1..64 (1)\n"
@@ -392,6 +397,12 @@ const char *sm_params_help(void)
            "                toward the neighbours' end points), \"trace\", \"ignore\" (fill)\n"
            "  correction    aof: slip-off search: \"binary\", \"linear\", \"none\" (binary)\n"
            "  unfold        aof: untangle folded inner triangles, boolean (true)\n"
+           "  smooth        force: curvature-flow iterations on the SDF, integer 0..400 (50)\n"
+           "  stop_grad     force: stop where |grad phi| falls below this times its start\n"
+           "                value, (0, 1) (0.001)\n"
+           "  stop_at_junction  force: end at the first junction the trace meets (else at\n"
+           "                the trace's end), boolean (true)\n"
+           "  merge_tol     force: traces meet within this many steps, (0, 8] (0.5)\n"
            "  preprocess    split big triangles, flip planar edges first, boolean (false)\n"
            "  split_area    preprocess: split triangles larger than this times the squared\n"
            "                bbox diagonal, (0, 1] (0.001)\n"
