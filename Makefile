@@ -43,7 +43,7 @@ BENCH_BIN := $(BENCH_SRC:bench/%.c=$(B)/bench/%)
 CLI := $(B)/shellmesh
 SHELLD := $(if $(wildcard server/main.c),$(B)/shelld,)
 
-.PHONY: all deps test unit integration run bench clean
+.PHONY: all deps test unit integration run bench results clean
 # keep intermediate objects (test and bench objects are otherwise deleted after linking,
 # which also prints after the test summary)
 .SECONDARY:
@@ -90,6 +90,11 @@ run: all
 
 bench: all
 	@BUILD=$(B) ./bench/run.sh
+
+# The method x mesh x resolution table of docs/RESULTS.md (about 15 minutes); also kept in
+# $(B)/results.md.
+results: all
+	@RESOLUTIONS="$${RESOLUTIONS:-64 128 256}" ./scripts/results.sh $(B) | tee $(B)/results.md
 
 clean:
 	rm -rf build

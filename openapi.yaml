@@ -627,14 +627,16 @@ components:
       properties:
         method:
           type: string
-          enum: [sdf, aof, junctions]
-          default: sdf
+          enum: [sdf, aof, junctions, force]
+          default: force
           description: |
             Extrusion method: `sdf` line-stepping in the signed distance field (report
             section 2), `aof` line-stepping to the maximum of the average outward flux of
             grad phi (section 3), `junctions` aof for the non-medial vertices and, for the
             medial ones, the closest reachable point of their end points and the medial
-            surface's junction points (section 4).
+            surface's junction points (section 4), `force` (the default) force-following of
+            every vertex in the curvature-flow-smoothed distance field, each vertex ending
+            at the first junction its own trace meets (section 5).
         resolution:
           type: integer
           minimum: 8
@@ -742,6 +744,33 @@ components:
             `aof`, `junctions`: untangle folded inner triangles (vertices of an inner
             triangle turned over against its surface triangle move to the mean of their
             neighbours' end points).
+        smooth:
+          type: integer
+          minimum: 0
+          maximum: 400
+          default: 50
+          description: |
+            `force`: iterations of mean-curvature flow on the distance field before tracing
+            (rounds the level sets' creases at the medial surface so that traces run along
+            its sheets).
+        stop_grad:
+          type: number
+          exclusiveMinimum: 0
+          exclusiveMaximum: 1
+          default: 0.001
+          description: "`force`: a trace stops where |grad phi| falls below this fraction of its start value."
+        stop_at_junction:
+          type: boolean
+          default: true
+          description: |
+            `force`: end each vertex at the first junction (meeting with another trace) along
+            its own trace; false ends it at its trace's end.
+        merge_tol:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 8
+          default: 0.5
+          description: "`force`: two traces meet when closer than this many steps (a step is half a grid cell)."
         preprocess:
           type: boolean
           default: false
@@ -865,6 +894,9 @@ components:
             unfolded: {type: integer}
             junctions: {type: integer}
             snapped: {type: integer}
+            merged: {type: integer}
+            reversed: {type: integer}
+            stalled: {type: integer}
         preprocess:
           type: object
           description: Surface pre-processing (report section 2.1).

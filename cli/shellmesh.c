@@ -97,7 +97,7 @@ static void usage(FILE *f)
         "options:\n"
         "  -o, --output FILE      tet mesh output (required)\n"
         "  -m, --method NAME      extrusion method: sdf (report 2), aof (report 3),\n"
-        "                         junctions (report 4) or force (report 5) (sdf)\n"
+        "                         junctions (report 4) or force (report 5) (force)\n"
         "  -r, --resolution N     distance field cells along the longest side, 8..512 (128)\n"
         "      --rho R            normal test threshold, cos of accepted angle (0.9)\n"
         "  -l, --layers L         prism layers, 1..64 (1)\n"

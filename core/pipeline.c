@@ -23,7 +23,7 @@ static double sm__now(void)
 void sm_params_default(sm_params *p)
 {
     memset(p, 0, sizeof *p);
-    p->method = SM_METHOD_SDF;
+    p->method = SM_METHOD_FORCE;
     p->resolution = 128;
     p->rho = 0.9;
     p->layers = 1;

@@ -243,11 +243,21 @@ static const pdef *lookup(const char *name, const sm_tet_format *fmt, int text, 
 {
     const pdef *d = find_def(name);
     if (!d || (d->k == K_FORMAT && !fmt) || (d->text_only && !text)) {
-        sm_report_error(r, "unknown parameter '%.64s' (known: method, resolution, rho, layers, "
-                           "spacing, ratio, max_length, weld_tol, diag_samples, slope, "
-                           "repair, allow_open, delta, jump, gap, medial, correction, unfold, "
-                           "preprocess, split_area, flip_angle, preprocess_rounds%s)", name,
-                       fmt ? ", format" : "");
+        /* the known names, from the table */
+        char known[1024];
+        size_t used = 0;
+        known[0] = 0;
+        for (size_t i = 0; i < NDEFS && used + 1 < sizeof known; i++) {
+            int w;
+            if ((defs[i].k == K_FORMAT && !fmt) || (defs[i].text_only && !text))
+                continue;
+            w = snprintf(known + used, sizeof known - used, "%s%s", used ? ", " : "",
+                         defs[i].name);
+            if (w < 0)
+                break;
+            used += (size_t)w;
+        }
+        sm_report_error(r, "unknown parameter '%.64s' (known: %s)", name, known);
         return NULL;
     }
     return d;
@@ -375,7 +385,7 @@ const char *sm_params_help(void)
 {
     return "  method        \"sdf\" (line-stepping, report 2), \"aof\" (flux, report 3),\n"
            "                \"junctions\" (aof plus junction points, report 4) or \"force\"\n"
-           "                (force-following in the smoothed SDF, report 5) (sdf)\n"
+           "                (force-following in the smoothed SDF, report 5) (force)\n"
            "  resolution    SDF cells along the longest side, integer 8..512 (128)\n"
            "  rho           normal test threshold, cosine of the accepted angle, (-1, 1) (0.9)\n"
            "  layers        prism layers, integer 1..64 (1)\n"
@@ -459,6 +469,10 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && cJSON_AddStringToObject(o, "medial", sm_medial_mode_name(p->medial));
     ok = ok && cJSON_AddStringToObject(o, "correction", sm_correction_name(p->correction));
     ok = ok && cJSON_AddBoolToObject(o, "unfold", p->unfold != 0);
+    ok = ok && cJSON_AddNumberToObject(o, "smooth", p->smooth);
+    ok = ok && add_number(o, "stop_grad", p->stop_grad);
+    ok = ok && cJSON_AddBoolToObject(o, "stop_at_junction", p->stop_at_junction != 0);
+    ok = ok && add_number(o, "merge_tol", p->merge_tol);
     ok = ok && cJSON_AddBoolToObject(o, "preprocess", p->preprocess != 0);
     ok = ok && add_number(o, "split_area", p->split_area);
     ok = ok && add_number(o, "flip_angle", p->flip_angle);

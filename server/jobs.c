@@ -11,8 +11,9 @@
 
 /* Stages in the order the worker and core/pipeline.c report them (validate runs inside
  * shell), for the overall progress estimate. */
-static const char *const stage_order[] = {"decode", "repair", "sdf", "extrude", "shell",
-                                          "validate", "weld", "diagnostics"};
+static const char *const stage_order[] = {"decode",  "repair", "preprocess", "sdf",
+                                          "aof",     "smooth", "extrude",    "shell",
+                                          "validate", "weld",  "diagnostics"};
 #define NSTAGES (sizeof stage_order / sizeof stage_order[0])
 
 const char *sm_job_state_name(sm_job_state st)

@@ -86,7 +86,7 @@ static void wrong_types_and_words(void)
     CHECK_EQ(from_json("{\"layers\":\"3\"}", &p, &f, &r), SM_EINVAL);
     CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got a string)");
     CHECK_EQ(from_json("{\"method\":\"voronoi\"}", &p, &f, &r), SM_EINVAL);
-    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\", \"aof\", \"junctions\" (got \"voronoi\")");
+    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\", \"aof\", \"junctions\", \"force\" (got \"voronoi\")");
     CHECK_EQ(from_json("{\"spacing\":null}", &p, &f, &r), SM_EINVAL);
     CHECK(strstr(r.error, "(got null)") != NULL);
     CHECK_EQ(from_json("{\"repair\":1}", &p, &f, &r), SM_EINVAL);
@@ -321,9 +321,42 @@ static void preprocess_parameters(void)
     CHECK_EQ(p.preprocess, 1);
 }
 
+static void force_parameters(void)
+{
+    sm_params p;
+    sm_tet_format f = SM_TET_MSH;
+    sm_report r;
+    char *js = NULL;
+    const char *s = "{\"method\":\"force\",\"smooth\":20,\"stop_grad\":0.01,"
+                    "\"stop_at_junction\":false,\"merge_tol\":2}";
+    sm_params_default(&p);
+    CHECK_EQ(p.method, SM_METHOD_FORCE);   /* the default method */
+    CHECK_EQ(p.smooth, 50);
+    CHECK_NEAR(p.stop_grad, 1e-3, 0);
+    CHECK_EQ(p.stop_at_junction, 1);
+    CHECK_NEAR(p.merge_tol, 0.5, 0);
+    CHECK_EQ(from_json(s, &p, &f, &r), SM_OK);
+    CHECK_EQ(p.method, SM_METHOD_FORCE);
+    CHECK_EQ(p.smooth, 20);
+    CHECK_NEAR(p.stop_grad, 0.01, 0);
+    CHECK_EQ(p.stop_at_junction, 0);
+    CHECK_NEAR(p.merge_tol, 2, 0);
+    CHECK_EQ(sm_params_validate(&p, &r), SM_OK);
+    CHECK_EQ(sm_params_to_json(&p, SM_TET_UNKNOWN, &js), SM_OK);
+    CHECK(js && strstr(js, "\"smooth\":20") && strstr(js, "\"stop_at_junction\":false") &&
+          strstr(js, "\"merge_tol\":2") && strstr(js, "\"method\":\"force\""));
+    sm_free(js);
+    CHECK_EQ(from_json("{\"smooth\":401}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "smooth") != NULL);
+    CHECK_EQ(from_json("{\"stop_grad\":1}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "stop_grad") != NULL);
+    CHECK_EQ(from_json("{\"merge_tol\":0}", &p, &f, &r), SM_EINVAL);
+    CHECK(strstr(r.error, "merge_tol") != NULL);
+}
+
 TEST_MAIN("params", T(json_sets_every_field), T(empty_object_keeps_defaults),
           T(out_of_range_names_field_and_range), T(wrong_types_and_words),
           T(unknown_duplicate_and_cli_only_keys), T(malformed_json_is_eparse_with_offset),
           T(text_form), T(json_round_trip), T(check_catches_bad_structs),
           T(format_names_agree_with_writers), T(help_lists_every_json_name),
-          T(aof_parameters), T(preprocess_parameters))
+          T(aof_parameters), T(preprocess_parameters), T(force_parameters))
