@@ -22,12 +22,13 @@ for spec in box:2.8000 cylinder:2.2555 pointy:3.5484 sphere:4.1527 torus:2.3837 
             tube:2.3025 bunny:194.288; do
     name=${spec%%:*}
     vol=${spec#*:}
-    for method in ${METHODS:-aof junctions}; do
+    for method in ${METHODS:-sdf aof junctions}; do
         check "$name" --method "$method"
         j="$tmp/$(echo "$name --method $method" | tr -c 'a-z0-9\n' '_').json"
         [ -f "$j" ] || continue
         jq -e --arg m "$method" '.method == $m and .params.method == $m' "$j" >/dev/null ||
             { echo "ERROR: $name: method not recorded"; fail=1; }
+        [ "$method" = sdf ] && continue
         # every trace either hit the medial surface or is accounted for
         jq -e '.method_stats | .hit_medial + .medial_vertices > 0' "$j" >/dev/null ||
             { echo "ERROR: $name $method: no method statistics"; fail=1; }
@@ -38,6 +39,23 @@ for spec in box:2.8000 cylinder:2.2555 pointy:3.5484 sphere:4.1527 torus:2.3837 
                 >/dev/null || { echo "ERROR: $name: no junctions"; fail=1; }
         fi
     done
+done
+# force (the default method, also checked on every mesh by cli_meshes.sh): its statistics,
+# no zero-length extrusion, and the fill it is the default for (measured at N = 128: box
+# 99.4 %, bunny 96.9 %; floors a point below); then the trace-end variant and no smoothing
+for spec in box:2.8000:0.98 bunny:194.288:0.955; do
+    name=${spec%%:*}
+    rest=${spec#*:}
+    vol=${rest%%:*}
+    floor=${rest#*:}
+    check "$name" --method force
+    j="$tmp/$(echo "$name --method force" | tr -c 'a-z0-9\n' '_').json"
+    jq -e --argjson f "$floor" '.method == "force" and .extrusion.zero == 0 and .fill >= $f
+           and (.method_stats | .merged > 0 and .junctions > 0 and .junctions <= .merged
+                and .reversed + .stalled <= $ARGS.named.nv)' --argjson nv 1000000 "$j" \
+        >/dev/null || { echo "ERROR: $name force"; jq -c '[.fill, .extrusion, .method_stats]' "$j"; fail=1; }
+    check "$name" --method force --no-junction-stop
+    check "$name" --method force --smooth 0
 done
 # medial modes and slip-off searches on the shapes with convex edges
 for spec in box:2.8000 cylinder:2.2555; do
