@@ -26,7 +26,7 @@ WARN := -Wall -Wextra -Wshadow -Wpointer-arith -Wformat=2
 CFLAGS_ALL := -std=c11 -D_GNU_SOURCE $(OPT) $(WARN) -Wstrict-prototypes -Wmissing-prototypes \
   -ffp-contract=off -fopenmp -MMD -MP -I. -I/usr/include/cjson $(CFLAGS)
 CXXFLAGS_ALL := -std=c++17 -D_GNU_SOURCE $(OPT) $(WARN) -ffp-contract=off -MMD -MP -I. $(CXXFLAGS)
-LDLIBS_ALL := -fopenmp -lembree3 -ldraco -lmicrohttpd -lcjson -lpng -lgmp -lm -lpthread $(LDLIBS)
+LDLIBS_ALL := -fopenmp -lembree3 -ldraco -lmicrohttpd -lhiredis -lcjson -lpng -lgmp -lm -lpthread $(LDLIBS)
 LDFLAGS_ALL := $(OPT) $(LDFLAGS)
 
 CORE_SRC := $(wildcard core/*.c)

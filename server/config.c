@@ -38,8 +38,14 @@ static const opt opts[] = {
     {"decode-memory", "SHELLD_DECODE_MEMORY", O_SIZE, 16.0 * 1024 * 1024, 1e13, OFF(decode_memory)},
     {"decode-cpu", "SHELLD_DECODE_CPU", O_INT, 1, 3600, OFF(decode_cpu)},
     {"max-streams", "SHELLD_MAX_STREAMS", O_INT, 1, 10000, OFF(max_streams)},
+    {"queue-url", "SHELLD_QUEUE_URL", O_STR, 0, 0, OFF(queue_url)},
+    {"queue-prefix", "SHELLD_QUEUE_PREFIX", O_STR, 0, 0, OFF(queue_prefix)},
+    {"claim-timeout", "SHELLD_CLAIM_TIMEOUT", O_SECS, 1, 3600, OFF(claim_timeout)},
+    {"max-attempts", "SHELLD_MAX_ATTEMPTS", O_INT, 1, 100, OFF(max_attempts)},
 };
 #define NOPTS (sizeof opts / sizeof opts[0])
+/* --queue also accepts a redis:// URL: it then sets queue-url */
+static const opt queue_url_opt = {"queue", "SHELLD_QUEUE", O_STR, 0, 0, OFF(queue_url)};
 
 void sm_config_default(sm_config *c)
 {
@@ -62,6 +68,9 @@ void sm_config_default(sm_config *c)
     c->decode_memory = (size_t)1 << 30;
     c->decode_cpu = 10;
     c->max_streams = 64;
+    snprintf(c->queue_prefix, sizeof c->queue_prefix, "shellmesh:");
+    c->claim_timeout = 30;
+    c->max_attempts = 3;
 }
 
 const char *sm_config_help(void)
@@ -75,6 +84,7 @@ const char *sm_config_help(void)
            "  --port N                 listen port, 0 = any free port (8080) [SHELLD_PORT]\n"
            "  --workers N              job worker threads (online cores) [SHELLD_WORKERS]\n"
            "  --queue N                jobs waiting for a worker; beyond: 503 (16) [SHELLD_QUEUE]\n"
+           "  --queue redis://HOST:PORT/DB  the same as --queue-url\n"
            "  --max-upload SIZE        largest request body; beyond: 413 (64M)\n"
            "                           [SHELLD_MAX_UPLOAD]\n"
            "  --max-vertices N         largest decoded mesh; triangles up to 4N (2000000)\n"
@@ -100,6 +110,15 @@ const char *sm_config_help(void)
            "  --max-streams N          concurrent result downloads, and concurrent event\n"
            "                           streams; beyond: 429 (64 each)\n"
            "                           [SHELLD_MAX_STREAMS]\n"
+           "  --queue-url URL          share the job queue and results with other nodes on\n"
+           "                           Redis: redis://host[:port][/db] (in-process)\n"
+           "                           [SHELLD_QUEUE_URL]\n"
+           "  --queue-prefix PREFIX    prefix of every Redis key (shellmesh:)\n"
+           "                           [SHELLD_QUEUE_PREFIX]\n"
+           "  --claim-timeout SECONDS  Redis: a job whose node stopped heartbeating this long\n"
+           "                           is taken over by another node (30) [SHELLD_CLAIM_TIMEOUT]\n"
+           "  --max-attempts N         Redis: starts of one job before it fails (3)\n"
+           "                           [SHELLD_MAX_ATTEMPTS]\n"
            "  --help                   this text\n";
 }
 
@@ -137,7 +156,8 @@ static int set_opt(sm_config *c, const opt *o, const char *val, const char *from
     size_t sz = 0;
     switch (o->k) {
     case O_STR:
-        if (strlen(val) >= (o->off == OFF(host) ? sizeof c->host : sizeof c->token)) {
+        /* every string setting is a char[256] */
+        if (strlen(val) >= sizeof c->host) {
             snprintf(err, errn, "%s: value of --%s is too long", from, o->flag);
             return -1;
         }
@@ -160,6 +180,8 @@ static int set_opt(sm_config *c, const opt *o, const char *val, const char *from
         return 0;
     case O_INT:
     case O_SECS:
+        if (o->off == OFF(queue) && strncmp(val, "redis://", 8) == 0)
+            return set_opt(c, &queue_url_opt, val, from, err, errn);
         errno = 0;
         v = strtod(val, &end);
         if (errno || end == val || *end != '\0' || !(v >= o->lo && v <= o->hi) ||

@@ -16,6 +16,7 @@
 #include "../core/alloc.h"
 #include "../proto/draco.h"
 #include "../proto/params.h"
+#include "backend.h"
 #include "framing.h"
 #include "log.h"
 #include "multipart.h"
@@ -31,7 +32,8 @@ struct sm_http {
     struct MHD_Daemon *d;
     const sm_config *cfg;
     sm_store *store;
-    sm_jobq *q;
+    sm_jobq *q;                   /* in-process queue, or NULL with rb */
+    sm_redis *rb;                 /* shared queue on Redis (--queue-url), or NULL */
     sm_metrics *m;
     atomic_int draining;
     atomic_int sse, downloads, waits;
@@ -65,9 +67,12 @@ typedef struct request {
     sm_job *job;
     sm_waiter waiter;
     int watching;
+    sm_redis_wait *rwait;   /* shared queue: the thread watching the job for ?wait=true */
 } request;
 
 /* ---- responses ------------------------------------------------------------------------- */
+
+static enum MHD_Result rb_down(request *rq);
 
 static enum MHD_Result queue(request *rq, unsigned status, struct MHD_Response *r)
 {
@@ -134,6 +139,8 @@ static enum MHD_Result send_problem(request *rq, sm_problem p, const char *fmt, 
         MHD_add_response_header(r, MHD_HTTP_HEADER_RETRY_AFTER, "2");
     if (p == SM_PB_DRAINING)
         MHD_add_response_header(r, MHD_HTTP_HEADER_RETRY_AFTER, "30");
+    if (p == SM_PB_QUEUE_DOWN)
+        MHD_add_response_header(r, MHD_HTTP_HEADER_RETRY_AFTER, "5");
     if (p == SM_PB_METHOD)
         MHD_add_response_header(r, MHD_HTTP_HEADER_ALLOW, allow_for(rq->route));
     return queue(rq, (unsigned)sm_problem_status(p), r);
@@ -161,7 +168,9 @@ static enum MHD_Result send_job_error(request *rq, sm_job *job)
 
 typedef struct download {
     sm_http *h;
-    sm_job *job;
+    sm_job *job;        /* in-process: the job's reference; NULL on the shared queue */
+    char id[SM_ID_LEN + 1];
+    atomic_int *count;  /* h->downloads, or h->sse for a shared-queue event stream */
     sm_rstream *rs;
     struct MHD_Connection *conn;
     const char *what;   /* "result" or "preview", for the log */
@@ -184,12 +193,13 @@ static void dl_finalize(void *ud, size_t sent, sm_status st)
     download *d = ud;
     atomic_fetch_add(&d->h->m->bytes_out, sent);
     if (st != SM_OK)
-        SM_LOGI(d->job->id, "%s download ended early after %zu bytes (%s%s%s)", d->what, sent,
+        SM_LOGI(d->id, "%s download ended early after %zu bytes (%s%s%s)", d->what, sent,
                 sm_status_str(st), d->pv.rep.error[0] ? ": " : "", d->pv.rep.error);
     else
-        SM_LOGI(d->job->id, "%s sent, %zu bytes", d->what, sent);
-    sm_job_unref(d->h->store, d->job);
-    atomic_fetch_sub(&d->h->downloads, 1);
+        SM_LOGI(d->id, "%s sent, %zu bytes", d->what, sent);
+    if (d->job)
+        sm_job_unref(d->h->store, d->job);
+    atomic_fetch_sub(d->count, 1);
     sm_free(d);
 }
 
@@ -243,10 +253,13 @@ static download *download_new(request *rq, sm_job *job, const char *what, enum M
     }
     d->h = h;
     d->job = job;
+    snprintf(d->id, sizeof d->id, "%s", job ? job->id : rq->id);
+    d->count = &h->downloads;
     d->conn = rq->conn;
     d->what = what;
     sm_report_init(&d->pv.rep);
-    sm_job_ref(h->store, job);
+    if (job)
+        sm_job_ref(h->store, job);
     return d;
 }
 
@@ -257,13 +270,15 @@ static enum MHD_Result download_send(request *rq, download *d, sm_status st, uns
 {
     sm_http *h = rq->h;
     sm_job *job = d->job;
+    const char *id = d->id;
     struct MHD_Response *r;
     char hdr[160];
     if (st != SM_OK) {
         const char *what = d->what;
-        sm_job_unref(h->store, job);
+        if (job)
+            sm_job_unref(h->store, job);
+        atomic_fetch_sub(d->count, 1);
         sm_free(d);
-        atomic_fetch_sub(&h->downloads, 1);
         return send_problem(rq, SM_PB_INTERNAL, "cannot start the %s writer: %s", what,
                             sm_status_str(st));
     }
@@ -273,12 +288,16 @@ static enum MHD_Result download_send(request *rq, download *d, sm_status st, uns
         return MHD_NO;
     }
     MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_TYPE, ctype);
-    snprintf(hdr, sizeof hdr, "%s; filename=\"%s.%s\"", disposition, job->id, ext);
-    MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_DISPOSITION, hdr);
-    snprintf(hdr, sizeof hdr, "/jobs/%s", job->id);
-    MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, hdr);
-    MHD_add_response_header(r, "X-Job-Id", job->id);
     MHD_add_response_header(r, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
+    if (!disposition) {   /* an event stream */
+        MHD_add_response_header(r, "X-Accel-Buffering", "no");
+        return queue(rq, status, r);
+    }
+    snprintf(hdr, sizeof hdr, "%s; filename=\"%s.%s\"", disposition, id, ext);
+    MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_DISPOSITION, hdr);
+    snprintf(hdr, sizeof hdr, "/jobs/%s", id);
+    MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, hdr);
+    MHD_add_response_header(r, "X-Job-Id", id);
     return queue(rq, status, r);
 }
 
@@ -560,6 +579,14 @@ static enum MHD_Result get_readyz(request *rq)
     size_t queued = 0, running = 0;
     if (atomic_load(&h->draining))
         return send_problem(rq, SM_PB_DRAINING, "the server is draining and accepts no jobs");
+    if (h->rb) {
+        if (sm_redis_ping(h->rb) != SM_RB_OK || sm_redis_waiting(h->rb, &queued) != SM_RB_OK)
+            return rb_down(rq);
+        snprintf(buf, sizeof buf, "{\"status\":\"ready\",\"queue\":\"redis\",\"queued\":%zu,"
+                 "\"running\":%zu,\"workers\":%d,\"queue_capacity\":%d}", queued,
+                 sm_redis_running(h->rb), h->cfg->workers, h->cfg->queue);
+        return send_json(rq, MHD_HTTP_OK, buf);
+    }
     sm_jobq_stats(h->q, &queued, &running);
     snprintf(buf, sizeof buf, "{\"status\":\"ready\",\"queued\":%zu,\"running\":%zu,"
              "\"workers\":%d,\"queue_capacity\":%d}", queued, running, h->cfg->workers,
@@ -576,7 +603,13 @@ static enum MHD_Result get_metrics(request *rq)
     struct MHD_Response *r;
     memset(&g, 0, sizeof g);
     sm_store_stats(h->store, g.jobs, &g.result_bytes);
-    sm_jobq_stats(h->q, &g.queue_depth, &g.workers_busy);
+    if (h->q) {
+        sm_jobq_stats(h->q, &g.queue_depth, &g.workers_busy);
+    } else {   /* shared queue: its depth, this node's busy workers */
+        sm_redis_waiting(h->rb, &g.queue_depth);
+        g.workers_busy = sm_redis_running(h->rb);
+        g.jobs[SM_JOB_RUNNING] = g.workers_busy;
+    }
     g.queue_capacity = (size_t)h->cfg->queue;
     g.workers = (size_t)h->cfg->workers;
     g.result_bytes_cap = h->cfg->max_results_bytes;
@@ -708,6 +741,243 @@ static enum MHD_Result get_preview(request *rq, sm_job *job)
     return send_preview(rq, job, &pq.opts);
 }
 
+/* ---- shared queue (Redis, backend.h) ----------------------------------------------------- */
+
+static enum MHD_Result rb_down(request *rq)
+{
+    return send_problem(rq, SM_PB_QUEUE_DOWN, "the shared job queue (%s) is unreachable; "
+                        "retry shortly", rq->h->cfg->queue_url);
+}
+
+static enum MHD_Result rb_answer(request *rq, sm_rb_code rc)
+{
+    if (rc == SM_RB_NOTFOUND)
+        return not_found_job(rq);
+    if (rc == SM_RB_NOMEM)
+        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
+    return rb_down(rq);
+}
+
+static enum MHD_Result rb_job(request *rq, unsigned status)
+{
+    char *json = NULL, loc[64];
+    sm_rb_code rc = sm_redis_job_json(rq->h->rb, rq->id, &json);
+    struct MHD_Response *r;
+    if (rc != SM_RB_OK)
+        return rb_answer(rq, rc);
+    r = buffer_response(rq->h, "application/json", json, strlen(json));
+    sm_free(json);
+    if (r && status == MHD_HTTP_ACCEPTED) {
+        snprintf(loc, sizeof loc, "/jobs/%s", rq->id);
+        MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, loc);
+    }
+    return queue(rq, status, r);
+}
+
+static enum MHD_Result rb_delete(request *rq)
+{
+    int code = 0;
+    sm_rb_code rc = sm_redis_delete(rq->h->rb, rq->id, &code);
+    if (rc != SM_RB_OK)
+        return rb_answer(rq, rc);
+    SM_LOGI(rq->id, "%s", code == 200 ? "canceled while queued" : code == 202
+            ? "cancel requested (the job's node stops it)" : "deleted");
+    if (code == 204)
+        return queue(rq, MHD_HTTP_NO_CONTENT,
+                     MHD_create_response_from_buffer(0, NULL, MHD_RESPMEM_PERSISTENT));
+    return rb_job(rq, (unsigned)code);
+}
+
+static enum MHD_Result rb_job_error(request *rq, const sm_rb_info *info)
+{
+    if (!info->error_json)
+        return send_problem(rq, SM_PB_INTERNAL, "the job ended without a result");
+    sm_metrics_reject(rq->h->m, info->error_kind);
+    return queue(rq, (unsigned)sm_problem_status(info->error_kind),
+                 buffer_response(rq->h, "application/problem+json", info->error_json,
+                                 strlen(info->error_json)));
+}
+
+static enum MHD_Result rb_send_result(request *rq, unsigned status)
+{
+    sm_rstream_hooks hooks;
+    enum MHD_Result ok = MHD_NO;
+    download *d = download_new(rq, NULL, "result", &ok);
+    sm_status st;
+    if (!d)
+        return ok;
+    download_hooks(d, &hooks);
+    st = sm_redis_result_start(rq->h->rb, rq->id, &hooks, &d->rs);
+    return download_send(rq, d, st, status, sm_tet_format_mime(rq->fmt), "attachment",
+                         format_ext(rq->fmt));
+}
+
+static enum MHD_Result rb_events(request *rq)
+{
+    sm_http *h = rq->h;
+    const char *last = MHD_lookup_connection_value(rq->conn, MHD_HEADER_KIND, "Last-Event-ID");
+    sm_rstream_hooks hooks;
+    download *d;
+    sm_status st;
+    sm_rb_info info;
+    sm_rb_code rc = sm_redis_job_info(h->rb, rq->id, &info);
+    if (rc != SM_RB_OK)
+        return rb_answer(rq, rc);
+    sm_rb_info_free(&info);
+    if (atomic_fetch_add(&h->sse, 1) >= h->cfg->max_streams) {
+        atomic_fetch_sub(&h->sse, 1);
+        return send_problem(rq, SM_PB_TOO_MANY, "%d event streams are already open "
+                            "(--max-streams); retry shortly", h->cfg->max_streams);
+    }
+    d = sm_calloc_array(1, sizeof *d);
+    if (!d) {
+        atomic_fetch_sub(&h->sse, 1);
+        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
+    }
+    d->h = h;
+    snprintf(d->id, sizeof d->id, "%s", rq->id);
+    d->count = &h->sse;
+    d->conn = rq->conn;
+    d->what = "event stream";
+    sm_report_init(&d->pv.rep);
+    download_hooks(d, &hooks);
+    st = sm_redis_events_start(h->rb, rq->id, sm_evlog_resume_index(last, (size_t)-1), &hooks,
+                               &d->rs);
+    return download_send(rq, d, st, MHD_HTTP_OK, "text/event-stream", NULL, NULL);
+}
+
+/* GET result / preview.png: the query first (422), then the job (404, 503), then its state. */
+static enum MHD_Result rb_result(request *rq)
+{
+    query_ctx qc;
+    sm_rb_info info;
+    sm_rb_code rc = sm_redis_job_info(rq->h->rb, rq->id, &info);
+    sm_tet_format want;
+    sm_job_state st = info.state;
+    memset(&qc, 0, sizeof qc);
+    qc.rq = rq;
+    rq->fmt = SM_TET_UNKNOWN;
+    sm_params_default(&rq->params);
+    MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_query, &qc);
+    sm_rb_info_free(&info);
+    if (qc.bad)
+        return send_problem(rq, SM_PB_PARAMS, "%s", qc.rep.error);
+    if (rc != SM_RB_OK)
+        return rb_answer(rq, rc);
+    want = rq->fmt == SM_TET_UNKNOWN ? info.format : rq->fmt;
+    if (st != SM_JOB_SUCCEEDED)
+        return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s%s; the result exists once it "
+                            "has succeeded", rq->id, sm_job_state_name(st),
+                            st == SM_JOB_FAILED || st == SM_JOB_CANCELED
+                                ? " (see GET /jobs/{id} for the error)" : "");
+    if (want != info.format)
+        return send_problem(rq, SM_PB_NOT_STORED, "the shared result store keeps job %s's mesh "
+                            "in the format it was submitted with (%s), not %s; submit with "
+                            "format=%s", rq->id, sm__tet_format_name(info.format),
+                            sm__tet_format_name(want), sm__tet_format_name(want));
+    rq->fmt = want;   /* rb_send_result: the stored mesh's type */
+    return rb_send_result(rq, MHD_HTTP_OK);
+}
+
+static enum MHD_Result rb_preview(request *rq)
+{
+    preview_query pq;
+    sm_rb_info info;
+    sm_rb_code rc;
+    memset(&pq, 0, sizeof pq);
+    sm_preview_opts_default(&pq.opts);
+    sm_report_init(&pq.rep);
+    MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_preview_query, &pq);
+    if (pq.bad)
+        return send_problem(rq, SM_PB_PARAMS, "%s", pq.rep.error);
+    rc = sm_redis_job_info(rq->h->rb, rq->id, &info);
+    sm_rb_info_free(&info);
+    if (rc != SM_RB_OK)
+        return rb_answer(rq, rc);
+    if (info.state != SM_JOB_SUCCEEDED)
+        return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s; the preview exists once it "
+                            "has succeeded", rq->id, sm_job_state_name(info.state));
+    return send_problem(rq, SM_PB_NOT_STORED, "cut views are rendered from the in-memory shell, "
+                        "which the shared result store (--queue-url) does not keep: it holds "
+                        "the written mesh only; download /jobs/%s/result instead", rq->id);
+}
+
+/* Every job route on the shared queue (method already checked). */
+static enum MHD_Result rb_dispatch(request *rq, int get)
+{
+    if (!sm_util_is_id(rq->id))
+        return not_found_job(rq);
+    switch (rq->route) {
+    case R_JOB: return get ? rb_job(rq, MHD_HTTP_OK) : rb_delete(rq);
+    case R_EVENTS: return rb_events(rq);
+    case R_RESULT: return rb_result(rq);
+    default: return rb_preview(rq);
+    }
+}
+
+static void rb_resume(void *arg)
+{
+    request *rq = arg;
+    MHD_resume_connection(rq->conn);
+}
+
+/* POST ?wait=true on the shared queue, called again once the watching thread resumed us. */
+static enum MHD_Result rb_wait_step(request *rq)
+{
+    sm_rb_info info;
+    sm_rb_code rc;
+    enum MHD_Result ok;
+    sm_redis_wait_end(rq->rwait);
+    rq->rwait = NULL;
+    rc = sm_redis_job_info(rq->h->rb, rq->id, &info);
+    if (rc != SM_RB_OK)
+        return rb_answer(rq, rc);
+    if (info.state == SM_JOB_SUCCEEDED)
+        ok = rb_send_result(rq, MHD_HTTP_OK);
+    else if (info.state == SM_JOB_FAILED || info.state == SM_JOB_CANCELED)
+        ok = rb_job_error(rq, &info);
+    else if (atomic_load(&rq->h->draining))
+        ok = send_problem(rq, SM_PB_DRAINING, "the server shut down before job %s finished "
+                          "(the job goes on in the shared queue: GET /jobs/%s on another node)",
+                          rq->id, rq->id);
+    else
+        ok = rb_down(rq);
+    sm_rb_info_free(&info);
+    return ok;
+}
+
+/* POST /shell on the shared queue, once the mesh passed the checks. */
+static enum MHD_Result rb_submit(request *rq, const unsigned char *mesh, size_t n)
+{
+    sm_http *h = rq->h;
+    size_t pos = 0, waiting = 0;
+    sm_rb_code rc = sm_redis_submit(h->rb, &rq->params, rq->fmt, mesh, n, rq->id, &pos,
+                                    &waiting);
+    sm_free(rq->body);
+    rq->body = NULL;
+    if (rc == SM_RB_FULL)
+        return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting in the shared queue "
+                            "(--queue %d); retry later", waiting, h->cfg->queue);
+    if (rc != SM_RB_OK) {
+        rq->id[0] = '\0';
+        return rb_answer(rq, rc);
+    }
+    SM_LOGI(rq->id, "accepted into the shared queue (place %zu): %zu bytes, resolution %d, "
+            "layers %d, format %s%s", pos, n, rq->params.resolution, rq->params.layers,
+            sm__tet_format_name(rq->fmt), rq->wait ? ", wait" : "");
+    atomic_fetch_add(&h->m->submitted, 1);
+    if (!rq->wait)
+        return rb_job(rq, MHD_HTTP_ACCEPTED);
+    if (sm_redis_wait_start(h->rb, rq->id, rb_resume, rq, &rq->rwait) != SM_OK)
+        return send_problem(rq, SM_PB_INTERNAL, "cannot wait for job %s (no thread); poll "
+                            "/jobs/%s", rq->id, rq->id);
+    rq->waiting = 1;
+    atomic_fetch_add(&h->waits, 1);
+    MHD_suspend_connection(rq->conn);
+    sm_redis_wait_arm(rq->rwait);
+    return MHD_YES;
+}
+
 /* POST /shell, after the headers: everything that can be refused without the body. */
 static enum MHD_Result begin_upload(request *rq)
 {
@@ -752,8 +1022,9 @@ static enum MHD_Result begin_upload(request *rq)
     MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_query, &qc);
     if (qc.bad)
         return send_problem(rq, SM_PB_PARAMS, "%s", qc.rep.error);
-    sm_jobq_stats(h->q, &queued, NULL);
-    if (queued >= (size_t)h->cfg->queue)
+    if (h->q)
+        sm_jobq_stats(h->q, &queued, NULL);
+    if (h->q && queued >= (size_t)h->cfg->queue)
         return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting (--queue %d); retry "
                             "later", queued, h->cfg->queue);
     if (atomic_fetch_add(&h->upload_bytes, len) + len > h->upload_cap) {
@@ -783,6 +1054,8 @@ static enum MHD_Result wait_step(request *rq)
     sm_job *job = rq->job;
     sm_job_state st;
     int closing;
+    if (rq->h->rb)
+        return rb_wait_step(rq);
     sm_store_lock(s);
     st = job->state;
     closing = s->closing;
@@ -870,6 +1143,8 @@ static enum MHD_Result finish_upload(request *rq)
         return send_problem(rq, SM_PB_MESH, "not an acceptable Draco triangle mesh: %s%s",
                             rep.error[0] ? rep.error : sm_status_str(st),
                             st == SM_ELIMIT ? " (server limit --max-vertices)" : "");
+    if (h->rb)
+        return rb_submit(rq, mesh, n);
     st = sm_job_create(&rq->params, rq->fmt, rq->body, n, &job);
     rq->body = NULL;
     if (st != SM_OK)
@@ -956,6 +1231,8 @@ static enum MHD_Result dispatch(request *rq, const char *url, const char *method
     case R_METRICS: return get_metrics(rq);
     default: break;
     }
+    if (h->rb)
+        return rb_dispatch(rq, get);
     job = find_job(rq);
     if (!job)
         return not_found_job(rq);
@@ -1025,6 +1302,7 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls,
         sm_store_unwatch(h->store, &rq->waiter);
     if (rq->waiting)
         atomic_fetch_sub(&h->waits, 1);
+    sm_redis_wait_end(rq->rwait);
     sm_job_unref(h->store, rq->job);
     sm_free(rq->body);
     sm_free(rq);
@@ -1042,8 +1320,8 @@ static void mhd_log(void *cls, const char *fm, va_list ap)
 }
 #pragma GCC diagnostic pop
 
-sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_metrics *m,
-                        sm_http **out, int *port, char *err, size_t errn)
+sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_redis *rb,
+                        sm_metrics *m, sm_http **out, int *port, char *err, size_t errn)
 {
     struct addrinfo hints, *ai = NULL;
     struct sockaddr_storage addr;
@@ -1086,6 +1364,7 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
     h->upload_cap = cfg->max_upload * (size_t)(cfg->queue + cfg->workers);
     h->store = store;
     h->q = q;
+    h->rb = rb;
     h->m = m;
     h->d = MHD_start_daemon(flags, (uint16_t)cfg->port, NULL, NULL, on_request, h,
                             MHD_OPTION_EXTERNAL_LOGGER, mhd_log, h,

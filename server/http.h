@@ -3,6 +3,7 @@
  * Nothing here does geometry: jobs go to the queue, streams sleep in suspended connections. */
 #ifndef SM_HTTP_H
 #define SM_HTTP_H
+#include "backend.h"
 #include "config.h"
 #include "jobq.h"
 #include "jobs.h"
@@ -10,10 +11,12 @@
 
 typedef struct sm_http sm_http;
 
-/* Binds cfg->host:cfg->port and starts serving. *port gets the bound port (useful with
- * --port 0). Sets *out = NULL first; on failure err holds the reason. */
-sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_metrics *m,
-                        sm_http **out, int *port, char *err, size_t errn);
+/* Binds cfg->host:cfg->port and starts serving. Jobs go to q and store (in-process), or,
+ * when rb is set, to the shared queue (q is then NULL and store unused). *port gets the
+ * bound port (useful with --port 0). Sets *out = NULL first; on failure err holds the
+ * reason. */
+sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_redis *rb,
+                        sm_metrics *m, sm_http **out, int *port, char *err, size_t errn);
 /* Draining: POST /shell answers 503, /readyz 503. */
 void sm_http_drain(sm_http *h);
 /* Stops accepting new connections (existing ones continue). */

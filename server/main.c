@@ -10,6 +10,7 @@
 #include <unistd.h>
 #include "../core/pipeline.h"
 #include "../proto/params.h"
+#include "backend.h"
 #include "config.h"
 #include "http.h"
 #include "jobq.h"
@@ -35,6 +36,7 @@ int main(int argc, char **argv)
     sm_store store;
     sm_worker_ctx wctx;
     sm_jobq *q = NULL;
+    sm_redis *rb = NULL;
     sm_http *http = NULL;
     sigset_t set;
     char err[512];
@@ -75,21 +77,32 @@ int main(int argc, char **argv)
     wctx.cfg = &cfg;
     wctx.threads = cfg.threads > 0 ? cfg.threads
                                    : (int)(cores / cfg.workers > 1 ? cores / cfg.workers : 1);
-    st = sm_jobq_create(cfg.workers, (size_t)cfg.queue, sm_worker_run, &wctx, &q);
-    if (st != SM_OK) {
-        fprintf(stderr, "shelld: cannot start %d workers: %s\n", cfg.workers, sm_status_str(st));
-        return 1;
+    if (cfg.queue_url[0]) {   /* the shared queue on Redis (backend.h) */
+        st = sm_redis_create(&cfg, &metrics, wctx.threads, &rb, err, sizeof err);
+        if (st != SM_OK) {
+            fprintf(stderr, "shelld: %s\n", err);
+            return st == SM_EINVAL ? 2 : 1;
+        }
+    } else {
+        st = sm_jobq_create(cfg.workers, (size_t)cfg.queue, sm_worker_run, &wctx, &q);
+        if (st != SM_OK) {
+            fprintf(stderr, "shelld: cannot start %d workers: %s\n", cfg.workers,
+                    sm_status_str(st));
+            return 1;
+        }
     }
-    st = sm_http_start(&cfg, &store, q, &metrics, &http, &port, err, sizeof err);
+    st = sm_http_start(&cfg, &store, q, rb, &metrics, &http, &port, err, sizeof err);
     if (st != SM_OK) {
         fprintf(stderr, "shelld: %s\n", err);
         sm_jobq_destroy(q);
+        sm_redis_destroy(rb);
         return 1;
     }
-    SM_LOGI(NULL, "listening on http://%s%s%s:%d workers=%d threads/job=%d queue=%d "
+    SM_LOGI(NULL, "listening on http://%s%s%s:%d workers=%d threads/job=%d queue=%d%s%s "
             "max-upload=%zu auth=%s", strchr(cfg.host, ':') ? "[" : "", cfg.host,
             strchr(cfg.host, ':') ? "]" : "", port, cfg.workers, wctx.threads, cfg.queue,
-            cfg.max_upload, cfg.token[0] ? "bearer" : "none");
+            rb ? " " : "", rb ? cfg.queue_url : "", cfg.max_upload,
+            cfg.token[0] ? "bearer" : "none");
 
     for (;;) {
         struct timespec ts = {1, 0};
@@ -107,9 +120,21 @@ int main(int argc, char **argv)
     SM_LOGI(NULL, "%s: draining (running jobs may take %.0f s)",
             sig == SIGINT ? "SIGINT" : "SIGTERM", cfg.drain_timeout);
     sm_http_drain(http);
-    sm_jobq_close(q, sm_worker_drop, &wctx);
+    if (rb) {
+        /* queued jobs stay in the shared queue for the other nodes; running ones may finish,
+         * then go back to the queue */
+        sm_redis_drain(rb);
+        if (!sm_redis_wait_idle(rb, cfg.drain_timeout)) {
+            SM_LOGW(NULL, "drain timeout: handing running jobs back to the shared queue");
+            sm_redis_requeue_running(rb);
+            if (!sm_redis_wait_idle(rb, 10.0))
+                SM_LOGE(NULL, "jobs did not stop; exiting anyway");
+        }
+    } else {
+        sm_jobq_close(q, sm_worker_drop, &wctx);
+    }
     t = sm_util_mono() + cfg.drain_timeout;
-    while (!sm_jobq_wait_idle(q, 1.0)) {
+    while (q && !sm_jobq_wait_idle(q, 1.0)) {
         sm_store_tick(&store, sm_util_mono(), cfg.heartbeat);
         if (sm_util_mono() >= t) {
             SM_LOGW(NULL, "drain timeout: canceling running jobs");
@@ -121,6 +146,8 @@ int main(int argc, char **argv)
     }
     sm_http_quiesce(http);
     sm_store_close(&store);
+    if (rb)
+        sm_redis_close(rb);
     t = sm_util_mono() + 10.0;
     while (sm_http_active(http) > 0 && sm_util_mono() < t) {
         struct timespec nap = {0, 50 * 1000 * 1000};
@@ -131,6 +158,7 @@ int main(int argc, char **argv)
         SM_LOGW(NULL, "%zu streams still open at exit", sm_http_active(http));
     sm_http_stop(http);
     sm_jobq_destroy(q);
+    sm_redis_destroy(rb);
     sm_store_destroy(&store);
     sm_metrics_destroy(&metrics);
     SM_LOGI(NULL, "stopped");

@@ -13,6 +13,7 @@
     X(SM_PB_METHOD, 405, "method-not-allowed", "Method not allowed")                      \
     X(SM_PB_NOT_FINISHED, 409, "not-finished", "Job has not succeeded")                   \
     X(SM_PB_CANCELED, 409, "job-canceled", "Job was canceled")                            \
+    X(SM_PB_NOT_STORED, 409, "not-stored", "Not kept by the shared result store")         \
     X(SM_PB_LENGTH, 411, "length-required", "Content-Length required")                    \
     X(SM_PB_TOO_LARGE, 413, "too-large", "Request body too large")                        \
     X(SM_PB_MEDIA, 415, "unsupported-media-type", "Unsupported media type")               \
@@ -22,8 +23,10 @@
     X(SM_PB_RESULT_LIMIT, 422, "result-limit", "Result larger than the result store")     \
     X(SM_PB_TOO_MANY, 429, "too-many-streams", "Too many concurrent result downloads")    \
     X(SM_PB_INTERNAL, 500, "internal", "Internal error")                                  \
+    X(SM_PB_ATTEMPTS, 500, "attempts-exhausted", "Job lost by its workers too often")     \
     X(SM_PB_QUEUE_FULL, 503, "queue-full", "Job queue is full")                           \
-    X(SM_PB_DRAINING, 503, "shutting-down", "Server is shutting down")
+    X(SM_PB_DRAINING, 503, "shutting-down", "Server is shutting down")                    \
+    X(SM_PB_QUEUE_DOWN, 503, "queue-unavailable", "Shared job queue unreachable")
 
 typedef enum sm_problem {
 #define SM__PB_ENUM(name, status, slug, title) name,
