@@ -1,0 +1,100 @@
+#!/bin/sh
+# Shared queue, Redis away: a node started before Redis serves /healthz, answers 503
+# queue-unavailable (with Retry-After) on /readyz, POST /shell and job routes, and recovers
+# by itself once Redis is up; Redis killed mid-job and restarted empty (no persistence):
+# the same 503s meanwhile, no crash, the lost job is 404 afterwards, new jobs run (the
+# consumer group is recreated); a bad --queue-url is refused at start-up.
+. "$(dirname "$0")/lib/common.sh"
+. "$(dirname "$0")/lib/redis.sh"
+bunny_drc
+
+code=0
+"$SHELLD" --port 0 --queue redis://127.0.0.1:notaport >"$TMP/bad.out" 2>&1 || code=$?
+[ "$code" = 2 ] && grep -q "port must be in 1..65535" "$TMP/bad.out" ||
+    failn "bad URL: exit $code $(cat "$TMP/bad.out")"
+"$SHELLD" --port 0 --queue-url http://x >"$TMP/bad.out" 2>&1 && failn "http:// URL accepted"
+note "bad --queue URLs refused at start-up (exit 2)"
+
+REDIS_PORT=$(free_port)
+QURL="redis://127.0.0.1:$REDIS_PORT/0"
+start_node A --workers 1 --job-timeout 60
+
+# expect_down PREFIX CODE: 503 queue-unavailable with Retry-After
+expect_down() {
+    expect_problem "$1" 503 "$2"
+    jq -e '.type == "urn:shellmesh:problem:queue-unavailable"' "$1.body" >/dev/null ||
+        failn "not queue-unavailable: $(cat "$1.body")"
+    [ "$(header Retry-After "$1.headers")" -gt 0 ] 2>/dev/null || failn "503 without Retry-After"
+}
+check_down() {
+    [ "$(curl -s -m 5 -o /dev/null -w '%{http_code}' "$A_URL/healthz")" = 200 ] || failn "healthz"
+    code=$(req "$TMP/rz" "$A_URL/readyz")
+    expect_down "$TMP/rz" "$code"
+    code=$(req "$TMP/p" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$A_URL/shell")
+    expect_down "$TMP/p" "$code"
+    code=$(req "$TMP/g" "$A_URL/jobs/0123456789abcdef0123456789abcdef")
+    expect_down "$TMP/g" "$code"
+    code=$(req "$TMP/e" "$A_URL/jobs/0123456789abcdef0123456789abcdef/events")
+    expect_down "$TMP/e" "$code"
+    code=$(req "$TMP/d" -X DELETE "$A_URL/jobs/0123456789abcdef0123456789abcdef")
+    expect_down "$TMP/d" "$code"
+}
+# wait_ready SECONDS: until /readyz is 200
+wait_ready() {
+    i=0
+    while [ $i -lt $(($1 * 5)) ]; do
+        [ "$(curl -s -m 5 -o /dev/null -w '%{http_code}' "$A_URL/readyz")" = 200 ] && return 0
+        sleep 0.2
+        i=$((i + 1))
+    done
+    failn "readyz not 200 within $1 s after Redis came back"
+}
+
+check_down
+note "Redis not started: healthz 200; readyz, submit, status, events, delete 503 queue-unavailable"
+start_redis
+wait_ready 15
+code=$(req "$TMP/w" -m 120 -F "mesh=@$DRC" -F 'params={"resolution":32}' "$A_URL/shell?wait=true")
+[ "$code" = 200 ] || failn "job after Redis came up: $code $(cat "$TMP/w.body")"
+grep -q "reachable again" "$A_LOG" || failn "no recovery logged"
+note "Redis started: ready again, a wait=true job succeeds"
+
+# Redis dies mid-job and comes back empty
+[ "$(req "$TMP/s" -F "mesh=@$DRC" -F 'params={"resolution":128,"layers":2}' "$A_URL/shell")" = 202 ] ||
+    failn "submit long job"
+ID=$(jq -r .id "$TMP/s.body")
+wait_job "$A_URL" "$ID" running 30
+curl -s -N -m 60 "$A_URL/jobs/$ID/events" >"$TMP/s.sse" &
+SSE=$!
+sleep 0.5
+kill_redis
+check_down
+wait "$SSE"
+grep -q '^event: started$' "$TMP/s.sse" || failn "event stream before the outage"
+note "Redis killed mid-job: 503 queue-unavailable everywhere, the event stream ended, node alive"
+sleep 1
+start_redis
+wait_ready 15
+code=$(req "$TMP/g" "$A_URL/jobs/$ID")
+expect_problem "$TMP/g" 404 "$code"
+code=$(req "$TMP/w2" -m 120 -F "mesh=@$DRC" -F 'params={"resolution":32}' "$A_URL/shell?wait=true")
+[ "$code" = 200 ] || failn "job after Redis restart: $code $(cat "$TMP/w2.body")"
+note "Redis restarted empty: the lost job is 404, new jobs succeed"
+
+# wait=true while Redis goes away: 503, not a hung request
+[ "$(req "$TMP/s4" -F "mesh=@$DRC" -F 'params={"resolution":128,"layers":2}' "$A_URL/shell")" = 202 ] ||
+    failn "submit long job 2"
+J4=$(jq -r .id "$TMP/s4.body")
+wait_job "$A_URL" "$J4" running 30
+(req "$TMP/w3" -m 60 -F "mesh=@$DRC" -F 'params={"resolution":32}' "$A_URL/shell?wait=true" >"$TMP/w3.code") &
+WP=$!
+sleep 1
+kill_redis
+wait "$WP"
+expect_down "$TMP/w3" "$(cat "$TMP/w3.code")"
+note "wait=true held while Redis died: 503 queue-unavailable"
+start_redis
+wait_ready 15
+stop_node A 30
+[ "$RC" = 0 ] || failn "exit status $RC"
+echo PASS
