@@ -22,6 +22,17 @@ info:
     other than `chunked` give 400 on every route; `POST /shell` needs a `Content-Length`
     (411 without one, chunked uploads included) and answers 413 when it exceeds
     `--max-upload`. A method a route does not support gives 405 with an `Allow` header.
+
+    Shared queue (`shelld --queue redis://host:port/db`): several nodes behind a load
+    balancer share one job queue and result store on Redis, so every route answers for
+    every job on any node, with the same documents. The differences: the result store keeps
+    the mesh in the job's own `format` only (`GET /jobs/{id}/result?format=` another format
+    is 409 `not-stored`), `GET /jobs/{id}/preview.png` is 409 `not-stored` (pictures are
+    rendered from the in-memory shell, which is not shared), the job carries `node` and
+    `attempts`, and while Redis is unreachable the job routes, `POST /shell` and `/readyz`
+    answer 503 `queue-unavailable` with `Retry-After`. A job whose node died is taken over
+    by another node (`attempts` grows, its event stream shows a second `started`); after
+    `--max-attempts` lost starts it fails with 500 `attempts-exhausted`.
   license:
     name: MIT
     identifier: MIT
@@ -194,7 +205,9 @@ paths:
         "429": {$ref: "#/components/responses/TooManyStreams"}
         "500": {$ref: "#/components/responses/Internal"}
         "503":
-          description: The queue is full (`Retry-After` given) or the server is shutting down.
+          description: |
+            The queue is full (`Retry-After` given), the server is shutting down, or (shared
+            queue) Redis is unreachable (`queue-unavailable`, `Retry-After` given).
           headers:
             Retry-After: {$ref: "#/components/headers/RetryAfter"}
           content:
@@ -216,6 +229,7 @@ paths:
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
+        "503": {$ref: "#/components/responses/QueueUnavailable"}
     delete:
       tags: [jobs]
       operationId: deleteJob
@@ -224,7 +238,8 @@ paths:
         A queued job is canceled at once (200, status `canceled`). A running job gets its
         cancel flag set (202, `cancel_requested: true`); the core stops within its current
         step and the job ends `canceled`, its event stream with a `canceled` event. A
-        finished job is deleted with its result (204).
+        finished job is deleted with its result (204). On the shared queue any node takes
+        the request; the node running the job sees the flag within a heartbeat (0.25 s).
       responses:
         "200":
           description: The queued job was canceled.
@@ -243,6 +258,7 @@ paths:
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
+        "503": {$ref: "#/components/responses/QueueUnavailable"}
   /jobs/{id}/events:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -284,6 +300,7 @@ paths:
         "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
         "429": {$ref: "#/components/responses/TooManyStreams"}
+        "503": {$ref: "#/components/responses/QueueUnavailable"}
   /jobs/{id}/result:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -316,7 +333,10 @@ paths:
         "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
         "409":
-          description: The job is queued, running, failed or canceled (no result).
+          description: |
+            The job is queued, running, failed or canceled (no result, `not-finished`), or
+            (shared queue) `format` asks for another format than the job's, which the
+            shared result store does not keep (`not-stored`).
           content:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
@@ -327,6 +347,7 @@ paths:
               schema: {$ref: "#/components/schemas/Problem"}
         "429": {$ref: "#/components/responses/TooManyStreams"}
         "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/QueueUnavailable"}
   /jobs/{id}/preview.png:
     parameters:
       - {$ref: "#/components/parameters/id"}
@@ -379,7 +400,10 @@ paths:
         "401": {$ref: "#/components/responses/Unauthorized"}
         "404": {$ref: "#/components/responses/NotFound"}
         "409":
-          description: The job is queued, running, failed or canceled (no result).
+          description: |
+            The job is queued, running, failed or canceled (no result, `not-finished`), or
+            the server runs on the shared queue, whose result store keeps the written mesh
+            only, not the shell the picture is rendered from (`not-stored`).
           content:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
@@ -393,6 +417,7 @@ paths:
               schema: {$ref: "#/components/schemas/Problem"}
         "429": {$ref: "#/components/responses/TooManyStreams"}
         "500": {$ref: "#/components/responses/Internal"}
+        "503": {$ref: "#/components/responses/QueueUnavailable"}
   /healthz:
     get:
       tags: [operations]
@@ -415,7 +440,7 @@ paths:
     get:
       tags: [operations]
       operationId: getReady
-      summary: Readiness (503 while draining for shutdown)
+      summary: Readiness (503 while draining for shutdown, or while Redis is unreachable)
       responses:
         "200":
           description: Accepting jobs.
@@ -426,6 +451,10 @@ paths:
                 required: [status, queued, running, workers, queue_capacity]
                 properties:
                   status: {type: string, const: ready}
+                  queue:
+                    type: string
+                    const: redis
+                    description: Only on the shared queue; `queued` then counts the shared queue.
                   queued: {type: integer, minimum: 0}
                   running: {type: integer, minimum: 0}
                   workers: {type: integer, minimum: 1}
@@ -433,7 +462,7 @@ paths:
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "503":
-          description: Draining after SIGTERM/SIGINT.
+          description: Draining after SIGTERM/SIGINT, or (shared queue) Redis unreachable.
           headers:
             Retry-After: {$ref: "#/components/headers/RetryAfter"}
           content:
@@ -609,6 +638,13 @@ components:
           schema: {$ref: "#/components/schemas/Problem"}
     TooManyStreams:
       description: Too many concurrent downloads or event streams (`--max-streams`).
+      headers:
+        Retry-After: {$ref: "#/components/headers/RetryAfter"}
+      content:
+        application/problem+json:
+          schema: {$ref: "#/components/schemas/Problem"}
+    QueueUnavailable:
+      description: "Shared queue only: Redis is unreachable (`queue-unavailable`); retry after `Retry-After` seconds."
       headers:
         Retry-After: {$ref: "#/components/headers/RetryAfter"}
       content:
@@ -800,6 +836,12 @@ components:
         format: {$ref: "#/components/schemas/Params/properties/format"}
         params: {$ref: "#/components/schemas/Params"}
         events: {type: integer, description: Number of events so far.}
+        node:
+          type: [string, "null"]
+          description: "Shared queue only: the node that runs or ran the job (`host-pid-random`)."
+        attempts:
+          type: integer
+          description: Shared queue only. Starts of the job (more than 1 when a node died).
         diagnostics: {$ref: "#/components/schemas/Diagnostics"}
         error: {$ref: "#/components/schemas/Problem"}
         links:
@@ -934,9 +976,9 @@ components:
           description: |
             `urn:shellmesh:problem:` + one of bad-request, bad-framing, malformed-json,
             malformed-multipart, unauthorized, not-found, method-not-allowed, not-finished,
-            job-canceled, length-required, too-large, unsupported-media-type,
+            job-canceled, not-stored, length-required, too-large, unsupported-media-type,
             invalid-parameters, invalid-mesh, time-limit, result-limit, too-many-streams,
-            internal, queue-full, shutting-down.
+            internal, attempts-exhausted, queue-full, shutting-down, queue-unavailable.
         title: {type: string}
         status: {type: integer, minimum: 400, maximum: 599}
         detail: {type: string}

@@ -12,7 +12,7 @@ RUN make build/shelld
 FROM debian:bookworm-slim
 RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-      libembree3-3 libdraco7 libmicrohttpd12 libcjson1 libgmp10 libpng16-16 libgomp1 \
+      libembree3-3 libdraco7 libmicrohttpd12 libcjson1 libgmp10 libpng16-16 libgomp1 libhiredis0.14 \
       libstdc++6 curl ca-certificates \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 --no-create-home --shell /usr/sbin/nologin shelld
