@@ -97,4 +97,47 @@ start_redis
 wait_ready 15
 stop_node A 30
 [ "$RC" = 0 ] || failn "exit status $RC"
+
+# The shared result store's limits: --max-results-bytes evicts the oldest result (404 on
+# every node), a result larger than the store fails with 422 result-limit; deleting gives
+# the bytes back; --job-timeout fails a long job with 422 time-limit; --result-ttl expires
+# finished jobs.
+start_node B --workers 1 --max-results-bytes 700K
+A_URL=$B_URL
+wait_ready 15
+[ "$(req "$TMP/e1" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$B_URL/shell?wait=true")" = 200 ] ||
+    failn "e1: $(cat "$TMP/e1.body")"
+E1=$(header X-Job-Id "$TMP/e1.headers")
+[ "$(req "$TMP/e2" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$B_URL/shell?wait=true")" = 200 ] ||
+    failn "e2: $(cat "$TMP/e2.body")"
+E2=$(header X-Job-Id "$TMP/e2.headers")
+code=$(req "$TMP/e1g" "$B_URL/jobs/$E1/result")
+expect_problem "$TMP/e1g" 404 "$code"
+grep -q "job=$E1 evicted" "$B_LOG" || failn "no eviction logged"
+[ "$(req "$TMP/e2g" "$B_URL/jobs/$E2/result")" = 200 ] || failn "newest result evicted"
+code=$(req "$TMP/big" -F "mesh=@$DRC" -F 'params={"resolution":32,"layers":2}' "$B_URL/shell?wait=true")
+expect_problem "$TMP/big" 422 "$code"
+jq -e '.type == "urn:shellmesh:problem:result-limit"' "$TMP/big.body" >/dev/null ||
+    failn "result-limit: $(cat "$TMP/big.body")"
+[ "$(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)" = "$(wc -c <"$TMP/e2g.body" | tr -d ' ')" ] ||
+    failn "result bytes: $(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)"
+[ "$(req "$TMP/e2d" -X DELETE "$B_URL/jobs/$E2")" = 204 ] || failn "delete e2"
+[ "$(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)" = 0 ] ||
+    failn "result bytes not given back: $(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)"
+stop_node B 30
+[ "$RC" = 0 ] || failn "exit status $RC"
+start_node C --workers 1 --result-ttl 1 --job-timeout 1
+A_URL=$C_URL
+wait_ready 15
+code=$(req "$TMP/t" -F "mesh=@$DRC" -F 'params={"resolution":512,"layers":3}' "$C_URL/shell?wait=true")
+expect_problem "$TMP/t" 422 "$code"
+jq -e '.type == "urn:shellmesh:problem:time-limit" and (.detail | test("--job-timeout"))' \
+    "$TMP/t.body" >/dev/null || failn "time limit: $(cat "$TMP/t.body")"
+T=$(jq -r .job "$TMP/t.body")
+sleep 3
+code=$(req "$TMP/tx" "$C_URL/jobs/$T")
+expect_problem "$TMP/tx" 404 "$code"
+note "store limits: oldest result evicted, 422 result-limit, bytes accounted, 422 time-limit, expiry"
+stop_node C 30
+[ "$RC" = 0 ] || failn "exit status $RC"
 echo PASS
