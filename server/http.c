@@ -1027,6 +1027,13 @@ static enum MHD_Result begin_upload(request *rq)
     if (h->q && queued >= (size_t)h->cfg->queue)
         return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting (--queue %d); retry "
                             "later", queued, h->cfg->queue);
+    if (h->rb) {   /* refused before the upload; the submit script checks again */
+        if (sm_redis_waiting(h->rb, &queued) != SM_RB_OK)
+            return rb_down(rq);
+        if (queued >= (size_t)h->cfg->queue)
+            return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting in the shared "
+                                "queue (--queue %d); retry later", queued, h->cfg->queue);
+    }
     if (atomic_fetch_add(&h->upload_bytes, len) + len > h->upload_cap) {
         atomic_fetch_sub(&h->upload_bytes, len);
         return send_problem(rq, SM_PB_QUEUE_FULL, "too many uploads in progress (%zu bytes "
@@ -1412,14 +1419,16 @@ void sm_http_stop(sm_http *h)
         return;
     MHD_stop_daemon(h->d);
     /* Closing the connections released their result streams; their writer threads stop at
-     * the next write and then finalize (which uses h): wait for them. */
+     * the next write and then finalize (which uses h): wait for them. (On the shared queue
+     * event streams have writer threads too, counted in sse.) */
     until = sm_util_mono() + 5.0;
-    while (atomic_load(&h->downloads) > 0 && sm_util_mono() < until) {
+    while (atomic_load(&h->downloads) + atomic_load(&h->sse) > 0 && sm_util_mono() < until) {
         struct timespec nap = {0, 10 * 1000 * 1000};
         nanosleep(&nap, NULL);
     }
-    if (atomic_load(&h->downloads) > 0) {
-        SM_LOGE(NULL, "%d result writers still running at exit", atomic_load(&h->downloads));
+    if (atomic_load(&h->downloads) + atomic_load(&h->sse) > 0) {
+        SM_LOGE(NULL, "%d stream writers still running at exit",
+                atomic_load(&h->downloads) + atomic_load(&h->sse));
         return;   /* leave h allocated: the writers still reference it */
     }
     sem_destroy(&h->render_slots);

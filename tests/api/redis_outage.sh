@@ -102,9 +102,23 @@ stop_node A 30
 # every node), a result larger than the store fails with 422 result-limit; deleting gives
 # the bytes back; --job-timeout fails a long job with 422 time-limit; --result-ttl expires
 # finished jobs.
-start_node B --workers 1 --max-results-bytes 700K
+start_node B --workers 1 --max-results-bytes 700K --queue 1
 A_URL=$B_URL
 wait_ready 15
+[ "$(req "$TMP/q1" -F "mesh=@$DRC" -F 'params={"resolution":512,"layers":3}' "$B_URL/shell")" = 202 ] ||
+    failn "q1"
+Q1=$(jq -r .id "$TMP/q1.body")
+wait_job "$B_URL" "$Q1" running 30
+[ "$(req "$TMP/q2" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$B_URL/shell")" = 202 ] || failn "q2"
+Q2=$(jq -r .id "$TMP/q2.body")
+code=$(req "$TMP/q3" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$B_URL/shell")
+expect_problem "$TMP/q3" 503 "$code"
+jq -e '.type == "urn:shellmesh:problem:queue-full"' "$TMP/q3.body" >/dev/null || failn "queue-full"
+[ "$(header Retry-After "$TMP/q3.headers")" -gt 0 ] 2>/dev/null || failn "queue-full without Retry-After"
+[ "$(req "$TMP/q2d" -X DELETE "$B_URL/jobs/$Q2")" = 200 ] || failn "delete q2"
+[ "$(req "$TMP/q1d" -X DELETE "$B_URL/jobs/$Q1")" = 202 ] || failn "delete q1"
+wait_job "$B_URL" "$Q1" canceled 20
+note "--queue 1: a second waiting job is refused with 503 queue-full"
 [ "$(req "$TMP/e1" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$B_URL/shell?wait=true")" = 200 ] ||
     failn "e1: $(cat "$TMP/e1.body")"
 E1=$(header X-Job-Id "$TMP/e1.headers")
