@@ -453,11 +453,21 @@ static const char lua_delete[] = LUA_EV LUA_DROP
     "drop(ARGV[7], ARGV[6], KEYS[4], KEYS[5], KEYS[6])\n"
     "return 204\n";
 
-/* KEYS results rsize rbytes; ARGV now ttl cap prefix keep: drops results past the TTL, then
- * the oldest while the store holds more than cap bytes (never keep). Returns "xID" for each
- * expired and "eID" for each evicted job. */
+/* KEYS results rsize rbytes queue; ARGV now ttl cap prefix keep group sweep: drops results
+ * past the TTL, then the oldest while the store holds more than cap bytes (never keep), and
+ * when sweep is 1 the consumers of nodes gone for an hour that hold no entry (a live node
+ * reads every second). Returns "xID" for each expired and "eID" for each evicted job. */
 static const char lua_tick[] = LUA_DROP
     "local out = {}\n"
+    "if ARGV[7] == '1' then\n"
+    "  local ok, cs = pcall(redis.call, 'XINFO', 'CONSUMERS', KEYS[4], ARGV[6])\n"
+    "  if ok then for _, c in ipairs(cs) do\n"
+    "    local f = {}\n"
+    "    for i = 1, #c, 2 do f[c[i]] = c[i + 1] end\n"
+    "    if f['pending'] == 0 and f['idle'] and f['idle'] > 3600000 then\n"
+    "      redis.call('XGROUP', 'DELCONSUMER', KEYS[4], ARGV[6], f['name']) end\n"
+    "  end end\n"
+    "end\n"
     "local old = redis.call('ZRANGEBYSCORE', KEYS[1], '-inf', tonumber(ARGV[1]) - tonumber(ARGV[2]),\n"
     "  'LIMIT', 0, 100)\n"
     "for _, id in ipairs(old) do drop(ARGV[4], id, KEYS[1], KEYS[2], KEYS[3])\n"
@@ -1533,23 +1543,27 @@ static void chunks_delete(run *rn, size_t k)
     }
 }
 
-static void tick(sm_redis *b, redisContext **c, const char *keep)
+static void tick(sm_redis *b, redisContext **c, const char *keep, int sweep)
 {
-    char kr[KEYLEN], ks[KEYLEN], kb[KEYLEN];
+    char kr[KEYLEN], ks[KEYLEN], kb[KEYLEN], kq[KEYLEN];
     args a;
     redisReply *r;
     key(b, kr, "results", NULL);
     key(b, ks, "rsize", NULL);
     key(b, kb, "rbytes", NULL);
-    a_eval(&a, lua_tick, 3);
+    key(b, kq, "queue", NULL);
+    a_eval(&a, lua_tick, 4);
     a_str(&a, kr);
     a_str(&a, ks);
     a_str(&a, kb);
+    a_str(&a, kq);
     a_dbl(&a, sm_util_wall());
     a_int(&a, b->cfg->result_ttl);
     a_int(&a, (double)b->cfg->max_results_bytes);
     a_str(&a, b->cfg->queue_prefix);
     a_str(&a, keep);
+    a_str(&a, GROUP);
+    a_str(&a, sweep ? "1" : "0");
     r = ccmd(c, &a);
     if (r && r->type == REDIS_REPLY_ARRAY)
         for (size_t i = 0; i < r->elements; i++)
@@ -1751,7 +1765,7 @@ static void run_body(run *rn)
                 sm_util_mono() - t0);
         count_outcome(rn, SM_OUT_SUCCEEDED);
         if (*rn->c)
-            tick(b, rn->c, s->id);
+            tick(b, rn->c, s->id, 0);
     } else {
         chunks_delete(rn, cs.k);
         SM_LOGW(s->id, "result discarded: %s", fin == -1 ? "another node has taken the job over"
@@ -1977,7 +1991,7 @@ static void *hb_main(void *arg)
 {
     sm_redis *b = arg;
     redisContext *c = NULL;
-    double last_tick = 0;
+    double last_tick = 0, last_sweep = 0;
     while (!atomic_load(&b->stop)) {
         nap(HB_PERIOD);
         if (!c) {
@@ -2034,8 +2048,11 @@ static void *hb_main(void *arg)
             pthread_mutex_unlock(&s->mu);
         }
         if (c && sm_util_mono() - last_tick >= 1.0) {
+            int sweep = last_tick - last_sweep >= 60;
             last_tick = sm_util_mono();
-            tick(b, &c, "");
+            if (sweep)
+                last_sweep = last_tick;
+            tick(b, &c, "", sweep);
         }
     }
     if (c)
