@@ -326,7 +326,9 @@ static void ensure_group(sm_redis *b, redisContext **c)
 #define LUA_EV                                                                            \
     "local function ev(h, e, t, d) local n = redis.call('HINCRBY', h, 'nevents', 1) "     \
     "redis.call('XADD', e, '0-' .. n, 't', t, 'd', d) return n end\n"
-#define LUA_FINAL "local function final(s) return s == 'succeeded' or s == 'failed' or s == 'canceled' end\n"
+#define LUA_FINAL                                                                         \
+    "local function final(s) return s == 'succeeded' or s == 'failed' or s == 'canceled' "  \
+    "end\n"
 
 /* KEYS job ev up queue; ARGV group maxwait id params format input_bytes now upload upttl
  * queued-data */
@@ -383,7 +385,8 @@ static const char lua_finish[] = LUA_EV LUA_FINAL
     "if ARGV[1] ~= '' and (st ~= 'running' or redis.call('HGET', KEYS[1], 'attempts') ~= ARGV[1])\n"
     "  then return -1 end\n"
     "redis.call('HSET', KEYS[1], 'status', ARGV[2], 'finished', ARGV[3])\n"
-    "if ARGV[5] ~= '' then redis.call('HSET', KEYS[1], 'error', ARGV[5], 'error_kind', ARGV[6]) end\n"
+    "if ARGV[5] ~= '' then\n"
+    "  redis.call('HSET', KEYS[1], 'error', ARGV[5], 'error_kind', ARGV[6]) end\n"
     "if ARGV[2] == 'succeeded' then\n"
     "  redis.call('HSET', KEYS[1], 'stage', 'done', 'fraction', 1, 'diag', ARGV[7],\n"
     "    'result_bytes', ARGV[9], 'result_chunks', ARGV[10], 'result_attempt', ARGV[1])\n"
@@ -468,7 +471,8 @@ static const char lua_tick[] = LUA_DROP
     "      redis.call('XGROUP', 'DELCONSUMER', KEYS[4], ARGV[6], f['name']) end\n"
     "  end end\n"
     "end\n"
-    "local old = redis.call('ZRANGEBYSCORE', KEYS[1], '-inf', tonumber(ARGV[1]) - tonumber(ARGV[2]),\n"
+    "local old = redis.call('ZRANGEBYSCORE', KEYS[1], '-inf',\n"
+    "  tonumber(ARGV[1]) - tonumber(ARGV[2]),\n"
     "  'LIMIT', 0, 100)\n"
     "for _, id in ipairs(old) do drop(ARGV[4], id, KEYS[1], KEYS[2], KEYS[3])\n"
     "  table.insert(out, 'x' .. id) end\n"
@@ -730,7 +734,8 @@ typedef struct jfields {
 static const redisReply *jget(const jfields *f, const char *name)
 {
     for (size_t i = 0; i + 1 < f->r->elements; i += 2)
-        if (f->r->element[i]->type == REDIS_REPLY_STRING && strcmp(f->r->element[i]->str, name) == 0)
+        if (f->r->element[i]->type == REDIS_REPLY_STRING &&
+            strcmp(f->r->element[i]->str, name) == 0)
             return f->r->element[i + 1];
     return NULL;
 }
@@ -1902,7 +1907,8 @@ static int next_entry(slot *s, redisContext **c, char *eid, size_t eidn, char *i
             freeReplyObject(r);
         return -1;
     }
-    if (r->type == REDIS_REPLY_ARRAY && r->elements >= 2 && r->element[1]->type == REDIS_REPLY_ARRAY)
+    if (r->type == REDIS_REPLY_ARRAY && r->elements >= 2 &&
+        r->element[1]->type == REDIS_REPLY_ARRAY)
         entries = r->element[1];
     if (!entries || entries->elements == 0) {
         freeReplyObject(r);
