@@ -2,14 +2,15 @@
 # Three shelld nodes on one Redis (--queue redis://...): a job submitted to one node is
 # visible from every node, its events stream from another node (whole history, live, resumed
 # with Last-Event-ID), its result downloads from a third, byte-identical everywhere;
-# ?wait=true; DELETE from any node cancels a queued job at once and a running job on the
-# node that runs it; what the shared store does not keep gives 409 not-stored.
+# ?wait=true; heartbeats on a quiet stream; DELETE from any node cancels a queued job at once
+# and a running job on the node that runs it; what the shared store does not keep gives 409
+# not-stored.
 . "$(dirname "$0")/lib/common.sh"
 . "$(dirname "$0")/lib/redis.sh"
 bunny_drc
 start_redis
 start_node A --workers 1
-start_node B --workers 1
+start_node B --workers 1 --heartbeat 1
 start_node C --workers 1
 
 code=$(req "$TMP/s" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$A_URL/shell")
@@ -97,6 +98,10 @@ wait_job "$B_URL" "$L3" running 30
 Q=$(jq -r .id "$TMP/q.body")
 sleep 0.5
 [ "$(jstate "$C_URL" "$Q")" = queued ] || failn "job Q should wait: $(jstate "$C_URL" "$Q")"
+# Q waits: its stream from B is quiet, so heartbeat comments keep it alive (--heartbeat 1)
+curl -s -N -m 3 "$B_URL/jobs/$Q/events" >"$TMP/q.sse"
+[ "$(grep -c '^: heartbeat$' "$TMP/q.sse")" -ge 1 ] ||
+    failn "no heartbeat on a quiet stream from B: $(cat "$TMP/q.sse")"
 code=$(req "$TMP/dq" -X DELETE "$C_URL/jobs/$Q")
 [ "$code" = 200 ] && jq -e '.status == "canceled"' "$TMP/dq.body" >/dev/null ||
     failn "DELETE queued on C: $code $(cat "$TMP/dq.body")"
