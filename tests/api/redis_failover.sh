@@ -8,7 +8,7 @@
 . "$(dirname "$0")/lib/redis.sh"
 bunny_drc
 start_redis
-FLAGS="--workers 1 --claim-timeout 2 --max-attempts 2"
+FLAGS="--workers 1 --claim-timeout 3 --max-attempts 2"
 start_node A $FLAGS
 start_node B $FLAGS
 JOB='{"resolution":128,"layers":2}'
@@ -91,11 +91,11 @@ for n in $NODES; do
         [ "$RC" = 0 ] || failn "node $n exit status $RC"
     fi
 done
-start_node D --workers 1 --claim-timeout 2 --drain-timeout 0
+start_node D --workers 1 --claim-timeout 3 --drain-timeout 0
 [ "$(req "$TMP/s3" -F "mesh=@$DRC" -F "params=$JOB" "$D_URL/shell")" = 202 ] || failn "submit 3"
 J3=$(jq -r .id "$TMP/s3.body")
 wait_job "$D_URL" "$J3" running 30
-start_node E --workers 1 --claim-timeout 2
+start_node E --workers 1 --claim-timeout 3
 stop_node D 20
 [ "$RC" = 0 ] || failn "node D exit status $RC"
 grep -q "job=$J3 back in the shared queue" "$D_LOG" || failn "D did not hand job 3 back"
