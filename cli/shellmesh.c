@@ -96,8 +96,9 @@ static void usage(FILE *f)
         "\n"
         "options:\n"
         "  -o, --output FILE      tet mesh output (required)\n"
-        "  -m, --method NAME      extrusion method: sdf (report 2), aof (report 3) or\n"
-        "                         junctions (report 4) (sdf)\n"
+        "  -m, --method NAME      extrusion method: sdf (report 2), aof (report 3),\n"
+        "                         junctions (report 4) or potential (report 5; accepts\n"
+        "                         open input with --allow-open) (sdf)\n"
         "  -r, --resolution N     distance field cells along the longest side, 8..512 (128)\n"
         "      --rho R            normal test threshold, cos of accepted angle (0.9)\n"
         "  -l, --layers L         prism layers, 1..64 (1)\n"
@@ -118,6 +119,19 @@ static void usage(FILE *f)
         "      --correction C     aof: slip-off search: binary, linear, none (binary)\n"
         "      --no-unfold        aof: keep folded inner triangles (they are untangled by\n"
         "                         moving their vertices toward the neighbours' end points)\n"
+        "      --exponent M       potential: m of the potential 1/r^m, 1..8 (1)\n"
+        "      --sphere-level K   potential: icosphere subdivisions, 10 4^K + 2 rays per\n"
+        "                         evaluation, 0..5 (3: 642)\n"
+        "      --step S           potential: trace step (or adaptive start step) in grid\n"
+        "                         cells, (0, 8] (0.5)\n"
+        "      --fixed-step       potential: fixed step as in the report (default adaptive)\n"
+        "      --junction-tol T   potential: traces closer than T steps meet, [0, 8], 0 = use\n"
+        "                         the trace ends (1)\n"
+        "      --trace-end E      potential: extrusion point: junction (report 5.2: first\n"
+        "                         junction on the own trace) or critical (end of the trace\n"
+        "                         it merged into) (critical)\n"
+        "      --no-postprocess   potential: skip the report's post-processing of crossing\n"
+        "                         segments (the validation still repairs)\n"
         "      --preprocess       split triangles above --split-area, then Delaunay flips of\n"
         "                         planar edges, --preprocess-rounds times (report 2.1)\n"
         "      --split-area A     preprocess: area threshold, fraction of the squared bbox\n"
@@ -206,6 +220,10 @@ int main(int argc, char **argv)
         {"preprocess", no_argument, 0, 21},      {"split-area", required_argument, 0, 22},
         {"flip-angle", required_argument, 0, 23}, {"preprocess-rounds", required_argument, 0, 24},
         {"surface", required_argument, 0, 25},   {"no-unfold", no_argument, 0, 26},
+        {"exponent", required_argument, 0, 27},  {"sphere-level", required_argument, 0, 28},
+        {"step", required_argument, 0, 29},      {"fixed-step", no_argument, 0, 30},
+        {"junction-tol", required_argument, 0, 31}, {"no-postprocess", no_argument, 0, 32},
+        {"trace-end", required_argument, 0, 33},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     const char *preview_path = NULL, *surface_path = NULL;
@@ -272,6 +290,13 @@ int main(int argc, char **argv)
         case 24: name = "preprocess_rounds"; break;
         case 25: surface_path = optarg; break;
         case 26: params.unfold = 0; break;
+        case 27: name = "exponent"; break;
+        case 28: name = "sphere_level"; break;
+        case 29: name = "step"; break;
+        case 30: params.adaptive = 0; break;
+        case 31: name = "junction_tol"; break;
+        case 32: params.postprocess = 0; break;
+        case 33: name = "trace_end"; break;
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;

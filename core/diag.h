@@ -48,6 +48,17 @@ typedef struct sm_method_stats {
     size_t unfolded;        /* moves of vertices of folded inner triangles */
     size_t junctions;       /* junction points found (method junctions) */
     size_t snapped;         /* medial vertices that took a point of E u J */
+    /* method potential (core/potential.h); junctions above counts its junction sites */
+    size_t rays;            /* rays cast: evaluations x directions + one per step test */
+    size_t evaluations;     /* potential gradient evaluations */
+    size_t steps;           /* accepted trace steps */
+    size_t escapes;         /* steps that would have crossed the surface, shortened */
+    size_t outside;         /* steps refused because their end point was outside (holes) */
+    size_t missed_rays;     /* evaluation rays that hit nothing (holes, open input) */
+    size_t reversals;       /* traces that ended at a gradient reversal (eq. 35) */
+    size_t junction_vertices; /* vertices whose extrusion point is a junction (5.2) */
+    size_t post_shortened;  /* extrusion segments shortened by the post-processing (5.2) */
+    double trace_seconds;   /* wall time of the tracing (rays / trace_seconds = rays/s) */
 } sm_method_stats;
 
 typedef struct sm_diag {

@@ -6,6 +6,7 @@
 #include "extrude.h"
 #include "sdf.h"
 #include "makevalid.h"
+#include "potential.h"
 #include "preprocess.h"
 #include "shell.h"
 #include <math.h>
@@ -39,6 +40,13 @@ void sm_params_default(sm_params *p)
     p->jump = 1.0;
     p->gap = 0.1;
     p->unfold = 1;
+    p->exponent = 1;
+    p->sphere_level = 3;
+    p->step = 0.5;
+    p->adaptive = 1;
+    p->junction_tol = 1.0;
+    p->critical = 1;
+    p->postprocess = 1;
     p->preprocess = 0;
     p->split_area = 0.001;
     p->flip_angle = 0.001;
@@ -57,13 +65,18 @@ const char *sm_method_name(sm_method m)
         return "aof";
     case SM_METHOD_JUNCTIONS:
         return "junctions";
+    case SM_METHOD_FORCE:
+        break;
+    case SM_METHOD_POTENTIAL:
+        return "potential";
     }
     return "unknown";
 }
 
 int sm_method_from_name(const char *name, sm_method *out)
 {
-    static const sm_method all[] = {SM_METHOD_SDF, SM_METHOD_AOF, SM_METHOD_JUNCTIONS};
+    static const sm_method all[] = {SM_METHOD_SDF, SM_METHOD_AOF, SM_METHOD_JUNCTIONS,
+                                    SM_METHOD_POTENTIAL};
     for (size_t i = 0; name && i < sizeof all / sizeof all[0]; i++)
         if (strcmp(name, sm_method_name(all[i])) == 0) {
             *out = all[i];
@@ -132,8 +145,8 @@ int sm_correction_from_name(const char *name, sm_correction *out)
 sm_status sm_params_validate(const sm_params *p, sm_report *r)
 {
     SM__RANGE(p->method == SM_METHOD_SDF || p->method == SM_METHOD_AOF ||
-                  p->method == SM_METHOD_JUNCTIONS,
-              "method: unknown method (allowed: sdf, aof, junctions)");
+                  p->method == SM_METHOD_JUNCTIONS || p->method == SM_METHOD_POTENTIAL,
+              "method: unknown method (allowed: sdf, aof, junctions, potential)");
     SM__RANGE(p->resolution >= 8 && p->resolution <= 512,
               "resolution: %d is out of range (allowed: 8 to 512)", p->resolution);
     SM__RANGE(p->rho > -1.0 && p->rho < 1.0, "rho: %g is out of range (allowed: -1 < rho < 1)",
@@ -167,6 +180,18 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
                   p->correction == SM_CORRECTION_NONE,
               "correction: unknown (allowed: binary, linear, none)");
     SM__RANGE(p->unfold == 0 || p->unfold == 1, "unfold: must be true or false");
+    SM__RANGE(p->exponent >= 1 && p->exponent <= 8,
+              "exponent: %d is out of range (allowed: 1 to 8)", p->exponent);
+    SM__RANGE(p->sphere_level >= 0 && p->sphere_level <= 5,
+              "sphere_level: %d is out of range (allowed: 0 to 5)", p->sphere_level);
+    SM__RANGE(p->step > 0.0 && p->step <= 8.0,
+              "step: %g is out of range (allowed: 0 < step <= 8 grid cells)", p->step);
+    SM__RANGE(p->adaptive == 0 || p->adaptive == 1, "adaptive: must be true or false");
+    SM__RANGE(p->junction_tol >= 0.0 && p->junction_tol <= 8.0,
+              "junction_tol: %g is out of range (allowed: 0 to 8 steps)", p->junction_tol);
+    SM__RANGE(p->critical == 0 || p->critical == 1,
+              "trace_end: unknown (allowed: junction, critical)");
+    SM__RANGE(p->postprocess == 0 || p->postprocess == 1, "postprocess: must be true or false");
     SM__RANGE(p->preprocess == 0 || p->preprocess == 1, "preprocess: must be true or false");
     SM__RANGE(p->split_area > 0.0 && p->split_area <= 1.0,
               "split_area: %g is out of range (allowed: 0 < split_area <= 1, relative to the "
@@ -216,7 +241,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sm_shell_stats sst;
     sm_makevalid_stats mv;
     double *len_method = NULL; /* the method's own lengths, before the slope limit */
-    double t0, lo[3], hi[3], diag;
+    double t0, lo[3], hi[3], diag, h;
 
     *out = NULL;
     st = sm_params_validate(p, r);
@@ -269,21 +294,47 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
         SM__CHECK_CANCEL();
     }
 
-    t0 = sm__now();
     sm_sdf_opts_default(&so);
-    so.resolution = p->resolution;
-    so.threads = p->threads;
-    st = sm_sdf_build(res->surface, &so, pr, &grid, r);
-    if (st != SM_OK)
-        goto done;
-    sm_diag_add_time(&res->diag, "sdf", sm__now() - t0);
-    SM__CHECK_CANCEL();
-
-    t0 = sm__now();
     sm_mesh_bbox(res->surface, lo, hi);
     diag = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
                 (hi[2] - lo[2]) * (hi[2] - lo[2]));
-    if (p->method == SM_METHOD_SDF) {
+    if (p->method == SM_METHOD_POTENTIAL) {
+        /* no distance field: the same length scale as its cells (longest side over the
+         * cells left after padding) sets steps, weld tolerance and tolerances */
+        double ext = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
+        h = ext / (double)(p->resolution - 2 * so.padding);
+    } else {
+        t0 = sm__now();
+        so.resolution = p->resolution;
+        so.threads = p->threads;
+        st = sm_sdf_build(res->surface, &so, pr, &grid, r);
+        if (st != SM_OK)
+            goto done;
+        h = grid->h;
+        sm_diag_add_time(&res->diag, "sdf", sm__now() - t0);
+        SM__CHECK_CANCEL();
+    }
+
+    t0 = sm__now();
+    if (p->method == SM_METHOD_POTENTIAL) {
+        sm_potential_opts po;
+        sm_potential_opts_default(&po);
+        po.m = p->exponent;
+        po.level = p->sphere_level;
+        po.step = p->step * h;
+        po.adaptive = p->adaptive;
+        po.junction_tol = p->junction_tol * po.step;
+        po.critical = p->critical;
+        po.max_length = p->max_length * diag;
+        po.keep_traces = p->keep_traces;
+        po.threads = p->threads;
+        if (!res->repair.closed)
+            sm_report_warn(r, "open_input", res->repair.boundary_edges, -1,
+                           "the surface is not closed (%zu boundary edges): the potential "
+                           "method traces it anyway; fill is measured against the "
+                           "generalized winding number", res->repair.boundary_edges);
+        st = sm_extrude_potential(res->surface, &po, pr, &ex, &res->diag.method, r);
+    } else if (p->method == SM_METHOD_SDF) {
         memset(&eo, 0, sizeof eo);
         eo.rho = p->rho;
         eo.step = 0.5 * grid->h;
@@ -323,7 +374,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     sho.layers = p->layers;
     sho.spacing = p->spacing;
     sho.ratio = p->ratio;
-    sho.weld_tol = p->weld_tol * grid->h;
+    sho.weld_tol = p->weld_tol * h;
     len_method = sm_malloc_array(ex->nv, sizeof(double));
     if (!len_method) {
         st = SM_ENOMEM;
@@ -333,6 +384,14 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     {
         size_t limited = sm_extrusion_limit_slope(res->surface, ex, p->slope);
         res->diag.slope_limited = limited;
+    }
+    if (p->method == SM_METHOD_POTENTIAL && p->postprocess) {
+        /* report 5.2: segments crossing other extruded faces are shortened before the exact
+         * validation below (which then only has what this test misses left to repair) */
+        st = sm_potential_postprocess(res->surface, ex, sho.weld_tol, 8, p->threads,
+                                      &res->diag.method.post_shortened, r);
+        if (st != SM_OK)
+            goto done;
     }
     st = sm_shell_build_valid(res->surface, ex, &sho, p->fix_overlaps, pr, &res->tets, &sst, &mv, r);
     if (st != SM_OK)

@@ -12,7 +12,10 @@
 typedef enum sm_method {
     SM_METHOD_SDF = 0,  /* line-stepping in the signed distance field, report section 2 */
     SM_METHOD_AOF,      /* line-stepping in the AOF field, report section 3 (core/aof.h) */
-    SM_METHOD_JUNCTIONS /* AOF stepping plus medial junction points, report section 4 */
+    SM_METHOD_JUNCTIONS, /* AOF stepping plus medial junction points, report section 4 */
+    SM_METHOD_FORCE,
+    SM_METHOD_POTENTIAL  /* generalized potential field traced with rays, report 5.1, 5.2
+                            (core/potential.h); needs no distance field, accepts open input */
 } sm_method;
 
 /* AOF methods: what happens to vertices that start on the medial surface (F(p) >= delta:
@@ -58,6 +61,19 @@ typedef struct sm_params {
     sm_medial_mode medial;
     sm_correction correction;
     int unfold;          /* 1: untangle folded inner triangles (default 1) */
+    /* method potential (core/potential.h) */
+    int exponent;        /* m of the generalized potential, 1..8 (1) */
+    int sphere_level;    /* icosphere subdivisions for the ray directions, 0..5 (3: 642) */
+    double step;         /* trace step (fixed) or start step (adaptive), grid cells,
+                            (0, 8] (0.5) */
+    int adaptive;        /* 1: adaptive step (default), 0: fixed step as in the report */
+    double junction_tol; /* traces closer than junction_tol * step meet, [0, 8] (1);
+                            0 = every vertex takes its trace's end */
+    int critical;        /* trace_end: 0 = "junction" (report 5.2: the first junction along
+                            the vertex's own trace), 1 = "critical" (a trace that runs into
+                            another stops there and takes the end of the trace it merged into) */
+    int postprocess;     /* 1: shorten extrusion segments that cross other extruded faces
+                            before validation (report 5.2, default 1) */
     /* surface pre-processing, report section 2.1 (core/preprocess.h) */
     int preprocess;      /* 1: split big triangles and flip planar edges first (default 0) */
     double split_area;   /* split triangles larger than split_area * (bbox diagonal)^2,
@@ -97,7 +113,7 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
 void sm_result_destroy(sm_result *res);
 
 const char *sm_method_name(sm_method m);
-/* "sdf" -> SM_METHOD_SDF, "aof", "junctions"; returns -1 when unknown. */
+/* "sdf" -> SM_METHOD_SDF, "aof", "junctions", "potential"; returns -1 when unknown. */
 int sm_method_from_name(const char *name, sm_method *out);
 /* "fill" "trace" "ignore"; "binary" "linear" "none"; -1 when unknown. */
 const char *sm_medial_mode_name(sm_medial_mode m);

@@ -154,6 +154,19 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "unfolded", (double)d->method.unfolded);
     ok = ok && add_num(sub, "junctions", (double)d->method.junctions);
     ok = ok && add_num(sub, "snapped", (double)d->method.snapped);
+    ok = ok && add_num(sub, "rays", (double)d->method.rays);
+    ok = ok && add_num(sub, "evaluations", (double)d->method.evaluations);
+    ok = ok && add_num(sub, "steps", (double)d->method.steps);
+    ok = ok && add_num(sub, "escapes", (double)d->method.escapes);
+    ok = ok && add_num(sub, "outside", (double)d->method.outside);
+    ok = ok && add_num(sub, "missed_rays", (double)d->method.missed_rays);
+    ok = ok && add_num(sub, "reversals", (double)d->method.reversals);
+    ok = ok && add_num(sub, "junction_vertices", (double)d->method.junction_vertices);
+    ok = ok && add_num(sub, "post_shortened", (double)d->method.post_shortened);
+    ok = ok && add_num(sub, "trace_seconds", d->method.trace_seconds);
+    ok = ok && add_num(sub, "rays_per_second",
+                       d->method.trace_seconds > 0
+                           ? (double)d->method.rays / d->method.trace_seconds : 0.0);
 
     ok = ok && add_obj(o, "preprocess", sub = cJSON_CreateObject());
     ok = ok && cJSON_AddBoolToObject(sub, "enabled", d->preprocess_enabled != 0);

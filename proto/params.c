@@ -11,7 +11,8 @@
 #include <string.h>
 #include "../core/alloc.h"
 
-typedef enum { K_INT, K_NUM, K_BOOL, K_METHOD, K_SPACING, K_MEDIAL, K_CORRECTION, K_FORMAT } kind;
+typedef enum { K_INT, K_NUM, K_BOOL, K_METHOD, K_SPACING, K_MEDIAL, K_CORRECTION, K_TRACE_END,
+               K_FORMAT } kind;
 
 typedef struct pdef {
     const char *name;
@@ -43,6 +44,13 @@ static const pdef defs[] = {
     {"medial", K_MEDIAL, 0, 0, 0, 0, 0, 0},
     {"correction", K_CORRECTION, 0, 0, 0, 0, 0, 0},
     {"unfold", K_BOOL, 0, 1, 0, 0, OFF(unfold), 0},
+    {"exponent", K_INT, 1, 8, 0, 0, OFF(exponent), 0},
+    {"sphere_level", K_INT, 0, 5, 0, 0, OFF(sphere_level), 0},
+    {"step", K_NUM, 0, 8, 1, 0, OFF(step), 0},
+    {"adaptive", K_BOOL, 0, 1, 0, 0, OFF(adaptive), 0},
+    {"junction_tol", K_NUM, 0, 8, 0, 0, OFF(junction_tol), 0},
+    {"trace_end", K_TRACE_END, 0, 0, 0, 0, 0, 0},
+    {"postprocess", K_BOOL, 0, 1, 0, 0, OFF(postprocess), 0},
     {"preprocess", K_BOOL, 0, 1, 0, 0, OFF(preprocess), 0},
     {"split_area", K_NUM, 0, 1, 1, 0, OFF(split_area), 0},
     {"flip_angle", K_NUM, 0, 10, 0, 0, OFF(flip_angle), 0},
@@ -118,13 +126,16 @@ static void range_text(const pdef *d, char *buf, size_t n)
         snprintf(buf, n, "true or false");
         break;
     case K_METHOD:
-        snprintf(buf, n, "one of \"sdf\", \"aof\", \"junctions\"");
+        snprintf(buf, n, "one of \"sdf\", \"aof\", \"junctions\", \"potential\"");
         break;
     case K_MEDIAL:
         snprintf(buf, n, "one of \"fill\", \"trace\", \"ignore\"");
         break;
     case K_CORRECTION:
         snprintf(buf, n, "one of \"binary\", \"linear\", \"none\"");
+        break;
+    case K_TRACE_END:
+        snprintf(buf, n, "one of \"junction\", \"critical\"");
         break;
     case K_SPACING:
         snprintf(buf, n, "one of \"uniform\", \"geometric\"");
@@ -217,6 +228,15 @@ static sm_status set_word(const pdef *d, const char *s, sm_params *p, sm_tet_for
         p->correction = c;
         return SM_OK;
     }
+    if (d->k == K_TRACE_END) {
+        if (strcmp(s, "junction") == 0)
+            p->critical = 0;
+        else if (strcmp(s, "critical") == 0)
+            p->critical = 1;
+        else
+            return bad(d, got, r);
+        return SM_OK;
+    }
     if (d->k == K_SPACING) {
         if (strcmp(s, "uniform") == 0)
             p->spacing = SM_SPACING_UNIFORM;
@@ -242,6 +262,8 @@ static const pdef *lookup(const char *name, const sm_tet_format *fmt, int text, 
         sm_report_error(r, "unknown parameter '%.64s' (known: method, resolution, rho, layers, "
                            "spacing, ratio, max_length, weld_tol, diag_samples, slope, "
                            "repair, allow_open, delta, jump, gap, medial, correction, unfold, "
+                           "exponent, sphere_level, step, adaptive, junction_tol, trace_end, "
+                           "postprocess, "
                            "preprocess, split_area, flip_angle, preprocess_rounds%s)", name,
                        fmt ? ", format" : "");
         return NULL;
@@ -279,7 +301,7 @@ static sm_status set_json(const pdef *d, const cJSON *it, sm_params *p, sm_tet_f
             return SM_OK;
         }
     } else if (d->k == K_METHOD || d->k == K_SPACING || d->k == K_MEDIAL ||
-               d->k == K_CORRECTION || d->k == K_FORMAT) {
+               d->k == K_CORRECTION || d->k == K_TRACE_END || d->k == K_FORMAT) {
         if (cJSON_IsString(it))
             return set_word(d, it->valuestring, p, fmt, r);
     } else if (cJSON_IsNumber(it)) {
@@ -369,8 +391,9 @@ sm_status sm_params_check(const sm_params *p, sm_report *r)
 
 const char *sm_params_help(void)
 {
-    return "  method        \"sdf\" (line-stepping, report 2), \"aof\" (flux, report 3) or\n"
-           "                \"junctions\" (aof plus junction points, report 4) (sdf)\n"
+    return "  method        \"sdf\" (line-stepping, report 2), \"aof\" (flux, report 3),\n"
+           "                \"junctions\" (aof plus junction points, report 4) or\n"
+           "                \"potential\" (potential field traced with rays, report 5) (sdf)\n"
            "  resolution    SDF cells along the longest side, integer 8..512 (128)\n"
            "  rho           normal test threshold, cosine of the accepted angle, (-1, 1) (0.9)\n"
            "  layers        prism layers, integer 1..64 (1)\n"
@@ -392,6 +415,19 @@ const char *sm_params_help(void)
            "                toward the neighbours' end points), \"trace\", \"ignore\" (fill)\n"
            "  correction    aof: slip-off search: \"binary\", \"linear\", \"none\" (binary)\n"
            "  unfold        aof: untangle folded inner triangles, boolean (true)\n"
+           "  exponent      potential: m of the potential 1/r^m, integer 1..8 (1)\n"
+           "  sphere_level  potential: icosphere subdivisions for the rays, integer 0..5,\n"
+           "                10 4^k + 2 rays per evaluation (3: 642)\n"
+           "  step          potential: trace step (fixed) or start step (adaptive) in grid\n"
+           "                cells, (0, 8] (0.5)\n"
+           "  adaptive      potential: adaptive step, boolean (true)\n"
+           "  junction_tol  potential: traces closer than this many steps meet, [0, 8],\n"
+           "                0 = use the trace ends (1)\n"
+           "  trace_end     potential: extrusion point: \"junction\" (report 5.2: the first\n"
+           "                junction along the own trace) or \"critical\" (the end of the\n"
+           "                trace it merged into) (critical)\n"
+           "  postprocess   potential: shorten segments that cross other extruded faces\n"
+           "                (report 5.2), boolean (true)\n"
            "  preprocess    split big triangles, flip planar edges first, boolean (false)\n"
            "  split_area    preprocess: split triangles larger than this times the squared\n"
            "                bbox diagonal, (0, 1] (0.001)\n"
@@ -448,6 +484,13 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && cJSON_AddStringToObject(o, "medial", sm_medial_mode_name(p->medial));
     ok = ok && cJSON_AddStringToObject(o, "correction", sm_correction_name(p->correction));
     ok = ok && cJSON_AddBoolToObject(o, "unfold", p->unfold != 0);
+    ok = ok && cJSON_AddNumberToObject(o, "exponent", p->exponent);
+    ok = ok && cJSON_AddNumberToObject(o, "sphere_level", p->sphere_level);
+    ok = ok && add_number(o, "step", p->step);
+    ok = ok && cJSON_AddBoolToObject(o, "adaptive", p->adaptive != 0);
+    ok = ok && add_number(o, "junction_tol", p->junction_tol);
+    ok = ok && cJSON_AddStringToObject(o, "trace_end", p->critical ? "critical" : "junction");
+    ok = ok && cJSON_AddBoolToObject(o, "postprocess", p->postprocess != 0);
     ok = ok && cJSON_AddBoolToObject(o, "preprocess", p->preprocess != 0);
     ok = ok && add_number(o, "split_area", p->split_area);
     ok = ok && add_number(o, "flip_angle", p->flip_angle);
