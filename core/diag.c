@@ -34,20 +34,27 @@ static double sm__orient2(const double *a, const double *b, double py, double pz
     return (b[1] - a[1]) * (pz - a[2]) - (b[2] - a[2]) * (py - a[1]);
 }
 
-static int sm__cmp_double(const void *a, const void *b)
+/* A row's crossing of a surface triangle: where, and +1 entering / -1 leaving. */
+typedef struct sm__xing {
+    double x;
+    int s;
+} sm__xing;
+
+static int sm__cmp_xing(const void *a, const void *b)
 {
-    double x = *(const double *)a, y = *(const double *)b;
+    double x = ((const sm__xing *)a)->x, y = ((const sm__xing *)b)->x;
     return (x > y) - (x < y);
 }
 
 /* Marks inside[] for every sample of g whose x-row crosses the surface an odd number of
  * times before it. Edge ties are broken by the edge's canonical direction (lower vertex
  * index first): of two triangles sharing an edge exactly one claims a row through it. */
-static sm_status sm__inside_samples(const sm_mesh *m, const sm__grid3 *g, unsigned char *inside)
+static sm_status sm__inside_samples(const sm_mesh *m, const sm__grid3 *g, unsigned char *inside,
+                                    signed char *wind)
 {
     const int ny = g->n[1], nz = g->n[2], nx = g->n[0];
     size_t nrows = (size_t)ny * (size_t)nz, *cnt = NULL, *off = NULL, total = 0;
-    double *xs = NULL;
+    sm__xing *xs = NULL;
     sm_status st = SM_OK;
     cnt = sm_calloc_array(nrows + 1, sizeof(size_t));
     off = sm_calloc_array(nrows + 1, sizeof(size_t));
@@ -60,7 +67,7 @@ static sm_status sm__inside_samples(const sm_mesh *m, const sm__grid3 *g, unsign
             for (size_t i = 0; i < nrows; i++)
                 off[i + 1] = off[i] + cnt[i];
             total = off[nrows];
-            xs = sm_malloc_array(total ? total : 1, sizeof(double));
+            xs = sm_malloc_array(total ? total : 1, sizeof *xs);
             if (!xs) {
                 st = SM_ENOMEM;
                 goto done;
@@ -114,7 +121,10 @@ static sm_status sm__inside_samples(const sm_mesh *m, const sm__grid3 *g, unsign
                             /* barycentric weights from the edge functions (opposite vertex) */
                             double s = w[0] + w[1] + w[2];
                             double x = (w[1] * p[0][0] + w[2] * p[1][0] + w[0] * p[2][0]) / s;
-                            xs[off[row] + cnt[row]] = x;
+                            xs[off[row] + cnt[row]].x = x;
+                            /* the normal's x part has the sign of area: a row running +x
+                             * enters an outward surface where it is negative */
+                            xs[off[row] + cnt[row]].s = area < 0 ? 1 : -1;
                         }
                         cnt[row]++;
                     }
@@ -123,21 +133,237 @@ static sm_status sm__inside_samples(const sm_mesh *m, const sm__grid3 *g, unsign
     }
 #pragma omp parallel for schedule(dynamic, 16)
     for (size_t row = 0; row < nrows; row++) {
-        double *x = xs + off[row];
+        sm__xing *x = xs + off[row];
         size_t c = cnt[row], q = 0;
+        int w = 0;
         unsigned char *out = inside + row * (size_t)nx;
-        qsort(x, c, sizeof(double), sm__cmp_double);
+        qsort(x, c, sizeof *x, sm__cmp_xing);
         for (int i = 0; i < nx; i++) {
             double px = g->lo[0] + (i + 0.5) * g->h;
-            while (q < c && x[q] < px)
-                q++;
+            while (q < c && x[q].x < px)
+                w += x[q++].s;
             out[i] = (unsigned char)(q & 1);
+            if (wind)
+                wind[row * (size_t)nx + (size_t)i] = (signed char)(w < -100 ? -100 : w > 100 ? 100 : w);
         }
     }
 done:
     sm_free(cnt);
     sm_free(off);
     sm_free(xs);
+    return st;
+}
+
+typedef struct sm__edge_use {
+    uint64_t key;
+    uint32_t a, b;   /* as its triangle runs it */
+} sm__edge_use;
+
+static int sm__cmp_edge_use(const void *x, const void *y)
+{
+    uint64_t a = ((const sm__edge_use *)x)->key, b = ((const sm__edge_use *)y)->key;
+    return (a > b) - (a < b);
+}
+
+/* Holes capped: every boundary edge (used by one triangle) a -> b gets the triangle
+ * (b, a, apex of its hole), the apex being the mean of the edge midpoints of its connected
+ * set of boundary edges: a closed surface S u H. */
+typedef struct sm__caps {
+    sm_mesh *capped;     /* NULL when the surface has no boundary edge */
+    size_t npatch;       /* the cap triangles, the last npatch of capped */
+    size_t nhole;
+    double *area;        /* per hole: total cap area */
+    double *lo, *hi;     /* per hole: bounding box of its cap triangles */
+    uint32_t *hole;      /* per cap triangle */
+} sm__caps;
+
+static void sm__caps_free(sm__caps *c)
+{
+    sm_mesh_destroy(c->capped);
+    sm_free(c->area);
+    sm_free(c->lo);
+    sm_free(c->hi);
+    sm_free(c->hole);
+}
+
+static uint32_t sm__find(uint32_t *p, uint32_t x)
+{
+    while (p[x] != x)
+        x = p[x] = p[p[x]];
+    return x;
+}
+
+static sm_status sm__cap_holes(const sm_mesh *m, sm__caps *out)
+{
+    size_t ne = 3 * m->nt, nb = 0, nh = 0;
+    sm__edge_use *e = sm_malloc_array(ne ? ne : 1, sizeof *e);
+    uint32_t *par = sm_malloc_array(m->nv ? m->nv : 1, sizeof *par);
+    uint32_t *hid = sm_malloc_array(m->nv ? m->nv : 1, sizeof *hid);
+    double *apex = NULL;
+    size_t *cnt = NULL;
+    sm_status st = SM_OK;
+    memset(out, 0, sizeof *out);
+    if (!e || !par || !hid) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    for (size_t t = 0; t < m->nt; t++)
+        for (int k = 0; k < 3; k++) {
+            uint32_t a = m->t[3 * t + (size_t)k], b = m->t[3 * t + (size_t)(k + 1) % 3];
+            sm__edge_use *u = &e[3 * t + (size_t)k];
+            u->key = a < b ? ((uint64_t)a << 32 | b) : ((uint64_t)b << 32 | a);
+            u->a = a, u->b = b;
+        }
+    qsort(e, ne, sizeof *e, sm__cmp_edge_use);
+    for (size_t i = 0; i < ne;) {
+        size_t j = i;
+        while (j < ne && e[j].key == e[i].key)
+            j++;
+        if (j - i == 1)
+            e[nb++] = e[i];
+        i = j;
+    }
+    if (nb == 0)
+        goto done;
+    for (size_t v = 0; v < m->nv; v++)
+        par[v] = (uint32_t)v, hid[v] = UINT32_MAX;
+    for (size_t i = 0; i < nb; i++) {
+        uint32_t x = sm__find(par, e[i].a), y = sm__find(par, e[i].b);
+        if (x != y)
+            par[x] = y;
+    }
+    for (size_t i = 0; i < nb; i++) {
+        uint32_t r = sm__find(par, e[i].a);
+        if (hid[r] == UINT32_MAX)
+            hid[r] = (uint32_t)nh++;
+    }
+    apex = sm_calloc_array(nh, 3 * sizeof *apex);
+    cnt = sm_calloc_array(nh, sizeof *cnt);
+    out->area = sm_calloc_array(nh, sizeof *out->area);
+    out->lo = sm_malloc_array(nh, 3 * sizeof *out->lo);
+    out->hi = sm_malloc_array(nh, 3 * sizeof *out->hi);
+    out->hole = sm_malloc_array(nb, sizeof *out->hole);
+    if (!apex || !cnt || !out->area || !out->lo || !out->hi || !out->hole) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    for (size_t i = 0; i < nb; i++) {
+        uint32_t h = hid[sm__find(par, e[i].a)];
+        out->hole[i] = h;
+        cnt[h]++;
+        for (int c = 0; c < 3; c++)
+            apex[3 * h + (size_t)c] += 0.5 * (m->v[3 * (size_t)e[i].a + (size_t)c] +
+                                              m->v[3 * (size_t)e[i].b + (size_t)c]);
+    }
+    st = sm_mesh_create(m->nv + nh, m->nt + nb, &out->capped);
+    if (st != SM_OK)
+        goto done;
+    memcpy(out->capped->v, m->v, m->nv * 3 * sizeof(double));
+    for (size_t h = 0; h < nh; h++)
+        for (int c = 0; c < 3; c++) {
+            out->capped->v[3 * (m->nv + h) + (size_t)c] = apex[3 * h + (size_t)c] / (double)cnt[h];
+            out->lo[3 * h + (size_t)c] = INFINITY;
+            out->hi[3 * h + (size_t)c] = -INFINITY;
+        }
+    memcpy(out->capped->t, m->t, m->nt * 3 * sizeof(uint32_t));
+    for (size_t i = 0; i < nb; i++) {
+        uint32_t *t = out->capped->t + 3 * (m->nt + i), h = out->hole[i];
+        const double *p[3];
+        double u[3], w[3], x[3];
+        t[0] = e[i].b, t[1] = e[i].a, t[2] = (uint32_t)(m->nv + h);
+        for (int k = 0; k < 3; k++)
+            p[k] = out->capped->v + 3 * (size_t)t[k];
+        for (int c = 0; c < 3; c++) {
+            u[c] = p[1][c] - p[0][c];
+            w[c] = p[2][c] - p[0][c];
+            for (int k = 0; k < 3; k++) {
+                out->lo[3 * h + (size_t)c] = fmin(out->lo[3 * h + (size_t)c], p[k][c]);
+                out->hi[3 * h + (size_t)c] = fmax(out->hi[3 * h + (size_t)c], p[k][c]);
+            }
+        }
+        x[0] = u[1] * w[2] - u[2] * w[1];
+        x[1] = u[2] * w[0] - u[0] * w[2];
+        x[2] = u[0] * w[1] - u[1] * w[0];
+        out->area[h] += 0.5 * sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+    }
+    out->npatch = nb;
+    out->nhole = nh;
+done:
+    sm_free(e);
+    sm_free(par);
+    sm_free(hid);
+    sm_free(apex);
+    sm_free(cnt);
+    return st;
+}
+
+/* Signed solid angle of triangle (p0, p1, p2) seen from q (Van Oosterom and Strackee 1983):
+ * positive from the side its counter-clockwise normal points away from. */
+static double sm__solid_angle(const double *p0, const double *p1, const double *p2,
+                              const double *q)
+{
+    double a[3], b[3], c[3], la, lb, lc, det, den;
+    for (int k = 0; k < 3; k++) {
+        a[k] = p0[k] - q[k];
+        b[k] = p1[k] - q[k];
+        c[k] = p2[k] - q[k];
+    }
+    la = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    lb = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+    lc = sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+    det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
+          a[2] * (b[0] * c[1] - b[1] * c[0]);
+    den = la * lb * lc + (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) * lc +
+          (a[0] * c[0] + a[1] * c[1] + a[2] * c[2]) * lb +
+          (b[0] * c[0] + b[1] * c[1] + b[2] * c[2]) * la;
+    return 2.0 * atan2(det, den);
+}
+
+/* Open surfaces: inside = generalized winding number >= 0.5 (Jacobson et al. 2013). The
+ * winding number of S is that of the capped S u H (an integer: signed crossings along the
+ * row) minus that of the caps H alone (their solid angles), exactly. A cap of area A at
+ * distance d subtends at most A / d^2: where all caps together subtend less than 2 pi
+ * (half the sphere) they cannot move the winding number across 0.5 and are skipped. */
+static sm_status sm__inside_open(const sm__caps *cp, const sm__grid3 *g, unsigned char *inside)
+{
+    size_t ns = (size_t)g->n[0] * (size_t)g->n[1] * (size_t)g->n[2];
+    const sm_mesh *capped = cp->capped;
+    const size_t t0 = capped->nt - cp->npatch;
+    signed char *wind = sm_malloc_array(ns, 1);
+    sm_status st;
+    if (!wind)
+        return SM_ENOMEM;
+    st = sm__inside_samples(capped, g, inside, wind);
+    if (st == SM_OK) {
+#pragma omp parallel for schedule(dynamic, 1)
+        for (int z = 0; z < g->n[2]; z++)
+            for (int y = 0; y < g->n[1]; y++)
+                for (int x = 0; x < g->n[0]; x++) {
+                    size_t i = (size_t)x + (size_t)g->n[0] * ((size_t)y + (size_t)g->n[1] * (size_t)z);
+                    double q[3] = {g->lo[0] + (x + 0.5) * g->h, g->lo[1] + (y + 0.5) * g->h,
+                                   g->lo[2] + (z + 0.5) * g->h}, om = 0, bound = 0;
+                    for (size_t h = 0; h < cp->nhole; h++) {
+                        double d2 = 0;
+                        for (int c = 0; c < 3; c++) {
+                            double dc = fmax(0.0, fmax(cp->lo[3 * h + (size_t)c] - q[c],
+                                                       q[c] - cp->hi[3 * h + (size_t)c]));
+                            d2 += dc * dc;
+                        }
+                        bound += d2 > 0 ? cp->area[h] / d2 : INFINITY;
+                    }
+                    if (bound < 2.0 * M_PI) {
+                        inside[i] = wind[i] >= 1;
+                        continue;
+                    }
+                    for (size_t t = t0; t < capped->nt; t++) {
+                        const uint32_t *tv = capped->t + 3 * t;
+                        om += sm__solid_angle(capped->v + 3 * (size_t)tv[0], capped->v + 3 * (size_t)tv[1],
+                                              capped->v + 3 * (size_t)tv[2], q);
+                    }
+                    inside[i] = (double)wind[i] - om / (4.0 * M_PI) >= 0.5;
+                }
+    }
+    sm_free(wind);
     return st;
 }
 
@@ -387,6 +613,7 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     double lo[3], hi[3], ext = 0;
     unsigned char *inside = NULL;
     uint16_t *cover = NULL;
+    sm__caps caps = {0};
     size_t ns, nin = 0, nfill = 0, nover = 0, inverted = 0, rr_low = 0;
     double tvol = 0, dmin = 180, dmax = 0, dsum = 0, rrmin = 1e300, rrsum = 0;
     size_t hist[SM_DIAG_HIST_BINS] = {0};
@@ -416,7 +643,11 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
         goto done;
     }
     sm_progress_update(p, "diagnostics", 0.0);
-    st = sm__inside_samples(surface, &g, inside);
+    st = sm__cap_holes(surface, &caps);
+    if (st != SM_OK)
+        goto done;
+    st = caps.capped ? sm__inside_open(&caps, &g, inside)
+                     : sm__inside_samples(surface, &g, inside, NULL);
     if (st != SM_OK)
         goto done;
     if (sm_progress_canceled(p)) {
@@ -514,7 +745,9 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     d->layers = m->nlayers;
     memcpy(d->tets_per_layer, tpl, sizeof tpl);
     d->inverted_tets = inverted;
-    d->surface_volume = sm_mesh_volume(surface);
+    /* an open surface encloses no volume of its own: that of the capped surface instead */
+    d->surface_volume = sm_mesh_volume(caps.capped ? caps.capped : surface);
+    d->boundary_edges = caps.npatch;
     d->tet_volume = tvol;
     d->samples_inside = nin;
     d->sample_spacing = g.h;
@@ -538,6 +771,7 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     st = sm__missing_faces(surface, m, &d->boundary_faces_missing);
     sm_progress_update(p, "diagnostics", 1.0);
 done:
+    sm__caps_free(&caps);
     sm_free(inside);
     sm_free(cover);
     return st;

@@ -1,7 +1,8 @@
 /* shellmesh: diagnostics of a finished shell: counts, volumes, measured fill and overlap,
  * element quality. fill and overlap are measured by sampling: the points of a regular grid
  * (samples cells along the longest bbox side, cell-centred) that lie inside the surface are
- * tested against every tet that could contain them. */
+ * tested against every tet that could contain them. Inside: crossing parity along rows for a
+ * closed surface; the generalized winding number >= 0.5 for an open one. */
 #ifndef SM_DIAG_H
 #define SM_DIAG_H
 #include <stddef.h>
@@ -73,6 +74,9 @@ typedef struct sm_diag {
     size_t samples_inside;              /* interior samples used */
     double sample_spacing;              /* mesh units */
     double fill_error_bound;            /* bound on |fill error| from boundary cells */
+    size_t boundary_edges;              /* > 0: the surface is open; inside means generalized
+                                           winding number >= 0.5, volumes are those of the
+                                           surface with its holes capped */
     double min_dihedral_deg, mean_dihedral_deg, max_dihedral_deg;
     size_t dihedral_hist[SM_DIAG_HIST_BINS];
     double min_radius_ratio, mean_radius_ratio;  /* 3 r_in / R_circ, 1 = regular */

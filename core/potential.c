@@ -766,6 +766,52 @@ static double cone_margin(const double d[3], const double *fn, const size_t *vt_
     return worst;
 }
 
+/* Generalized winding number of q (Jacobson et al. 2013): the solid angles of every
+ * triangle over 4 pi (Van Oosterom and Strackee 1983). >= 0.5 is inside an open surface. */
+static double winding_number(const sm_mesh *m, const double q[3])
+{
+    double w = 0;
+    for (size_t t = 0; t < m->nt; t++) {
+        double a[3], b[3], c[3], la, lb, lc, det, den;
+        for (int k = 0; k < 3; k++) {
+            a[k] = m->v[3 * (size_t)m->t[3 * t] + (size_t)k] - q[k];
+            b[k] = m->v[3 * (size_t)m->t[3 * t + 1] + (size_t)k] - q[k];
+            c[k] = m->v[3 * (size_t)m->t[3 * t + 2] + (size_t)k] - q[k];
+        }
+        la = norm3(a), lb = norm3(b), lc = norm3(c);
+        det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
+              a[2] * (b[0] * c[1] - b[1] * c[0]);
+        den = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
+        w += 2.0 * atan2(det, den);
+    }
+    return w / (4.0 * M_PI);
+}
+
+/* 1 if some edge of m is used by one triangle only (the surface has holes). */
+static int has_boundary(const sm_mesh *m, int *out)
+{
+    size_t ne = 3 * m->nt;
+    uint64_t *k = sm_malloc_array(ne ? ne : 1, sizeof *k);
+    *out = 0;
+    if (!k)
+        return -1;
+    for (size_t t = 0; t < m->nt; t++)
+        for (int e = 0; e < 3; e++) {
+            uint64_t a = m->t[3 * t + (size_t)e], b = m->t[3 * t + (size_t)(e + 1) % 3];
+            k[3 * t + (size_t)e] = a < b ? (a << 32 | b) : (b << 32 | a);
+        }
+    qsort(k, ne, sizeof *k, cmp_u64);
+    for (size_t i = 0; i < ne && !*out;) {
+        size_t j = i;
+        while (j < ne && k[j] == k[i])
+            j++;
+        *out = j - i == 1;
+        i = j;
+    }
+    sm_free(k);
+    return 0;
+}
+
 /* ---- the method ---------------------------------------------------------------------- */
 
 sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
@@ -784,7 +830,8 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
     size_t *root = NULL, *stamp = NULL, walk = 0;
     seg_hash hs;
     trace_stats tot;
-    int fail = 0, nthr = o->threads > 0 ? o->threads : omp_get_max_threads();
+    int fail = 0, open = 0, nthr = o->threads > 0 ? o->threads : omp_get_max_threads();
+    size_t cut_back = 0;
     sm_status st;
 
     *out = NULL;
@@ -931,6 +978,22 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
         st = SM_ENOMEM;
         goto done;
     }
+    if (has_boundary(m, &open)) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    if (open) {
+        /* the ray test per step sees only the surface it hits: with holes, make sure by the
+         * winding number that no trace ends outside (walk back to its last inside point) */
+#pragma omp parallel for schedule(dynamic, 8) num_threads(nthr) reduction(+ : cut_back)
+        for (size_t i = 0; i < nv; i++) {
+            trace_buf *b = &tb[i];
+            size_t n0 = b->n;
+            while (b->n > 1 && winding_number(m, b->p + 4 * (b->n - 1)) < 0.5)
+                b->n--;
+            cut_back += b->n < n0;
+        }
+    }
     /* vertex -> triangles, face normals for the inward-cone test */
     for (size_t k = 0; k < 3 * m->nt; k++)
         vt_off[m->t[k] + 1]++;
@@ -997,7 +1060,8 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                 if (l > 0) {
                     for (int a = 0; a < 3; a++)
                         d[a] /= l;
-                    if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05)
+                    if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
+                        (!open || winding_number(m, cand[c]) >= 0.5))
                         found = 1, best_l = l, memcpy(best_d, d, sizeof d);
                 }
             }
@@ -1008,7 +1072,8 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                 if (l > 0) {
                     for (int a = 0; a < 3; a++)
                         d[a] /= l;
-                    if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05)
+                    if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
+                        (!open || winding_number(m, b->p + 4 * k) >= 0.5))
                         found = 1, best_l = l, memcpy(best_d, d, sizeof d);
                 }
             }
@@ -1029,6 +1094,10 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
         sm_free(keys);
         sm_free(seen);
     }
+    if (cut_back)
+        sm_report_warn(r, "traces_cut_back", cut_back, -1,
+                       "%zu traces ended outside the open surface (winding number < 0.5) and "
+                       "were cut back to their last point inside", cut_back);
     if (fallback)
         sm_report_warn(r, "cone_fallback", fallback, -1,
                        "%zu vertices took a shallower point of their trace: the straight "

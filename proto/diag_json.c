@@ -245,6 +245,9 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "samples_inside", (double)d->samples_inside);
     ok = ok && add_num(sub, "spacing", d->sample_spacing);
     ok = ok && add_num(sub, "error_bound", d->fill_error_bound);
+    ok = ok && cJSON_AddStringToObject(sub, "inside",
+                                       d->boundary_edges ? "winding_number" : "parity") != NULL;
+    ok = ok && add_num(sub, "boundary_edges", (double)d->boundary_edges);
 
     ok = ok && add_obj(o, "repair", repair_json(&res->repair));
     ok = ok && add_obj(o, "warnings", warnings_json(rep));
