@@ -502,6 +502,25 @@ static int trace_advance(const sm_potential *P, const sm_potential_opts *o, trac
                 s->bisect = 1;
                 continue;
             }
+            if (o->adaptive && norm3(nx.g) > 0 &&
+                dot3(nx.g, s->cur.g) > -0.5 * norm3(nx.g) * gl) {
+                /* turned by less than 120 degrees: the step crossed a valley of E (the
+                 * skeleton) rather than a critical point; go on from its midpoint */
+                double mq[3];
+                for (int a = 0; a < 3; a++)
+                    mq[a] = 0.5 * (s->q[a] + qn[a]);
+                sm_potential_probe_at(P, mq, &nx);
+                ts->evaluations++, ts->rays += nd, ts->missed += nx.misses;
+                if (probe_inside(&nx, nd) && norm3(nx.g) > 0) {
+                    memcpy(s->q, mq, sizeof mq);
+                    s->cur = nx;
+                    s->total += 0.5 * st;
+                    s->nsteps++;
+                    ts->steps++;
+                    s->step = smin;
+                    return tb_push(b, s->q, s->cur.rmin) ? -1 : 1;
+                }
+            }
             ts->reversals++;
             for (int a = 0; a < 3; a++)
                 s->q[a] = 0.5 * (s->q[a] + qn[a]);
@@ -1052,7 +1071,8 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
             if (b->n && last > b->n - 1)
                 last = b->n - 1;
             /* the candidates, then the trace's own points from there back: the first whose
-             * straight segment from the vertex stays in the inward cone of its triangles */
+             * straight segment from the vertex stays in the inward cone of its triangles
+             * and meets no surface on the way (a trace bends, its chord may cut a corner) */
             for (int c = 0; c < nc && !found; c++, tried++) {
                 for (int a = 0; a < 3; a++)
                     d[a] = cand[c][a] - v[a];
@@ -1061,6 +1081,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                     for (int a = 0; a < 3; a++)
                         d[a] /= l;
                     if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
+                        first_hit(P, v, d, 1e-3 * o->step, l) >= l &&
                         (!open || winding_number(m, cand[c]) >= 0.5))
                         found = 1, best_l = l, memcpy(best_d, d, sizeof d);
                 }
@@ -1073,6 +1094,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                     for (int a = 0; a < 3; a++)
                         d[a] /= l;
                     if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
+                        first_hit(P, v, d, 1e-3 * o->step, l) >= l &&
                         (!open || winding_number(m, b->p + 4 * k) >= 0.5))
                         found = 1, best_l = l, memcpy(best_d, d, sizeof d);
                 }
@@ -1102,7 +1124,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
         sm_report_warn(r, "cone_fallback", fallback, -1,
                        "%zu vertices took a shallower point of their trace: the straight "
                        "segment to their extrusion point left the inward cone of their "
-                       "triangles", fallback);
+                       "triangles or crossed the surface", fallback);
     e->steps = tot.steps;
     if (o->keep_traces) {
         sm_traces *t = sm_calloc_array(1, sizeof *t);
