@@ -112,6 +112,13 @@ paths:
         - {$ref: "#/components/parameters/split_area"}
         - {$ref: "#/components/parameters/flip_angle"}
         - {$ref: "#/components/parameters/preprocess_rounds"}
+        - {$ref: "#/components/parameters/exponent"}
+        - {$ref: "#/components/parameters/sphere_level"}
+        - {$ref: "#/components/parameters/step"}
+        - {$ref: "#/components/parameters/adaptive"}
+        - {$ref: "#/components/parameters/junction_tol"}
+        - {$ref: "#/components/parameters/trace_end"}
+        - {$ref: "#/components/parameters/postprocess"}
         - {$ref: "#/components/parameters/format"}
       requestBody:
         required: true
@@ -574,6 +581,34 @@ components:
       name: preprocess_rounds
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/preprocess_rounds"}
+    exponent:
+      name: exponent
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/exponent"}
+    sphere_level:
+      name: sphere_level
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/sphere_level"}
+    step:
+      name: step
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/step"}
+    adaptive:
+      name: adaptive
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/adaptive"}
+    junction_tol:
+      name: junction_tol
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/junction_tol"}
+    trace_end:
+      name: trace_end
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/trace_end"}
+    postprocess:
+      name: postprocess
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/postprocess"}
     format:
       name: format
       in: query
@@ -627,14 +662,16 @@ components:
       properties:
         method:
           type: string
-          enum: [sdf, aof, junctions]
+          enum: [sdf, aof, junctions, potential]
           default: sdf
           description: |
             Extrusion method: `sdf` line-stepping in the signed distance field (report
             section 2), `aof` line-stepping to the maximum of the average outward flux of
             grad phi (section 3), `junctions` aof for the non-medial vertices and, for the
             medial ones, the closest reachable point of their end points and the medial
-            surface's junction points (section 4).
+            surface's junction points (section 4), `potential` tracing of the generalized
+            potential field estimated with rays (sections 5.1, 5.2; no distance field, so
+            open input is accepted with `allow_open`).
         resolution:
           type: integer
           minimum: 8
@@ -767,6 +804,55 @@ components:
           maximum: 8
           default: 2
           description: Split rounds, each followed by flips to a fixpoint.
+        exponent:
+          type: integer
+          minimum: 1
+          maximum: 8
+          default: 1
+          description: "`potential`: m of the generalized potential, integral of 1 / r^m over the surface."
+        sphere_level:
+          type: integer
+          minimum: 0
+          maximum: 5
+          default: 3
+          description: |
+            `potential`: subdivisions of the icosahedron whose vertices are the ray
+            directions, 10 4^k + 2 rays per gradient evaluation (3: the report's 642).
+        step:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 8
+          default: 0.5
+          description: "`potential`: trace step (fixed) or start step (adaptive), in grid cells."
+        adaptive:
+          type: boolean
+          default: true
+          description: |
+            `potential`: adaptive step (doubled while the direction is steady, halved where it
+            turns, bisected at the gradient reversal); false = the report's fixed step.
+        junction_tol:
+          type: number
+          minimum: 0
+          maximum: 8
+          default: 1
+          description: |
+            `potential`: traces closer than this many steps meet (junctions); 0 = every
+            vertex runs to its trace's end.
+        trace_end:
+          type: string
+          enum: [junction, critical]
+          default: critical
+          description: |
+            `potential`: the extrusion point: `junction` the first junction along the
+            vertex's own trace (report 5.2), `critical` the end of the trace it merged into
+            (traces that merged share their future, so they stop at the junction and share
+            that trace's critical point).
+        postprocess:
+          type: boolean
+          default: true
+          description: |
+            `potential`: shorten extrusion segments that cross extruded faces other than
+            their own (report 5.2 post-processing) before the exact validation.
         format:
           type: string
           enum: [msh, msh-ascii, vtu, vtk, mesh, node, ele]
@@ -865,6 +951,17 @@ components:
             unfolded: {type: integer}
             junctions: {type: integer}
             snapped: {type: integer}
+            rays: {type: integer}
+            evaluations: {type: integer}
+            steps: {type: integer}
+            escapes: {type: integer}
+            outside: {type: integer}
+            missed_rays: {type: integer}
+            reversals: {type: integer}
+            junction_vertices: {type: integer}
+            post_shortened: {type: integer}
+            trace_seconds: {type: number}
+            rays_per_second: {type: number}
         preprocess:
           type: object
           description: Surface pre-processing (report section 2.1).
@@ -894,6 +991,13 @@ components:
             samples_inside: {type: integer}
             spacing: {type: [number, "null"]}
             error_bound: {type: [number, "null"]}
+            inside:
+              type: string
+              enum: [parity, winding_number]
+              description: |
+                How samples are classified inside: crossing parity (closed surface) or the
+                generalized winding number >= 0.5 (open surface).
+            boundary_edges: {type: integer}
         repair:
           type: object
           description: Input surface checks and repairs.

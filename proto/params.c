@@ -375,6 +375,10 @@ sm_status sm_params_check(const sm_params *p, sm_report *r)
         snprintf(got, sizeof got, "%d", (int)p->correction);
         return bad(find_def("correction"), got, r);
     }
+    if (p->critical != 0 && p->critical != 1) {
+        snprintf(got, sizeof got, "%d", p->critical);
+        return bad(find_def("trace_end"), got, r);
+    }
     for (size_t i = 0; i < NDEFS; i++) {
         const pdef *d = &defs[i];
         double v;

@@ -6,8 +6,9 @@ usage: check_shell.py SURFACE.obj TETS.(vtu|msh|...) DIAG.json LAYERS [VOLUME]
 Checks: every tet positively oriented; every surface triangle is a boundary face of the tet
 mesh (used by exactly one tet) and the surface points are unchanged; at most 3 tets per
 triangle per layer; the tet volume sum matches diagnostics; the diagnostics' fill and overlap
-agree within 2 percentage points with a Monte Carlo estimate made here; the surface volume
-matches VOLUME when given."""
+agree within 2 percentage points with a Monte Carlo estimate made here (inside by crossing
+parity, or by the generalized winding number >= 0.5 when the surface has boundary edges); the
+surface volume matches VOLUME when given."""
 import json
 import sys
 
@@ -32,6 +33,28 @@ def load_obj(path):
                 for k in range(1, len(idx) - 1):
                     f.append([idx[0], idx[k], idx[k + 1]])
     return np.array(v, float), np.array(f, int)
+
+
+def winding(points, v, f):
+    """Generalized winding number >= 0.5 (solid angles, Van Oosterom and Strackee)."""
+    res = np.zeros(len(points), bool)
+    for i0 in range(0, len(points), 256):
+        p = points[i0:i0 + 256]
+        a = v[f[:, 0]][None] - p[:, None]
+        b = v[f[:, 1]][None] - p[:, None]
+        c = v[f[:, 2]][None] - p[:, None]
+        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
+        det = np.einsum("ptk,ptk->pt", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("ptk,ptk->pt", a, b) * lc +
+               np.einsum("ptk,ptk->pt", a, c) * lb + np.einsum("ptk,ptk->pt", b, c) * la)
+        res[i0:i0 + 256] = (2 * np.arctan2(det, den)).sum(axis=1) / (4 * np.pi) >= 0.5
+    return res
+
+
+def is_open(f):
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    return bool((counts == 1).any())
 
 
 def inside(points, v, f):
@@ -135,7 +158,7 @@ def main():
     rng = np.random.default_rng(1)
     lo, hi = v.min(axis=0), v.max(axis=0)
     cand = lo + (hi - lo) * rng.random((24000, 3))
-    ins = inside(cand, v, f)
+    ins = winding(cand, v, f) if is_open(f) else inside(cand, v, f)
     q = cand[ins][:8000]
     cov = coverage(q, pts, tets)
     fill = float((cov >= 1).mean())

@@ -86,7 +86,8 @@ static void wrong_types_and_words(void)
     CHECK_EQ(from_json("{\"layers\":\"3\"}", &p, &f, &r), SM_EINVAL);
     CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got a string)");
     CHECK_EQ(from_json("{\"method\":\"voronoi\"}", &p, &f, &r), SM_EINVAL);
-    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\", \"aof\", \"junctions\" (got \"voronoi\")");
+    CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\", \"aof\", \"junctions\", "
+                       "\"potential\" (got \"voronoi\")");
     CHECK_EQ(from_json("{\"spacing\":null}", &p, &f, &r), SM_EINVAL);
     CHECK(strstr(r.error, "(got null)") != NULL);
     CHECK_EQ(from_json("{\"repair\":1}", &p, &f, &r), SM_EINVAL);
@@ -321,9 +322,56 @@ static void preprocess_parameters(void)
     CHECK_EQ(p.preprocess, 1);
 }
 
+static void potential_parameters(void)
+{
+    sm_params p;
+    sm_tet_format f = SM_TET_MSH;
+    sm_report r;
+    char *json = NULL;
+    const char *s = "{\"method\":\"potential\",\"exponent\":2,\"sphere_level\":2,"
+                    "\"step\":1.5,\"adaptive\":false,\"junction_tol\":0,"
+                    "\"trace_end\":\"junction\",\"postprocess\":false}";
+    sm_params_default(&p);
+    CHECK_EQ(p.exponent, 1);
+    CHECK_EQ(p.sphere_level, 3);
+    CHECK_NEAR(p.step, 0.5, 0);
+    CHECK_EQ(p.adaptive, 1);
+    CHECK_NEAR(p.junction_tol, 1.0, 0);
+    CHECK_EQ(p.critical, 1);
+    CHECK_EQ(p.postprocess, 1);
+    CHECK_EQ(from_json(s, &p, &f, &r), SM_OK);
+    CHECK_EQ(p.method, SM_METHOD_POTENTIAL);
+    CHECK_EQ(p.exponent, 2);
+    CHECK_EQ(p.sphere_level, 2);
+    CHECK_NEAR(p.step, 1.5, 0);
+    CHECK_EQ(p.adaptive, 0);
+    CHECK_NEAR(p.junction_tol, 0.0, 0);
+    CHECK_EQ(p.critical, 0);
+    CHECK_EQ(p.postprocess, 0);
+    CHECK_EQ(sm_params_validate(&p, &r), SM_OK);
+    REQUIRE(sm_params_to_json(&p, SM_TET_UNKNOWN, &json) == SM_OK);
+    CHECK(strstr(json, "\"method\":\"potential\"") != NULL);
+    CHECK(strstr(json, "\"trace_end\":\"junction\"") != NULL);
+    CHECK(strstr(json, "\"sphere_level\":2") != NULL);
+    sm_free(json);
+    CHECK_EQ(from_json("{\"step\":0}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'step' must be a number in (0, 8] (got 0)");
+    CHECK_EQ(from_json("{\"sphere_level\":6}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'sphere_level' must be an integer in 0..5 (got 6)");
+    CHECK_EQ(from_json("{\"trace_end\":\"end\"}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'trace_end' must be one of \"junction\", \"critical\" (got "
+                       "\"end\")");
+    sm_params_default(&p);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, NULL, "trace_end", "critical", &r), SM_OK);
+    CHECK_EQ(p.critical, 1);
+    p.critical = 2;
+    CHECK_EQ(sm_params_validate(&p, &r), SM_EINVAL);
+}
+
 TEST_MAIN("params", T(json_sets_every_field), T(empty_object_keeps_defaults),
           T(out_of_range_names_field_and_range), T(wrong_types_and_words),
           T(unknown_duplicate_and_cli_only_keys), T(malformed_json_is_eparse_with_offset),
           T(text_form), T(json_round_trip), T(check_catches_bad_structs),
           T(format_names_agree_with_writers), T(help_lists_every_json_name),
-          T(aof_parameters), T(preprocess_parameters))
+          T(aof_parameters), T(preprocess_parameters), T(potential_parameters))
