@@ -24,6 +24,7 @@ struct sm_potential {
     size_t ndir;
     float *dir;         /* 3 ndir floats, padded to a multiple of 16 rays */
     int m;
+    double tmin;        /* ray start offset that clears float rounding at the mesh's scale */
     char err[160];
 };
 
@@ -268,6 +269,9 @@ sm_status sm_potential_create(const sm_mesh *m, int level, int exponent, int thr
     st = build_scene(p, m->v, m->nv, m->t, m->nt, threads, NULL, r);
     if (st != SM_OK)
         goto fail;
+    for (size_t i = 0; i < 3 * m->nv; i++)
+        p->tmin = fmax(p->tmin, fabs((double)p->vb[i]));
+    p->tmin *= 1e-5;   /* ~100 float ulps of the largest centred coordinate */
     sm_free(d);
     *out = p;
     return SM_OK;
@@ -435,17 +439,24 @@ static int trace_begin(const sm_potential *P, const sm_potential_opts *o, const 
     if (tb_push(b, v, 0.0))
         return -1;
     /* a quarter step along the inward normal, or half the way to the first wall behind the
-     * vertex (thin parts) */
-    t = first_hit(P, v, back, 1e-6 * o->step, 2.0 * eps);
-    ts->rays++;
-    if (t < 2.0 * eps)
-        eps = 0.5 * t;
-    for (int a = 0; a < 3; a++)
-        s->q[a] = v[a] + eps * back[a];
-    sm_potential_probe_at(P, s->q, &s->cur);
-    ts->evaluations++, ts->rays += nd, ts->missed += s->cur.misses;
-    if (!(norm3(s->cur.g) > 0) || !probe_inside(&s->cur, nd))
+     * vertex (thin parts); where that point is not enclosed (a saddle vertex whose normal
+     * grazes its own triangles, an open rim) 4 and 16 times farther */
+    for (int tries = 0; tries < 3; tries++, eps *= 4.0) {
+        double e = eps;
+        t = first_hit(P, v, back, P->tmin, 2.0 * e);
+        ts->rays++;
+        if (t < 2.0 * e)
+            e = 0.5 * t;
+        for (int a = 0; a < 3; a++)
+            s->q[a] = v[a] + e * back[a];
+        sm_potential_probe_at(P, s->q, &s->cur);
+        ts->evaluations++, ts->rays += nd, ts->missed += s->cur.misses;
+        if (norm3(s->cur.g) > 0 && probe_inside(&s->cur, nd))
+            break;
+    }
+    if (!(norm3(s->cur.g) > 0) || !probe_inside(&s->cur, nd)) {
         return 0; /* not enclosed here (an open rim, a soup): no extrusion */
+    }
     if (tb_push(b, s->q, s->cur.rmin))
         return -1;
     s->step = o->step;
@@ -1081,7 +1092,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                     for (int a = 0; a < 3; a++)
                         d[a] /= l;
                     if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
-                        first_hit(P, v, d, 1e-3 * o->step, l) >= l &&
+                        first_hit(P, v, d, P->tmin, l) >= l &&
                         (!open || winding_number(m, cand[c]) >= 0.5))
                         found = 1, best_l = l, memcpy(best_d, d, sizeof d);
                 }
@@ -1094,7 +1105,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                     for (int a = 0; a < 3; a++)
                         d[a] /= l;
                     if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
-                        first_hit(P, v, d, 1e-3 * o->step, l) >= l &&
+                        first_hit(P, v, d, P->tmin, l) >= l &&
                         (!open || winding_number(m, b->p + 4 * k) >= 0.5))
                         found = 1, best_l = l, memcpy(best_d, d, sizeof d);
                 }

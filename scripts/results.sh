@@ -1,7 +1,10 @@
 #!/bin/sh
 # Regenerates the measurement table of docs/RESULTS.md: every method on every test mesh,
 # measured by the project's own diagnostics, once raw (--no-repair) and once repaired.
-# usage: scripts/results.sh [BUILD] > table.md   (env: METHODS, RESOLUTION, LAYERS)
+# usage: scripts/results.sh [BUILD] > table.md
+#   env: METHODS (sdf), RESOLUTION (128), LAYERS (1), ARGS (extra shellmesh options),
+#        MESHES (box cylinder pointy tube sphere torus bunny; bunny_holes is run with
+#        --allow-open, for methods that accept open input: potential)
 set -eu
 BUILD=${1:-build}
 tmp=$(mktemp -d)
@@ -10,14 +13,19 @@ methods=${METHODS:-sdf}
 res=${RESOLUTION:-128}
 printf '| mesh | method | N | L | tets | fill raw %% | overlap raw %% | defects raw | fill %% | overlap %% | inverted | surface kept | min dihedral | mean extrusion | shortened | seconds |\n'
 printf '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n'
-for m in box cylinder pointy tube sphere torus bunny; do
+for m in ${MESHES:-box cylinder pointy tube sphere torus bunny}; do
+    open=""
+    [ "$m" = bunny_holes ] && open=--allow-open
     for method in $methods; do
         for layers in ${LAYERS:-1}; do
             raw="$tmp/raw.json"; fix="$tmp/fix.json"
+            # shellcheck disable=SC2086
             if ! "$BUILD/shellmesh" "tests/data/$m.obj" -o "$tmp/out.vtu" --method "$method" \
-                    --resolution "$res" --layers "$layers" --diagnostics "$raw" --quiet --no-repair ||
+                    --resolution "$res" --layers "$layers" --diagnostics "$raw" --quiet --no-repair \
+                    $open ${ARGS:-} ||
                ! "$BUILD/shellmesh" "tests/data/$m.obj" -o "$tmp/out.vtu" --method "$method" \
-                    --resolution "$res" --layers "$layers" --diagnostics "$fix" --quiet; then
+                    --resolution "$res" --layers "$layers" --diagnostics "$fix" --quiet \
+                    $open ${ARGS:-}; then
                 printf '| %s | %s | %s | %s | failed |||||||||||\n' "$m" "$method" "$res" "$layers"
                 continue
             fi
