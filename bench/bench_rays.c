@@ -151,7 +151,7 @@ static void init_ray(struct RTCRayHit *rh, const float *o, const float *d)
                           const dirs *dr, size_t d0, size_t *hits, double *sum)               \
     {                                                                                         \
         struct RTCRayHit##W rh;                                                               \
-        int valid[W];                                                                         \
+        _Alignas(4 * W) int valid[W]; /* Embree loads the mask as one aligned vector */       \
         memset(&rh, 0, sizeof rh);                                                            \
         for (int i = 0; i < W; i++) {                                                         \
             size_t di = d0 + (size_t)i;                                                       \

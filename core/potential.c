@@ -309,7 +309,7 @@ void sm_potential_probe_at(const sm_potential *p, const double q[3], sm_potentia
         o[a] = (float)(q[a] - p->ctr[a]);
     for (size_t d0 = 0; d0 < p->ndir; d0 += 16) {
         struct RTCRayHit16 rh;
-        int valid[16];
+        _Alignas(64) int valid[16];   /* Embree reads the mask as one aligned vector */
         for (int i = 0; i < 16; i++) {
             size_t di = d0 + (size_t)i;
             valid[i] = di < p->ndir ? -1 : 0;
