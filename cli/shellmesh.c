@@ -97,7 +97,9 @@ static void usage(FILE *f)
         "options:\n"
         "  -o, --output FILE      tet mesh output (required)\n"
         "  -m, --method NAME      extrusion method: sdf (report 2), aof (report 3),\n"
-        "                         junctions (report 4) or force (report 5) (force)\n"
+        "                         junctions (report 4), force (report 5) or potential\n"
+        "                         (report 5.1-5.2; accepts open input with --allow-open)\n"
+        "                         (force)\n"
         "  -r, --resolution N     distance field cells along the longest side, 8..512 (128)\n"
         "      --rho R            normal test threshold, cos of accepted angle (0.9)\n"
         "  -l, --layers L         prism layers, 1..64 (1)\n"
@@ -123,6 +125,19 @@ static void usage(FILE *f)
         "      --no-junction-stop force: end at the trace's end, not at the first junction\n"
         "                         the trace meets\n"
         "      --merge-tol S      force: traces meet within S steps, (0, 8] (0.5)\n"
+        "      --exponent M       potential: m of the potential 1/r^m, 1..8 (1)\n"
+        "      --sphere-level K   potential: icosphere subdivisions, 10 4^K + 2 rays per\n"
+        "                         evaluation, 0..5 (3: 642)\n"
+        "      --step S           potential: trace step (or adaptive start step) in grid\n"
+        "                         cells, (0, 8] (0.5)\n"
+        "      --fixed-step       potential: fixed step as in the report (default adaptive)\n"
+        "      --junction-tol T   potential: traces closer than T steps meet, [0, 8], 0 = use\n"
+        "                         the trace ends (1)\n"
+        "      --trace-end E      potential: extrusion point: junction (report 5.2: first\n"
+        "                         junction on the own trace) or critical (end of the trace\n"
+        "                         it merged into) (critical)\n"
+        "      --no-postprocess   potential: skip the report's post-processing of crossing\n"
+        "                         segments (the validation still repairs)\n"
         "      --preprocess       split triangles above --split-area, then Delaunay flips of\n"
         "                         planar edges, --preprocess-rounds times (report 2.1)\n"
         "      --split-area A     preprocess: area threshold, fraction of the squared bbox\n"
@@ -213,6 +228,10 @@ int main(int argc, char **argv)
         {"surface", required_argument, 0, 25},   {"no-unfold", no_argument, 0, 26},
         {"smooth", required_argument, 0, 27},    {"stop-grad", required_argument, 0, 28},
         {"no-junction-stop", no_argument, 0, 29}, {"merge-tol", required_argument, 0, 30},
+        {"exponent", required_argument, 0, 31},  {"sphere-level", required_argument, 0, 32},
+        {"step", required_argument, 0, 33},      {"fixed-step", no_argument, 0, 34},
+        {"junction-tol", required_argument, 0, 35}, {"no-postprocess", no_argument, 0, 36},
+        {"trace-end", required_argument, 0, 37},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     const char *preview_path = NULL, *surface_path = NULL;
@@ -283,6 +302,13 @@ int main(int argc, char **argv)
         case 28: name = "stop_grad"; break;
         case 29: params.stop_at_junction = 0; break;
         case 30: name = "merge_tol"; break;
+        case 31: name = "exponent"; break;
+        case 32: name = "sphere_level"; break;
+        case 33: name = "step"; break;
+        case 34: params.adaptive = 0; break;
+        case 35: name = "junction_tol"; break;
+        case 36: params.postprocess = 0; break;
+        case 37: name = "trace_end"; break;
         case 't': name = "threads"; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;

@@ -1,7 +1,8 @@
 /* shellmesh: diagnostics of a finished shell: counts, volumes, measured fill and overlap,
  * element quality. fill and overlap are measured by sampling: the points of a regular grid
  * (samples cells along the longest bbox side, cell-centred) that lie inside the surface are
- * tested against every tet that could contain them. */
+ * tested against every tet that could contain them. Inside: crossing parity along rows for a
+ * closed surface; the generalized winding number >= 0.5 for an open one. */
 #ifndef SM_DIAG_H
 #define SM_DIAG_H
 #include <stddef.h>
@@ -51,6 +52,17 @@ typedef struct sm_method_stats {
     size_t merged;          /* traces that met another trace (method force) */
     size_t reversed;        /* traces stopped where the gradient reversed (method force) */
     size_t stalled;         /* traces stopped where |grad phi| faded (method force) */
+    /* method potential (core/potential.h); junctions above counts its junction sites */
+    size_t rays;            /* rays cast: evaluations x directions + one per step test */
+    size_t evaluations;     /* potential gradient evaluations */
+    size_t steps;           /* accepted trace steps */
+    size_t escapes;         /* steps that would have crossed the surface, shortened */
+    size_t outside;         /* steps refused because their end point was outside (holes) */
+    size_t missed_rays;     /* evaluation rays that hit nothing (holes, open input) */
+    size_t reversals;       /* traces that ended at a gradient reversal (eq. 35) */
+    size_t junction_vertices; /* vertices whose extrusion point is a junction (5.2) */
+    size_t post_shortened;  /* extrusion segments shortened by the post-processing (5.2) */
+    double trace_seconds;   /* wall time of the tracing (rays / trace_seconds = rays/s) */
 } sm_method_stats;
 
 typedef struct sm_diag {
@@ -65,6 +77,9 @@ typedef struct sm_diag {
     size_t samples_inside;              /* interior samples used */
     double sample_spacing;              /* mesh units */
     double fill_error_bound;            /* bound on |fill error| from boundary cells */
+    size_t boundary_edges;              /* > 0: the surface is open; inside means generalized
+                                           winding number >= 0.5, volumes are those of the
+                                           surface with its holes capped */
     double min_dihedral_deg, mean_dihedral_deg, max_dihedral_deg;
     size_t dihedral_hist[SM_DIAG_HIST_BINS];
     double min_radius_ratio, mean_radius_ratio;  /* 3 r_in / R_circ, 1 = regular */

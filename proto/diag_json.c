@@ -157,6 +157,19 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "merged", (double)d->method.merged);
     ok = ok && add_num(sub, "reversed", (double)d->method.reversed);
     ok = ok && add_num(sub, "stalled", (double)d->method.stalled);
+    ok = ok && add_num(sub, "rays", (double)d->method.rays);
+    ok = ok && add_num(sub, "evaluations", (double)d->method.evaluations);
+    ok = ok && add_num(sub, "steps", (double)d->method.steps);
+    ok = ok && add_num(sub, "escapes", (double)d->method.escapes);
+    ok = ok && add_num(sub, "outside", (double)d->method.outside);
+    ok = ok && add_num(sub, "missed_rays", (double)d->method.missed_rays);
+    ok = ok && add_num(sub, "reversals", (double)d->method.reversals);
+    ok = ok && add_num(sub, "junction_vertices", (double)d->method.junction_vertices);
+    ok = ok && add_num(sub, "post_shortened", (double)d->method.post_shortened);
+    ok = ok && add_num(sub, "trace_seconds", d->method.trace_seconds);
+    ok = ok && add_num(sub, "rays_per_second",
+                       d->method.trace_seconds > 0
+                           ? (double)d->method.rays / d->method.trace_seconds : 0.0);
 
     ok = ok && add_obj(o, "preprocess", sub = cJSON_CreateObject());
     ok = ok && cJSON_AddBoolToObject(sub, "enabled", d->preprocess_enabled != 0);
@@ -235,6 +248,9 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "samples_inside", (double)d->samples_inside);
     ok = ok && add_num(sub, "spacing", d->sample_spacing);
     ok = ok && add_num(sub, "error_bound", d->fill_error_bound);
+    ok = ok && cJSON_AddStringToObject(sub, "inside",
+                                       d->boundary_edges ? "winding_number" : "parity") != NULL;
+    ok = ok && add_num(sub, "boundary_edges", (double)d->boundary_edges);
 
     ok = ok && add_obj(o, "repair", repair_json(&res->repair));
     ok = ok && add_obj(o, "warnings", warnings_json(rep));

@@ -2,8 +2,10 @@
 # Regenerates the measurement table of docs/RESULTS.md: every method on every test mesh,
 # measured by the project's own diagnostics, once raw (--no-repair) and once repaired.
 # usage: scripts/results.sh [BUILD] > table.md
-#   env: METHODS (sdf aof junctions force), RESOLUTIONS (128), LAYERS (1),
-#        MESHES (the test meshes plus lbox and dumbbell, meshed by gmsh from scripts/geo/)
+#   env: METHODS (sdf aof junctions force), RESOLUTIONS (128), LAYERS (1), ARGS (extra
+#        shellmesh options), MESHES (the test meshes plus lbox and dumbbell, meshed by gmsh
+#        from scripts/geo/; bunny_holes is run with --allow-open, for methods that accept
+#        open input: potential)
 set -eu
 BUILD=${1:-build}
 tmp=$(mktemp -d)
@@ -28,13 +30,18 @@ printf '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n'
 for res in $resolutions; do
 for m in $meshes; do
     f=$(mesh_file "$m")
+    open=""
+    [ "$m" = bunny_holes ] && open=--allow-open
     for method in $methods; do
         for layers in ${LAYERS:-1}; do
             raw="$tmp/raw.json"; fix="$tmp/fix.json"
+            # shellcheck disable=SC2086
             if ! "$BUILD/shellmesh" "$f" -o "$tmp/out.vtu" --method "$method" \
-                    --resolution "$res" --layers "$layers" --diagnostics "$raw" --quiet --no-repair ||
+                    --resolution "$res" --layers "$layers" --diagnostics "$raw" --quiet --no-repair \
+                    $open ${ARGS:-} ||
                ! "$BUILD/shellmesh" "$f" -o "$tmp/out.vtu" --method "$method" \
-                    --resolution "$res" --layers "$layers" --diagnostics "$fix" --quiet; then
+                    --resolution "$res" --layers "$layers" --diagnostics "$fix" --quiet \
+                    $open ${ARGS:-}; then
                 printf '| %s | %s | %s | %s | failed |||||||||||\n' "$m" "$method" "$res" "$layers"
                 continue
             fi
