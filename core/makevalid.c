@@ -3,7 +3,12 @@
  * as possible: a per-vertex bisection on the extrusion length.
  *   shrink: vertices of offending elements are shortened (x 0.9) until the shell validates;
  *   grow:   every shortened vertex then tries the midpoint between its last valid length
- *           and the shortest length known to fail; failures revert, successes stay.
+ *           and the shortest length known to fail; the tried vertices flagged by a failing
+ *           check (or, if none is, within SM__MV_RINGS rings of a flagged vertex) revert and
+ *           the shell is checked again, until it validates; successes stay.
+ * Every round after the first re-checks only what changed (sm_validator, on a view of the
+ * shell whose points are labels and whose tets are prism slots, stable from round to round),
+ * so a round costs about what its moved vertices touch, plus one rebuild of the shell.
  * Guaranteed end: the rounds are bounded; after SM__MV_SHRINK rounds offending lengths drop
  * to a tiny fraction of the original (a thin offset along directions inside each vertex's
  * inward cone), and a failed growth round can always revert to the last valid shell. */
@@ -15,8 +20,40 @@
 #define SM__MV_SHRINK 40      /* shrink rounds before the fallback length */
 #define SM__MV_FACTOR 0.9
 #define SM__MV_FLOOR 1e-4     /* fallback length, relative to the original length */
+#ifndef SM__MV_GROW
 #define SM__MV_GROW 12         /* bisection steps of the growth phase */
+#endif
+#define SM__MV_RINGS 2         /* rings searched for a tried vertex behind a failure */
 #define SM__MV_MAX_ROUNDS 96  /* hard bound on build/validate rounds */
+
+/* One bisection step of the growth phase: every vertex below the shortest length known to
+ * fail (or its original length) tries the midpoint. Returns 0 if no vertex can grow. */
+static int sm__grow_step(size_t nv, double *len, const double *fail, const double *len0,
+                         unsigned char *tried)
+{
+    int grew = 0;
+    memset(tried, 0, nv);
+    for (size_t v = 0; v < nv; v++) {
+        double hi = fmin(fail[v], len0[v]);
+        if (hi > len[v] * (1.0 + 1e-3) && hi - len[v] > 1e-12) {
+            len[v] = 0.5 * (len[v] + hi);
+            tried[v] = 1;
+            grew = 1;
+        }
+    }
+    return grew;
+}
+
+/* flag[] grows by one ring of surface neighbours (scratch: nv bytes) */
+static void sm__dilate(size_t nv, const size_t *voff, const uint32_t *vadj, unsigned char *flag,
+                       unsigned char *scratch)
+{
+    memcpy(scratch, flag, nv);
+    for (size_t v = 0; v < nv; v++)
+        if (scratch[v])
+            for (size_t j = voff[v]; j < voff[v + 1]; j++)
+                flag[vadj[j]] = 1;
+}
 
 static double sm__tet_volume(const sm_tetmesh *t)
 {
@@ -27,6 +64,85 @@ static double sm__tet_volume(const sm_tetmesh *t)
     return v / 6.0;
 }
 
+/* The shell as the incremental validator sees it from round to round (sm_validator): point
+ * = label (l nv + v: a label keeps its index whatever the welding and the compaction of
+ * sm_shell_build do; a welded label is represented by the label it joined), tet slot
+ * 3 (t L + l) + i = split tet i of prism (t, l), SM_NO_TET where that tet was dropped. Tets
+ * that match no slot (not expected) go to slots after the last prism, in order. Fills
+ * S (points and tets), lab_of (compact point -> label) and comp_of (slot -> compact tet). */
+typedef struct sm__slots {
+    sm_tetmesh view;
+    double *p;
+    uint32_t *tet, *lab_of, *comp_of;
+    size_t cap_tet;
+} sm__slots;
+
+static sm_status sm__slots_build(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+                                 const uint32_t *label_point, sm__slots *S)
+{
+    const size_t nv = m->nv, L = (size_t)o->layers, nl = (L + 1) * nv, nslot = 3 * L * m->nt;
+    size_t extra = nslot, j = 0;
+    if (tm->ntet + nslot > S->cap_tet) {
+        uint32_t *t = sm_realloc_array(S->tet, tm->ntet + nslot, 4 * sizeof(uint32_t));
+        uint32_t *c;
+        if (!t)
+            return SM_ENOMEM;
+        S->tet = t;
+        c = sm_realloc_array(S->comp_of, tm->ntet + nslot, sizeof(uint32_t));
+        if (!c)
+            return SM_ENOMEM;
+        S->comp_of = c;
+        S->cap_tet = tm->ntet + nslot;
+    }
+    for (size_t q = 0; q < tm->np; q++)
+        S->lab_of[q] = UINT32_MAX;
+    for (size_t l = 0; l < nl; l++) {
+        uint32_t q = label_point[l];
+        if (q != UINT32_MAX && S->lab_of[q] == UINT32_MAX)
+            S->lab_of[q] = (uint32_t)l;
+    }
+    memset(S->p, 0, nl * 3 * sizeof(double));
+    for (size_t q = 0; q < tm->np; q++)
+        if (S->lab_of[q] != UINT32_MAX)
+            memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
+    for (size_t k = 0; k < nslot; k++)
+        S->tet[4 * k] = SM_NO_TET;
+    while (j < tm->ntet) {
+        size_t t = (size_t)tm->tri[j], l = (size_t)tm->layer[j];
+        uint32_t lab[6], tt[3][4];
+        const uint32_t *tv = m->t + 3 * t;
+        int i = 0;
+        for (int k = 0; k < 3; k++) {
+            lab[k] = (uint32_t)(l * nv + tv[k]);
+            lab[k + 3] = (uint32_t)((l + 1) * nv + tv[k]);
+        }
+        sm_prism_split(lab, tt);
+        /* this prism's tets come in split order, dropped ones missing */
+        for (; j < tm->ntet && (size_t)tm->tri[j] == t && (size_t)tm->layer[j] == l; j++) {
+            const uint32_t *ct = tm->tet + 4 * j;
+            size_t slot = SIZE_MAX;
+            for (; i < 3 && slot == SIZE_MAX; i++)
+                if (label_point[tt[i][0]] == ct[0] && label_point[tt[i][1]] == ct[1] &&
+                    label_point[tt[i][2]] == ct[2] && label_point[tt[i][3]] == ct[3])
+                    slot = 3 * (t * L + l) + (size_t)i;
+            if (slot == SIZE_MAX)
+                slot = extra++;
+            for (int k = 0; k < 4; k++)
+                S->tet[4 * slot + (size_t)k] = S->lab_of[ct[k]];
+            S->comp_of[slot] = (uint32_t)j;
+        }
+    }
+    S->view.np = nl;
+    S->view.ntet = extra;
+    S->view.nsurf = nv;
+    S->view.nlayers = o->layers;
+    S->view.p = S->p;
+    S->view.tet = S->tet;
+    S->view.layer = NULL;
+    S->view.tri = NULL;
+    return SM_OK;
+}
+
 sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
                                int repair, const sm_progress *p, sm_tetmesh **out,
                                sm_shell_stats *sst, sm_makevalid_stats *vst, sm_report *r)
@@ -34,25 +150,57 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     const size_t nv = m->nv, nl = ((size_t)o->layers + 1) * nv;
     sm_status st = SM_OK;
     uint32_t *label_point = NULL;
-    unsigned char *bad = NULL, *vbad = NULL, *ever = NULL, *tried = NULL;
+    unsigned char *bad = NULL, *vbad = NULL, *ever = NULL, *tried = NULL, *scratch = NULL;
+    size_t *voff = NULL;
+    uint32_t *vadj = NULL;
     double *len0 = NULL, *good = NULL, *fail = NULL;
     sm_tetmesh *tm = NULL, *best = NULL;
     sm_validate_result vr;
     size_t pairs[2 * SM_DIAG_MAX_OVERLAPS];
     int have_good = 0, grow_steps = 0, shrink_rounds = 0;
+    sm_validator *val = NULL;
+    sm__slots S;
 
     *out = NULL;
     memset(vst, 0, sizeof *vst);
+    memset(&S, 0, sizeof S);
     label_point = sm_malloc_array(nl, sizeof(uint32_t));
+    S.p = sm_malloc_array(nl, 3 * sizeof(double));
+    S.lab_of = sm_malloc_array(nl, sizeof(uint32_t));
+    bad = sm_malloc_array(nl, 1);
     vbad = sm_malloc_array(nv, 1);
     ever = sm_calloc_array(nv, 1);
     tried = sm_calloc_array(nv, 1);
     len0 = sm_malloc_array(nv, sizeof(double));
     good = sm_malloc_array(nv, sizeof(double));
     fail = sm_malloc_array(nv, sizeof(double));
-    if (!label_point || !vbad || !ever || !tried || !len0 || !good || !fail) {
+    scratch = sm_malloc_array(nv, 1);
+    voff = sm_calloc_array(nv + 1, sizeof(size_t));
+    vadj = sm_malloc_array(m->nt, 6 * sizeof(uint32_t));
+    if (!label_point || !vbad || !ever || !tried || !len0 || !good || !fail || !S.p ||
+        !S.lab_of || !bad || !scratch || !voff || !vadj || sm_validator_create(&val) != SM_OK) {
         st = SM_ENOMEM;
         goto done;
+    }
+    /* surface neighbours of every vertex (CSR; an edge is listed once per triangle) */
+    for (size_t t = 0; t < 3 * m->nt; t++)
+        voff[m->t[t] + 1] += 2;
+    for (size_t v = 0; v < nv; v++)
+        voff[v + 1] += voff[v];
+    {
+        size_t *at = sm_malloc_array(nv, sizeof(size_t));
+        if (!at) {
+            st = SM_ENOMEM;
+            goto done;
+        }
+        memcpy(at, voff, nv * sizeof(size_t));
+        for (size_t t = 0; t < m->nt; t++)
+            for (int k = 0; k < 3; k++) {
+                uint32_t a = m->t[3 * t + (size_t)k];
+                vadj[at[a]++] = m->t[3 * t + (size_t)(k + 1) % 3];
+                vadj[at[a]++] = m->t[3 * t + (size_t)(k + 2) % 3];
+            }
+        sm_free(at);
     }
     memcpy(len0, e->len, nv * sizeof(double));
     for (size_t v = 0; v < nv; v++)
@@ -71,16 +219,21 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             sst->unwelded_points = tmp.unwelded_points;
             sst->dropped_tets = tmp.dropped_tets;
         }
-        sm_free(bad);
-        bad = sm_calloc_array(tm->np, 1);
-        if (!bad) {
-            st = SM_ENOMEM;
-            goto done;
-        }
-        st = sm_validate_shell(tm, bad, &vr, round == 0 ? pairs : NULL,
-                               round == 0 ? SM_DIAG_MAX_OVERLAPS : 0);
+        /* rounds after the first re-check only what changed (same labels, same slots) */
+        st = sm__slots_build(m, o, tm, label_point, &S);
         if (st != SM_OK)
             goto done;
+        memset(bad, 0, nl);
+        st = sm_validator_check(val, &S.view, bad, &vr, round == 0 ? pairs : NULL,
+                                round == 0 ? SM_DIAG_MAX_OVERLAPS : 0);
+        if (st != SM_OK)
+            goto done;
+        if (round == 0) {
+            size_t np2 = vr.crossing_pairs < SM_DIAG_MAX_OVERLAPS ? vr.crossing_pairs
+                                                                 : SM_DIAG_MAX_OVERLAPS;
+            for (size_t k = 0; k < 2 * np2; k++)
+                pairs[k] = S.comp_of[pairs[k]];
+        }
         vst->rounds = round + 1;
         valid = vr.crossing_pairs == 0 && vr.inverted_tets == 0 && vr.flat_tets == 0 &&
                 vr.wrapped_components == 0 && vr.folded_edges == 0 && vr.folded_points == 0;
@@ -118,7 +271,6 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         sm_progress_update(p, "validate", fmin(1.0, (double)(round + 1) / (SM__MV_SHRINK + SM__MV_GROW)));
         if (valid) {
             /* the current lengths are valid: keep the shell, then try to grow back */
-            int grew = 0;
             memcpy(good, e->len, nv * sizeof(double));
             have_good = 1;
             sm_tetmesh_destroy(best);
@@ -127,16 +279,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             if (grow_steps >= SM__MV_GROW)
                 break;
             grow_steps++;
-            memset(tried, 0, nv);
-            for (size_t v = 0; v < nv; v++) {
-                double hi = fmin(fail[v], len0[v]);
-                if (hi > e->len[v] * (1.0 + 1e-3) && hi - e->len[v] > 1e-12) {
-                    e->len[v] = 0.5 * (e->len[v] + hi);
-                    tried[v] = 1;
-                    grew = 1;
-                }
-            }
-            if (!grew)
+            if (!sm__grow_step(nv, e->len, fail, len0, tried))
                 break;
             continue;
         }
@@ -145,31 +288,43 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         for (size_t l = 1; l <= (size_t)o->layers; l++)
             for (size_t v = 0; v < nv; v++) {
                 uint32_t pt = label_point[l * nv + v];
-                if (pt != UINT32_MAX && bad[pt] && e->len[v] > 0)
+                if (pt != UINT32_MAX && bad[S.lab_of[pt]] && e->len[v] > 0)
                     vbad[v] = 1;
             }
         if (have_good) {
-            /* a growth step failed: flagged tried vertices keep their last valid length and
-             * remember the failing one; if an untried vertex is involved the interplay is
-             * unclear, so every tried vertex reverts (the last valid shell comes back) */
-            for (size_t v = 0; v < nv; v++)
-                if (vbad[v] && !tried[v])
-                    any_untried = 1;
+            /* a growth step failed. Every failing element has moved (the last shell was
+             * valid), and all its points are flagged: flagged tried vertices revert to their
+             * last valid length and remember the failing one, the other tried vertices stay
+             * grown and the shell is checked again (only the reverted region changes). If no
+             * tried vertex is flagged, every tried vertex reverts (the last valid shell). */
+            int any_tried_bad = 0;
+            for (int ring = 0; ring <= SM__MV_RINGS && !any_tried_bad; ring++) {
+                /* a failing element can also be one that a weld change gave other points
+                 * (a tried point moved away from or onto it): look one ring further */
+                if (ring > 0)
+                    sm__dilate(nv, voff, vadj, vbad, scratch);
+                for (size_t v = 0; v < nv; v++)
+                    if (vbad[v] && tried[v])
+                        any_tried_bad = 1;
+            }
+            any_untried = !any_tried_bad;
             for (size_t v = 0; v < nv; v++) {
                 if (!tried[v])
                     continue;
                 if (vbad[v] || any_untried) {
-                    /* with an unclear interplay every tried length counts as failing, so
-                     * the next growth step is smaller (bisection still converges) */
                     fail[v] = e->len[v];
                     e->len[v] = good[v];
+                    tried[v] = 0;
                 }
             }
-            memset(tried, 0, nv);
-            grow_steps++;
-            if (grow_steps >= SM__MV_GROW) {
-                memcpy(e->len, good, nv * sizeof(double));
-                break; /* best holds the last valid shell */
+            if (any_untried) {
+                /* the lengths are those of the last valid shell (best): no need to check it
+                 * again, grow from there */
+                if (grow_steps >= SM__MV_GROW)
+                    break;
+                grow_steps++;
+                if (!sm__grow_step(nv, e->len, fail, len0, tried))
+                    break;
             }
             continue;
         }
@@ -227,12 +382,20 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     *out = tm;
     tm = NULL;
 done:
+    sm_validator_destroy(val);
+    sm_free(S.p);
+    sm_free(S.tet);
+    sm_free(S.lab_of);
+    sm_free(S.comp_of);
     sm_tetmesh_destroy(tm);
     sm_tetmesh_destroy(best);
     sm_free(label_point);
     sm_free(bad);
     sm_free(vbad);
     sm_free(ever);
+    sm_free(scratch);
+    sm_free(voff);
+    sm_free(vadj);
     sm_free(tried);
     sm_free(len0);
     sm_free(good);

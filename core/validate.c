@@ -99,7 +99,9 @@ static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_
         a[k] = m->p + 3 * (size_t)A[k];
         b[k] = m->p + 3 * (size_t)B[k];
     }
-    if (shared >= 3)
+    /* a face that repeats a point has no interior */
+    if (shared >= 3 || A[0] == A[1] || A[1] == A[2] || A[0] == A[2] || B[0] == B[1] ||
+        B[1] == B[2] || B[0] == B[2])
         return 0;
     if (shared == 2) {
         uint32_t x = 0, y = 0, u = 0, w = 0;
@@ -282,8 +284,11 @@ typedef struct sm__wedge {
 
 static int sm__cmp_wedge(const void *x, const void *y)
 {
-    double p = ((const sm__wedge *)x)->start, q = ((const sm__wedge *)y)->start;
-    return (p > q) - (p < q);
+    const sm__wedge *a = x, *b = y;
+    if (a->start != b->start)
+        return (a->start > b->start) - (a->start < b->start);
+    /* ties by width: the result must not depend on the order the tets came in */
+    return (a->width > b->width) - (a->width < b->width);
 }
 
 /* The tets around edge (a, b) each fill an angular wedge in the plane across the edge; in a
@@ -629,5 +634,1262 @@ done:
     sm_free(bf);
     sm_free(refs);
     sm_free(gstart);
+    return st;
+}
+
+/* ---- incremental validation (sm_validator) ----
+ * State kept between checks, all indexed by the caller's stable point and tet indices:
+ * previous coordinates and tets, the tets around every point (from which face counts and
+ * edge fans are read on demand), one record per boundary face (oriented points, bounding
+ * box, grid cells, crossing partners), the folded edges and points, and per-face solid angle
+ * contributions for the winding numbers. A check diffs the new mesh against the previous
+ * one and redoes only what the changed tets touch. */
+
+typedef struct sm__vec {
+    uint32_t *a;
+    uint32_t n, cap;
+} sm__vec;
+
+static int sm__vec_push(sm__vec *v, uint32_t x)
+{
+    if (v->n == v->cap) {
+        uint32_t nc = v->cap ? 2 * v->cap : 4;
+        uint32_t *a = sm_realloc_array(v->a, nc, sizeof *a);
+        if (!a)
+            return -1;
+        v->a = a;
+        v->cap = nc;
+    }
+    v->a[v->n++] = x;
+    return 0;
+}
+
+static void sm__vec_remove(sm__vec *v, uint32_t x)
+{
+    for (uint32_t i = 0; i < v->n; i++)
+        if (v->a[i] == x) {
+            v->a[i] = v->a[--v->n];
+            return;
+        }
+}
+
+/* open addressing, linear probing, backward-shift deletion; 128-bit keys */
+typedef struct sm__hkey {
+    uint64_t a, b;
+} sm__hkey;
+
+typedef struct sm__hmap {
+    sm__hkey *k;
+    uint32_t *v;
+    unsigned char *used;
+    size_t cap, n;
+} sm__hmap;
+
+static size_t sm__hhash(sm__hkey k)
+{
+    uint64_t x = k.a * 0x9e3779b97f4a7c15ULL ^ (k.b + 0x632be59bd9b4e019ULL) * 0xc2b2ae3d27d4eb4fULL;
+    x ^= x >> 31;
+    x *= 0xbf58476d1ce4e5b9ULL;
+    x ^= x >> 29;
+    return (size_t)x;
+}
+
+static size_t sm__hfind(const sm__hmap *h, sm__hkey k)
+{
+    size_t i = sm__hhash(k) & (h->cap - 1);
+    while (h->used[i] && (h->k[i].a != k.a || h->k[i].b != k.b))
+        i = (i + 1) & (h->cap - 1);
+    return i;
+}
+
+static uint32_t *sm__hget(const sm__hmap *h, sm__hkey k)
+{
+    size_t i;
+    if (!h->cap)
+        return NULL;
+    i = sm__hfind(h, k);
+    return h->used[i] ? &h->v[i] : NULL;
+}
+
+static int sm__hput(sm__hmap *h, sm__hkey k, uint32_t v)
+{
+    size_t i;
+    if (2 * (h->n + 1) > h->cap) {
+        sm__hmap g;
+        g.cap = h->cap ? 2 * h->cap : 64;
+        g.n = 0;
+        g.k = sm_malloc_array(g.cap, sizeof *g.k);
+        g.v = sm_malloc_array(g.cap, sizeof *g.v);
+        g.used = sm_calloc_array(g.cap, 1);
+        if (!g.k || !g.v || !g.used) {
+            sm_free(g.k);
+            sm_free(g.v);
+            sm_free(g.used);
+            return -1;
+        }
+        for (size_t j = 0; j < h->cap; j++)
+            if (h->used[j]) {
+                size_t t = sm__hfind(&g, h->k[j]);
+                g.used[t] = 1;
+                g.k[t] = h->k[j];
+                g.v[t] = h->v[j];
+                g.n++;
+            }
+        sm_free(h->k);
+        sm_free(h->v);
+        sm_free(h->used);
+        *h = g;
+    }
+    i = sm__hfind(h, k);
+    if (!h->used[i]) {
+        h->used[i] = 1;
+        h->k[i] = k;
+        h->n++;
+    }
+    h->v[i] = v;
+    return 0;
+}
+
+static void sm__hdel(sm__hmap *h, sm__hkey k)
+{
+    size_t i, j, mask = h->cap - 1;
+    if (!h->cap)
+        return;
+    i = sm__hfind(h, k);
+    if (!h->used[i])
+        return;
+    h->used[i] = 0;
+    h->n--;
+    for (j = i;;) {
+        size_t home;
+        j = (j + 1) & mask;
+        if (!h->used[j])
+            break;
+        home = sm__hhash(h->k[j]) & mask;
+        /* the entry at j may move to the hole at i unless its home lies in (i, j] */
+        if (i <= j ? (home > i && home <= j) : (home > i || home <= j))
+            continue;
+        h->k[i] = h->k[j];
+        h->v[i] = h->v[j];
+        h->used[i] = 1;
+        h->used[j] = 0;
+        i = j;
+    }
+}
+
+static void sm__hfree(sm__hmap *h)
+{
+    sm_free(h->k);
+    sm_free(h->v);
+    sm_free(h->used);
+    memset(h, 0, sizeof *h);
+}
+
+static sm__hkey sm__key3(const uint32_t s[3])
+{
+    sm__hkey k = {((uint64_t)s[0] << 32) | s[1], s[2]};
+    return k;
+}
+
+static sm__hkey sm__key2(uint32_t a, uint32_t b)
+{
+    sm__hkey k = {a < b ? a : b, a < b ? b : a};
+    return k;
+}
+
+#define SM__LEVELS 64        /* grid levels; cell size grows 8x per level */
+#define SM__CLAMP 1073741824LL /* cell coordinates are clamped to +-2^30 */
+#define SM__WIND_CACHE 4     /* components whose per-face solid angles are kept */
+
+typedef struct sm__frec {
+    uint32_t s[3], v[3];     /* sorted key; oriented as seen from its tet */
+    uint32_t tet;            /* owning tet */
+    uint32_t alive, stamp, ver;
+    int level;
+    long long clo[3], chi[3];/* registered cell range at its level */
+    double lo[3], hi[3];
+    sm__vec part;            /* crossing partners */
+} sm__frec;
+
+/* a face in a grid cell: its bounding box rounded outward to float (a filter only), bit k
+ * of flags set when this is the face's first cell along axis k, bit 3 for an input face */
+typedef struct sm__centry {
+    uint32_t face, flags;
+    float lo[3], hi[3];
+} sm__centry;
+
+typedef struct sm__cellrec {
+    long long c[3];
+    int level;
+    sm__centry *e;
+    uint32_t n, cap;
+} sm__cellrec;
+
+typedef struct sm__windslot {
+    uint32_t seed, seedver;  /* 0 ver: unused */
+    double *contrib;
+    uint32_t *cver;
+    size_t cap;
+} sm__windslot;
+
+struct sm_validator {
+    int init;
+    uint32_t round, verc;
+    size_t np, ntet, nsurf, cap_np, cap_tet;
+    double *p;               /* previous coordinates */
+    uint32_t *tet;           /* previous tets */
+    unsigned char *inv, *flat, *pfold;
+    double *dih;             /* 6 dihedral angles per tet */
+    sm__vec *ptets;          /* tets around each point (a tet once per occurrence) */
+    uint32_t *pstamp;
+    size_t ninv, nflat, nfoldp;
+    /* boundary faces */
+    sm__frec *f;
+    size_t nf, capf, nalive;
+    sm__vec freelist;
+    sm__hmap fmap;           /* sorted key -> record */
+    sm__hmap nonman;         /* keys of faces used by more than two tets */
+    sm__hmap folded;         /* edges whose fans fold */
+    sm__hmap emap;           /* edge -> index into elist: boundary faces along it */
+    sm__vec *elist;
+    size_t nel, capel;
+    /* grid */
+    double cell[SM__LEVELS];
+    size_t lvl_faces[SM__LEVELS], lvl_dirty[SM__LEVELS];
+    sm__hmap gmap;           /* (level, cell) -> index into cells */
+    sm__cellrec *cells;
+    size_t ncell, capcell;
+    sm__vec lvl_cells[SM__LEVELS];
+    size_t pairs;
+    /* components */
+    int topo_changed;
+    uint32_t *parent;
+    size_t capparent;
+    sm__vec comps;           /* seed record of every component */
+    sm__windslot wind[SM__WIND_CACHE];
+};
+
+sm_status sm_validator_create(sm_validator **out)
+{
+    *out = sm_calloc_array(1, sizeof **out);
+    return *out ? SM_OK : SM_ENOMEM;
+}
+
+/* frees everything V owns and zeroes it: the next check is a full one */
+static void sm__validator_clear(sm_validator *V)
+{
+    for (size_t i = 0; i < V->cap_np && V->ptets; i++)
+        sm_free(V->ptets[i].a);
+    for (size_t i = 0; i < V->nf; i++)
+        sm_free(V->f[i].part.a);
+    for (size_t i = 0; i < V->nel; i++)
+        sm_free(V->elist[i].a);
+    for (size_t i = 0; i < V->ncell; i++)
+        sm_free(V->cells[i].e);
+    for (int l = 0; l < SM__LEVELS; l++)
+        sm_free(V->lvl_cells[l].a);
+    for (int w = 0; w < SM__WIND_CACHE; w++) {
+        sm_free(V->wind[w].contrib);
+        sm_free(V->wind[w].cver);
+    }
+    sm_free(V->p);
+    sm_free(V->tet);
+    sm_free(V->inv);
+    sm_free(V->flat);
+    sm_free(V->pfold);
+    sm_free(V->dih);
+    sm_free(V->ptets);
+    sm_free(V->pstamp);
+    sm_free(V->f);
+    sm_free(V->freelist.a);
+    sm_free(V->elist);
+    sm_free(V->cells);
+    sm_free(V->parent);
+    sm_free(V->comps.a);
+    sm__hfree(&V->fmap);
+    sm__hfree(&V->nonman);
+    sm__hfree(&V->folded);
+    sm__hfree(&V->emap);
+    sm__hfree(&V->gmap);
+    memset(V, 0, sizeof *V);
+}
+
+void sm_validator_destroy(sm_validator *V)
+{
+    if (!V)
+        return;
+    sm__validator_clear(V);
+    sm_free(V);
+}
+
+static const int sm__fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+static const int sm__ed[6][4] = {{0, 1, 2, 3}, {0, 2, 3, 1}, {0, 3, 1, 2},
+                                 {1, 2, 0, 3}, {1, 3, 2, 0}, {2, 3, 0, 1}};
+
+static int sm__grow(void **a, size_t *cap, size_t need, size_t size, int zero)
+{
+    size_t nc = *cap ? *cap : 16;
+    void *x;
+    if (need <= *cap)
+        return 0;
+    while (nc < need)
+        nc *= 2;
+    x = sm_realloc_array(*a, nc, size);
+    if (!x)
+        return -1;
+    if (zero)
+        memset((char *)x + *cap * size, 0, (nc - *cap) * size);
+    *a = x;
+    *cap = nc;
+    return 0;
+}
+
+/* per-point and per-tet arrays for np points and ntet tets */
+static int sm__v_reserve(sm_validator *V, size_t np, size_t ntet)
+{
+    if (np > V->cap_np) {
+        size_t c = V->cap_np, c2 = c, c3 = c, c4 = c;
+        if (sm__grow((void **)&V->p, &c, np, 3 * sizeof(double), 1) ||
+            sm__grow((void **)&V->ptets, &c2, np, sizeof(sm__vec), 1) ||
+            sm__grow((void **)&V->pstamp, &c3, np, sizeof(uint32_t), 1) ||
+            sm__grow((void **)&V->pfold, &c4, np, 1, 1))
+            return -1;
+        V->cap_np = c;
+        /* keep the four capacities equal */
+        if (c2 != c || c3 != c || c4 != c)
+            return -1;
+    }
+    if (ntet > V->cap_tet) {
+        size_t c = V->cap_tet, c2 = c, c3 = c, c4 = c;
+        if (sm__grow((void **)&V->tet, &c, ntet, 4 * sizeof(uint32_t), 0) ||
+            sm__grow((void **)&V->inv, &c2, ntet, 1, 1) ||
+            sm__grow((void **)&V->flat, &c3, ntet, 1, 1) ||
+            sm__grow((void **)&V->dih, &c4, ntet, 6 * sizeof(double), 1))
+            return -1;
+        for (size_t k = V->cap_tet; k < c; k++)
+            V->tet[4 * k] = SM_NO_TET;
+        V->cap_tet = c;
+        if (c2 != c || c3 != c || c4 != c)
+            return -1;
+    }
+    return 0;
+}
+
+static long long sm__cc(double x, double cell)
+{
+    double u = floor(x / cell);
+    if (!(u > -(double)SM__CLAMP))
+        return -SM__CLAMP; /* also NaN */
+    if (u > (double)SM__CLAMP)
+        return SM__CLAMP;
+    return (long long)u;
+}
+
+static sm__hkey sm__cellkey(int level, long long x, long long y, long long z)
+{
+    sm__hkey k = {((uint64_t)(x + SM__CLAMP) << 8) | (uint64_t)level,
+                  ((uint64_t)(y + SM__CLAMP) << 32) | (uint64_t)(z + SM__CLAMP)};
+    return k;
+}
+
+static int sm__grid_add(sm_validator *V, uint32_t r)
+{
+    sm__frec *F = &V->f[r];
+    double ext = 0;
+    int l = 0;
+    for (int k = 0; k < 3; k++)
+        ext = fmax(ext, F->hi[k] - F->lo[k]);
+    while (l < SM__LEVELS - 1 && !(ext <= V->cell[l]))
+        l++;
+    F->level = l;
+    for (int k = 0; k < 3; k++) {
+        F->clo[k] = sm__cc(F->lo[k], V->cell[l]);
+        F->chi[k] = sm__cc(F->hi[k], V->cell[l]);
+    }
+    V->lvl_faces[l]++;
+    for (long long z = F->clo[2]; z <= F->chi[2]; z++)
+        for (long long y = F->clo[1]; y <= F->chi[1]; y++)
+            for (long long x = F->clo[0]; x <= F->chi[0]; x++) {
+                sm__hkey key = sm__cellkey(l, x, y, z);
+                uint32_t *ci = sm__hget(&V->gmap, key), c;
+                if (ci) {
+                    c = *ci;
+                } else {
+                    if (sm__grow((void **)&V->cells, &V->capcell, V->ncell + 1,
+                                 sizeof *V->cells, 0))
+                        return -1;
+                    c = (uint32_t)V->ncell++;
+                    V->cells[c].c[0] = x;
+                    V->cells[c].c[1] = y;
+                    V->cells[c].c[2] = z;
+                    V->cells[c].level = l;
+                    V->cells[c].e = NULL;
+                    V->cells[c].n = V->cells[c].cap = 0;
+                    if (sm__hput(&V->gmap, key, c) || sm__vec_push(&V->lvl_cells[l], c))
+                        return -1;
+                }
+                {
+                    sm__cellrec *C = &V->cells[c];
+                    sm__centry *E;
+                    if (C->n == C->cap) {
+                        uint32_t nc = C->cap ? 2 * C->cap : 4;
+                        sm__centry *a = sm_realloc_array(C->e, nc, sizeof *a);
+                        if (!a)
+                            return -1;
+                        C->e = a;
+                        C->cap = nc;
+                    }
+                    E = &C->e[C->n++];
+                    E->face = r;
+                    E->flags = (uint32_t)(x == F->clo[0]) | (uint32_t)(y == F->clo[1]) << 1 |
+                               (uint32_t)(z == F->clo[2]) << 2 |
+                               (uint32_t)(F->v[0] < V->nsurf && F->v[1] < V->nsurf &&
+                                          F->v[2] < V->nsurf) << 3;
+                    for (int k = 0; k < 3; k++) {
+                        E->lo[k] = (float)F->lo[k];
+                        if ((double)E->lo[k] > F->lo[k])
+                            E->lo[k] = nextafterf(E->lo[k], -INFINITY);
+                        E->hi[k] = (float)F->hi[k];
+                        if ((double)E->hi[k] < F->hi[k])
+                            E->hi[k] = nextafterf(E->hi[k], INFINITY);
+                    }
+                }
+            }
+    return 0;
+}
+
+static void sm__grid_remove(sm_validator *V, uint32_t r)
+{
+    sm__frec *F = &V->f[r];
+    V->lvl_faces[F->level]--;
+    for (long long z = F->clo[2]; z <= F->chi[2]; z++)
+        for (long long y = F->clo[1]; y <= F->chi[1]; y++)
+            for (long long x = F->clo[0]; x <= F->chi[0]; x++) {
+                uint32_t *ci = sm__hget(&V->gmap, sm__cellkey(F->level, x, y, z));
+                if (ci) {
+                    sm__cellrec *C = &V->cells[*ci];
+                    for (uint32_t i = 0; i < C->n; i++)
+                        if (C->e[i].face == r) {
+                            C->e[i] = C->e[--C->n];
+                            break;
+                        }
+                }
+            }
+}
+
+static int sm__edges_add(sm_validator *V, uint32_t r)
+{
+    for (int k = 0; k < 3; k++) {
+        sm__hkey key = sm__key2(V->f[r].v[k], V->f[r].v[(k + 1) % 3]);
+        uint32_t *ei = sm__hget(&V->emap, key), e;
+        if (ei) {
+            e = *ei;
+        } else {
+            if (sm__grow((void **)&V->elist, &V->capel, V->nel + 1, sizeof *V->elist, 0))
+                return -1;
+            e = (uint32_t)V->nel++;
+            memset(&V->elist[e], 0, sizeof V->elist[e]);
+            if (sm__hput(&V->emap, key, e))
+                return -1;
+        }
+        if (sm__vec_push(&V->elist[e], r))
+            return -1;
+    }
+    return 0;
+}
+
+static void sm__edges_remove(sm_validator *V, uint32_t r)
+{
+    for (int k = 0; k < 3; k++) {
+        uint32_t *ei = sm__hget(&V->emap, sm__key2(V->f[r].v[k], V->f[r].v[(k + 1) % 3]));
+        if (ei)
+            sm__vec_remove(&V->elist[*ei], r);
+    }
+}
+
+typedef struct sm__k3 {
+    uint32_t s[3];
+} sm__k3;
+
+static int sm__cmp_double(const void *x, const void *y)
+{
+    double a = *(const double *)x, b = *(const double *)y;
+    return (a > b) - (a < b);
+}
+
+/* removes repeated entries of w 32-bit words each (w = 2 or 3) from keys[0..n), keeping
+ * first occurrences in order; returns the new count, SIZE_MAX when out of memory */
+static size_t sm__dedupe(uint32_t *keys, size_t n, int w)
+{
+    size_t cap = 16, u = 0;
+    uint64_t *ta, *tb;
+    while (cap < 2 * n)
+        cap *= 2;
+    ta = sm_malloc_array(cap, sizeof *ta);
+    tb = sm_malloc_array(cap, sizeof *tb);
+    if (!ta || !tb) {
+        sm_free(ta);
+        sm_free(tb);
+        return SIZE_MAX;
+    }
+    memset(ta, 0xff, cap * sizeof *ta); /* empty: no valid key has an all-ones first word */
+    for (size_t i = 0; i < n; i++) {
+        const uint32_t *x = keys + (size_t)w * i;
+        uint64_t a = ((uint64_t)x[0] << 32) | x[1], b = w == 3 ? x[2] : 0;
+        sm__hkey hk = {a, b};
+        size_t j = sm__hhash(hk) & (cap - 1);
+        while (ta[j] != UINT64_MAX && (ta[j] != a || tb[j] != b))
+            j = (j + 1) & (cap - 1);
+        if (ta[j] != UINT64_MAX)
+            continue;
+        ta[j] = a;
+        tb[j] = b;
+        memmove(keys + (size_t)w * u, x, (size_t)w * sizeof(uint32_t));
+        u++;
+    }
+    sm_free(ta);
+    sm_free(tb);
+    return u;
+}
+
+static int sm__cmp_k2(const void *x, const void *y)
+{
+    const uint32_t *a = x, *b = y;
+    if (a[0] != b[0])
+        return a[0] < b[0] ? -1 : 1;
+    return (a[1] > b[1]) - (a[1] < b[1]);
+}
+
+/* 1 if tet k repeats a point (then it is listed more than once around that point) */
+static int sm__tet_repeats(const uint32_t *tv)
+{
+    return tv[0] == tv[1] || tv[0] == tv[2] || tv[0] == tv[3] || tv[1] == tv[2] ||
+           tv[1] == tv[3] || tv[2] == tv[3];
+}
+
+/* 1 if entry i of point v's tet list is the first occurrence of its tet */
+static int sm__first_occurrence(const sm_validator *V, const sm__vec *l, uint32_t i)
+{
+    uint32_t k = l->a[i];
+    if (!sm__tet_repeats(V->tet + 4 * (size_t)k))
+        return 1;
+    for (uint32_t j = 0; j < i; j++)
+        if (l->a[j] == k)
+            return 0;
+    return 1;
+}
+
+static int sm__less3(const uint32_t *a, const uint32_t *b)
+{
+    for (int k = 0; k < 3; k++)
+        if (a[k] != b[k])
+            return a[k] < b[k];
+    return 0;
+}
+
+/* tests dirty face d against the faces of one grid cell (coordinates c at level lv) */
+static size_t sm__pairs_cell(const sm_validator *V, const sm_tetmesh *m, uint32_t d,
+                             const sm__cellrec *C, const long long qlo[3], uint32_t **out,
+                             size_t *nout, size_t *capout, int *oom)
+{
+    const sm__frec *D = &V->f[d];
+    int surfD = D->v[0] < m->nsurf && D->v[1] < m->nsurf && D->v[2] < m->nsurf;
+    size_t found = 0;
+    for (uint32_t i = 0; i < C->n; i++) {
+        const sm__centry *E = &C->e[i];
+        uint32_t c = E->face;
+        const sm__frec *X;
+        if (D->hi[0] < E->lo[0] || E->hi[0] < D->lo[0] || D->hi[1] < E->lo[1] ||
+            E->hi[1] < D->lo[1] || D->hi[2] < E->lo[2] || E->hi[2] < D->lo[2] || c == d)
+            continue;
+        /* once per pair: in the lowest cell of this level both ranges share */
+        if (!((E->flags & 1) || C->c[0] == qlo[0]) || !((E->flags & 2) || C->c[1] == qlo[1]) ||
+            !((E->flags & 4) || C->c[2] == qlo[2]))
+            continue;
+        if (surfD && (E->flags & 8))
+            continue;
+        X = &V->f[c];
+        if (X->stamp == V->round) {
+            /* both changed: tested once, from the lower (level, index) */
+            if (X->level < D->level || (X->level == D->level && c < d))
+                continue;
+        }
+        if (D->hi[0] < X->lo[0] || X->hi[0] < D->lo[0] || D->hi[1] < X->lo[1] ||
+            X->hi[1] < D->lo[1] || D->hi[2] < X->lo[2] || X->hi[2] < D->lo[2])
+            continue;
+        /* in key order, as the full check calls it (the test is not symmetric for faces
+         * that repeat a point) */
+        if (!(sm__less3(D->s, X->s) ? sm__faces_cross(m, D->v, X->v)
+                                    : sm__faces_cross(m, X->v, D->v)))
+            continue;
+        if (sm__grow((void **)out, capout, *nout + 2, sizeof(uint32_t), 0)) {
+            *oom = 1;
+            return found;
+        }
+        (*out)[(*nout)++] = d;
+        (*out)[(*nout)++] = c;
+        found++;
+    }
+    return found;
+}
+
+/* all crossing partners of dirty face d, appended to out as (d, c) pairs */
+static void sm__pairs_of(const sm_validator *V, const sm_tetmesh *m, uint32_t d, uint32_t **out,
+                         size_t *nout, size_t *capout, int *oom)
+{
+    const sm__frec *D = &V->f[d];
+    for (int l = 0; l < SM__LEVELS && !*oom; l++) {
+        long long qlo[3], qhi[3];
+        double vol = 1;
+        if (V->lvl_faces[l] == 0)
+            continue;
+        /* faces at lower levels find this one themselves unless they are unchanged */
+        if (l < D->level && V->lvl_faces[l] == V->lvl_dirty[l])
+            continue;
+        for (int k = 0; k < 3; k++) {
+            qlo[k] = sm__cc(D->lo[k], V->cell[l]);
+            qhi[k] = sm__cc(D->hi[k], V->cell[l]);
+            vol *= (double)(qhi[k] - qlo[k] + 1);
+        }
+        if (vol <= (double)V->lvl_cells[l].n) {
+            for (long long z = qlo[2]; z <= qhi[2]; z++)
+                for (long long y = qlo[1]; y <= qhi[1]; y++)
+                    for (long long x = qlo[0]; x <= qhi[0]; x++) {
+                        uint32_t *ci = sm__hget(&V->gmap, sm__cellkey(l, x, y, z));
+                        if (ci)
+                            sm__pairs_cell(V, m, d, &V->cells[*ci], qlo, out, nout, capout, oom);
+                    }
+        } else {
+            for (uint32_t i = 0; i < V->lvl_cells[l].n; i++) {
+                const sm__cellrec *C = &V->cells[V->lvl_cells[l].a[i]];
+                int in = 1;
+                for (int k = 0; k < 3 && in; k++)
+                    in = C->c[k] >= qlo[k] && C->c[k] <= qhi[k];
+                if (in)
+                    sm__pairs_cell(V, m, d, C, qlo, out, nout, capout, oom);
+            }
+        }
+    }
+}
+
+static uint32_t sm__find32(uint32_t *parent, uint32_t x)
+{
+    while (parent[x] != x) {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    return x;
+}
+
+/* the point just outside boundary face r where its component's winding number is taken
+ * (as in sm__check_winding); 0 if the face has no area */
+static int sm__wind_point(const sm_tetmesh *m, const sm__frec *x, double q[3])
+{
+    double c[3], n[3], u[3], w[3], len, size;
+    for (int k = 0; k < 3; k++) {
+        const double *p0 = m->p + 3 * (size_t)x->v[0], *p1 = m->p + 3 * (size_t)x->v[1],
+                     *p2 = m->p + 3 * (size_t)x->v[2];
+        c[k] = (p0[k] + p1[k] + p2[k]) / 3.0;
+        u[k] = p1[k] - p0[k];
+        w[k] = p2[k] - p0[k];
+    }
+    n[0] = u[1] * w[2] - u[2] * w[1];
+    n[1] = u[2] * w[0] - u[0] * w[2];
+    n[2] = u[0] * w[1] - u[1] * w[0];
+    len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    size = sqrt(len);
+    if (!(len > 0))
+        return 0;
+    for (int k = 0; k < 3; k++)
+        q[k] = c[k] + 1e-3 * size * n[k] / len;
+    return 1;
+}
+
+sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char *bad_point,
+                             sm_validate_result *res, size_t *pairs_out, size_t max_pairs)
+{
+    sm_status st = SM_ENOMEM;
+    uint32_t *changed = NULL, *dpts = NULL, *found = NULL, *dedges = NULL;
+    sm__k3 *dfaces = NULL;
+    uint32_t *drec = NULL, *rrec = NULL;
+    size_t nch = 0, capch = 0, ndp = 0, capdp = 0, nfound = 0, capfound = 0;
+    size_t nde = 0, capde = 0, ndf = 0, capdf = 0, ndr = 0, capdr = 0, nrr = 0, caprr = 0;
+    unsigned char *efold = NULL;
+    size_t oldnp, oldntet;
+    int oom = 0;
+
+    memset(res, 0, sizeof *res);
+    for (size_t t = 0; t < m->ntet; t++)
+        if (m->tet[4 * t] != SM_NO_TET)
+            for (int k = 0; k < 4; k++)
+                if (m->tet[4 * t + (size_t)k] >= m->np)
+                    return SM_EINVAL;
+    if (m->np >= UINT32_MAX || m->ntet >= UINT32_MAX)
+        return SM_ELIMIT;
+    if (V->init && m->nsurf != V->nsurf)
+        sm__validator_clear(V); /* another kind of mesh: start over */
+    if (!V->init) {
+        V->cell[0] = 0; /* set from the boundary faces below */
+        V->nsurf = m->nsurf;
+        V->init = 1;
+        V->topo_changed = 1;
+    }
+    V->round++;
+    if (V->round == 0)
+        V->round = 1;
+    oldnp = V->np;
+    oldntet = V->ntet;
+    if (sm__v_reserve(V, m->np, m->ntet))
+        goto done;
+
+    /* 1. changed tets: other points, presence, or a moved point */
+    {
+        size_t n = oldntet > m->ntet ? oldntet : m->ntet;
+        for (size_t k = 0; k < n; k++) {
+            const uint32_t *o = V->tet + 4 * k;
+            const uint32_t *t = k < m->ntet ? m->tet + 4 * k : NULL;
+            int op = k < oldntet && o[0] != SM_NO_TET, np2 = t && t[0] != SM_NO_TET, ch = 0;
+            if (op != np2)
+                ch = 1;
+            else if (op) {
+                for (int i = 0; i < 4 && !ch; i++) {
+                    uint32_t q = t[i];
+                    ch = o[i] != q || q >= oldnp ||
+                         memcmp(V->p + 3 * (size_t)q, m->p + 3 * (size_t)q, 3 * sizeof(double));
+                }
+            }
+            if (ch) {
+                if (sm__grow((void **)&changed, &capch, nch + 1, sizeof(uint32_t), 0))
+                    goto done;
+                changed[nch++] = (uint32_t)k;
+            }
+        }
+    }
+    /* 2. remove the old versions */
+    for (size_t i = 0; i < nch; i++) {
+        uint32_t k = changed[i], *o = V->tet + 4 * (size_t)k;
+        if (k >= oldntet || o[0] == SM_NO_TET)
+            continue;
+        V->ninv -= V->inv[k];
+        V->nflat -= V->flat[k];
+        V->inv[k] = V->flat[k] = 0;
+        for (int j = 0; j < 4; j++) {
+            sm__vec_remove(&V->ptets[o[j]], k);
+            if (V->pstamp[o[j]] != V->round) {
+                V->pstamp[o[j]] = V->round;
+                if (sm__grow((void **)&dpts, &capdp, ndp + 1, sizeof(uint32_t), 0))
+                    goto done;
+                dpts[ndp++] = o[j];
+            }
+        }
+        if (sm__grow((void **)&dfaces, &capdf, ndf + 4, sizeof *dfaces, 0) ||
+            sm__grow((void **)&dedges, &capde, 2 * (nde + 6), sizeof(uint32_t), 0))
+            goto done;
+        for (int f2 = 0; f2 < 4; f2++) {
+            for (int c = 0; c < 3; c++)
+                dfaces[ndf].s[c] = o[sm__fv[f2][c]];
+            sm__sort3u(dfaces[ndf++].s);
+        }
+        for (int e = 0; e < 6; e++) {
+            uint32_t a = o[sm__ed[e][0]], b = o[sm__ed[e][1]];
+            dedges[2 * nde] = a < b ? a : b;
+            dedges[2 * nde + 1] = a < b ? b : a;
+            nde++;
+        }
+        o[0] = SM_NO_TET;
+    }
+    /* 3. the new mesh's points and tets */
+    if (m->np)
+        memcpy(V->p, m->p, 3 * m->np * sizeof(double));
+    V->np = m->np;
+    V->ntet = m->ntet;
+    for (size_t i = 0; i < nch; i++) {
+        uint32_t k = changed[i];
+        const uint32_t *t = k < m->ntet ? m->tet + 4 * (size_t)k : NULL;
+        if (!t || t[0] == SM_NO_TET) {
+            V->tet[4 * (size_t)k] = SM_NO_TET;
+            continue;
+        }
+        memcpy(V->tet + 4 * (size_t)k, t, 4 * sizeof(uint32_t));
+        for (int j = 0; j < 4; j++) {
+            if (sm__vec_push(&V->ptets[t[j]], k))
+                goto done;
+            if (V->pstamp[t[j]] != V->round) {
+                V->pstamp[t[j]] = V->round;
+                if (sm__grow((void **)&dpts, &capdp, ndp + 1, sizeof(uint32_t), 0))
+                    goto done;
+                dpts[ndp++] = t[j];
+            }
+        }
+        if (sm__grow((void **)&dfaces, &capdf, ndf + 4, sizeof *dfaces, 0) ||
+            sm__grow((void **)&dedges, &capde, 2 * (nde + 6), sizeof(uint32_t), 0))
+            goto done;
+        for (int f2 = 0; f2 < 4; f2++) {
+            for (int c = 0; c < 3; c++)
+                dfaces[ndf].s[c] = t[sm__fv[f2][c]];
+            sm__sort3u(dfaces[ndf++].s);
+        }
+        for (int e = 0; e < 6; e++) {
+            uint32_t a = t[sm__ed[e][0]], b = t[sm__ed[e][1]];
+            dedges[2 * nde] = a < b ? a : b;
+            dedges[2 * nde + 1] = a < b ? b : a;
+            nde++;
+        }
+    }
+    /* orientation and dihedral angles of the new tets (independent: in parallel) */
+#pragma omp parallel for schedule(dynamic, 256)
+    for (size_t i = 0; i < nch; i++) {
+        uint32_t k = changed[i];
+        const uint32_t *tv = V->tet + 4 * (size_t)k;
+        const double *q0, *q1, *q2, *q3;
+        if (k >= m->ntet || tv[0] == SM_NO_TET)
+            continue;
+        q0 = m->p + 3 * (size_t)tv[0];
+        q1 = m->p + 3 * (size_t)tv[1];
+        q2 = m->p + 3 * (size_t)tv[2];
+        q3 = m->p + 3 * (size_t)tv[3];
+        V->inv[k] = (unsigned char)(sm_orient3d(q0, q1, q2, q3) <= 0);
+        V->flat[k] = (unsigned char)(!V->inv[k] && sm_tet_flat_or_inverted(q0, q1, q2, q3));
+        for (int e = 0; e < 6; e++)
+            V->dih[6 * (size_t)k + (size_t)e] =
+                sm__dihedral(m->p + 3 * (size_t)tv[sm__ed[e][0]], m->p + 3 * (size_t)tv[sm__ed[e][1]],
+                             m->p + 3 * (size_t)tv[sm__ed[e][2]], m->p + 3 * (size_t)tv[sm__ed[e][3]]);
+    }
+    for (size_t i = 0; i < nch; i++) {
+        uint32_t k = changed[i];
+        V->ninv += V->inv[k];
+        V->nflat += V->flat[k];
+    }
+
+    /* 4. faces of changed tets: count their tets, update the boundary records */
+    ndf = sm__dedupe(dfaces ? dfaces->s : NULL, ndf, 3);
+    if (ndf == SIZE_MAX)
+        goto done;
+    for (size_t i = 0; i < ndf; i++) {
+        const uint32_t *s = dfaces[i].s;
+        sm__hkey key;
+        uint32_t *ri, owner = 0, count = 0;
+        int lf = 0;
+        const sm__vec *l0;
+        l0 = &V->ptets[s[0]];
+        for (uint32_t j = 0; j < l0->n; j++) {
+            const uint32_t *tv = V->tet + 4 * (size_t)l0->a[j];
+            if (!sm__first_occurrence(V, l0, j))
+                continue;
+            for (int f2 = 0; f2 < 4; f2++) {
+                uint32_t x[3];
+                for (int c = 0; c < 3; c++)
+                    x[c] = tv[sm__fv[f2][c]];
+                sm__sort3u(x);
+                if (x[0] == s[0] && x[1] == s[1] && x[2] == s[2]) {
+                    count++;
+                    owner = l0->a[j];
+                    lf = f2;
+                }
+            }
+        }
+        key = sm__key3(s);
+        if (count > 2) {
+            if (sm__hput(&V->nonman, key, 1))
+                goto done;
+        } else {
+            sm__hdel(&V->nonman, key);
+        }
+        ri = sm__hget(&V->fmap, key);
+        if (count == 1) {
+            uint32_t r;
+            sm__frec *F;
+            if (ri) {
+                r = *ri;
+                sm__grid_remove(V, r);
+            } else {
+                if (V->freelist.n) {
+                    r = V->freelist.a[--V->freelist.n];
+                } else {
+                    if (sm__grow((void **)&V->f, &V->capf, V->nf + 1, sizeof *V->f, 0))
+                        goto done;
+                    r = (uint32_t)V->nf++;
+                    memset(&V->f[r], 0, sizeof V->f[r]);
+                }
+                if (sm__hput(&V->fmap, key, r))
+                    goto done;
+                V->f[r].alive = 1;
+                V->nalive++;
+                V->topo_changed = 1;
+            }
+            F = &V->f[r];
+            memcpy(F->s, s, sizeof F->s);
+            for (int c = 0; c < 3; c++)
+                F->v[c] = V->tet[4 * (size_t)owner + (size_t)sm__fv[lf][c]];
+            F->tet = owner;
+            for (int k = 0; k < 3; k++) {
+                F->lo[k] = 1e300;
+                F->hi[k] = -1e300;
+                for (int c = 0; c < 3; c++) {
+                    double x = m->p[3 * (size_t)F->v[c] + (size_t)k];
+                    F->lo[k] = fmin(F->lo[k], x);
+                    F->hi[k] = fmax(F->hi[k], x);
+                }
+            }
+            F->ver = ++V->verc;
+            if (!ri && sm__edges_add(V, r))
+                goto done;
+            if (V->cell[0] > 0 && sm__grid_add(V, r))
+                goto done;
+            F->stamp = V->round;
+            if (sm__grow((void **)&drec, &capdr, ndr + 1, sizeof(uint32_t), 0))
+                goto done;
+            drec[ndr++] = r;
+        } else if (ri) {
+            if (sm__grow((void **)&rrec, &caprr, nrr + 1, sizeof(uint32_t), 0))
+                goto done;
+            rrec[nrr++] = *ri;
+            V->f[*ri].stamp = V->round;
+        }
+    }
+    if (!(V->cell[0] > 0)) {
+        /* first check: level-0 cell = the median of the faces' largest bounding-box
+         * extents (larger faces go to the levels above, 8x larger each) */
+        double *ext = sm_malloc_array(ndr ? ndr : 1, sizeof(double));
+        if (!ext)
+            goto done;
+        for (size_t i = 0; i < ndr; i++) {
+            ext[i] = 0;
+            for (int k = 0; k < 3; k++)
+                ext[i] = fmax(ext[i], V->f[drec[i]].hi[k] - V->f[drec[i]].lo[k]);
+        }
+        qsort(ext, ndr, sizeof(double), sm__cmp_double);
+        V->cell[0] = ndr ? ext[ndr / 2] : 1.0;
+        sm_free(ext);
+        if (!(V->cell[0] > 0) || !isfinite(V->cell[0]))
+            V->cell[0] = 1.0;
+        for (int l = 1; l < SM__LEVELS; l++)
+            V->cell[l] = V->cell[l - 1] * 8.0;
+        V->cell[SM__LEVELS - 1] = INFINITY;
+        for (size_t i = 0; i < ndr; i++)
+            if (sm__grid_add(V, drec[i]))
+                goto done;
+    }
+    /* 5. crossing pairs: drop those of changed and removed faces, then test changed faces */
+    for (int pass = 0; pass < 2; pass++) {
+        const uint32_t *list = pass ? rrec : drec;
+        size_t n = pass ? nrr : ndr;
+        for (size_t i = 0; i < n; i++) {
+            sm__frec *F = &V->f[list[i]];
+            for (uint32_t j = 0; j < F->part.n; j++) {
+                sm__vec_remove(&V->f[F->part.a[j]].part, list[i]);
+                V->pairs--;
+            }
+            F->part.n = 0;
+        }
+    }
+    for (size_t i = 0; i < nrr; i++) {
+        uint32_t r = rrec[i];
+        sm__grid_remove(V, r);
+        sm__edges_remove(V, r);
+        sm__hdel(&V->fmap, sm__key3(V->f[r].s));
+        V->f[r].alive = 0;
+        V->f[r].ver = ++V->verc;
+        V->nalive--;
+        V->topo_changed = 1;
+        if (sm__vec_push(&V->freelist, r))
+            goto done;
+    }
+    memset(V->lvl_dirty, 0, sizeof V->lvl_dirty);
+    for (size_t i = 0; i < ndr; i++)
+        V->lvl_dirty[V->f[drec[i]].level]++;
+#pragma omp parallel
+    {
+        uint32_t *mine = NULL;
+        size_t nmine = 0, capmine = 0;
+        int myoom = 0;
+#pragma omp for schedule(dynamic, 64) nowait
+        for (size_t i = 0; i < ndr; i++)
+            sm__pairs_of(V, m, drec[i], &mine, &nmine, &capmine, &myoom);
+#pragma omp critical
+        {
+            if (myoom || sm__grow((void **)&found, &capfound, nfound + nmine + 1,
+                                  sizeof(uint32_t), 0))
+                oom = 1;
+            else if (nmine) {
+                memcpy(found + nfound, mine, nmine * sizeof(uint32_t));
+                nfound += nmine;
+            }
+        }
+        sm_free(mine);
+    }
+    if (oom)
+        goto done;
+    /* a deterministic order of the partner lists, whatever the threads did */
+    if (nfound)
+        qsort(found, nfound / 2, 2 * sizeof(uint32_t), sm__cmp_k2);
+    for (size_t i = 0; i < nfound; i += 2) {
+        if (sm__vec_push(&V->f[found[i]].part, found[i + 1]) ||
+            sm__vec_push(&V->f[found[i + 1]].part, found[i]))
+            goto done;
+        V->pairs++;
+    }
+
+    /* 6. edge fans and point stars around changed tets */
+    nde = sm__dedupe(dedges, nde, 2);
+    if (nde == SIZE_MAX)
+        goto done;
+    efold = sm_calloc_array(nde ? nde : 1, 1);
+    if (!efold)
+        goto done;
+#pragma omp parallel
+    {
+        sm__tedge *fan = NULL;
+        size_t capfan = 0;
+        int myoom = 0;
+#pragma omp for schedule(dynamic, 64)
+        for (size_t i = 0; i < nde; i++) {
+            uint32_t a = dedges[2 * i], b = dedges[2 * i + 1];
+            const sm__vec *la = &V->ptets[a];
+            size_t k = 0;
+            double sum = 0;
+            if (myoom)
+                continue;
+            for (uint32_t j = 0; j < la->n && !myoom; j++) {
+                const uint32_t *tv = V->tet + 4 * (size_t)la->a[j];
+                if (!sm__first_occurrence(V, la, j))
+                    continue;
+                for (int e = 0; e < 6; e++) {
+                    uint32_t x = tv[sm__ed[e][0]], y = tv[sm__ed[e][1]];
+                    if (!((x == a && y == b) || (x == b && y == a)))
+                        continue;
+                    if (sm__grow((void **)&fan, &capfan, k + 1, sizeof *fan, 0)) {
+                        myoom = 1;
+                        break;
+                    }
+                    fan[k].a = a;
+                    fan[k].b = b;
+                    fan[k].c = tv[sm__ed[e][2]];
+                    fan[k].d = tv[sm__ed[e][3]];
+                    fan[k].angle = V->dih[6 * (size_t)la->a[j] + (size_t)e];
+                    sum += fan[k].angle;
+                    k++;
+                }
+            }
+            if (!myoom && k >= 2 && sm__edge_wedges_overlap(m, fan, k, sum))
+                efold[i] = 1;
+        }
+        sm_free(fan);
+        if (myoom) {
+#pragma omp atomic write
+            oom = 1;
+        }
+    }
+    if (oom)
+        goto done;
+    for (size_t i = 0; i < nde; i++) {
+        sm__hkey key = sm__key2(dedges[2 * i], dedges[2 * i + 1]);
+        if (efold[i]) {
+            if (sm__hput(&V->folded, key, 1))
+                goto done;
+        } else {
+            sm__hdel(&V->folded, key);
+        }
+    }
+    for (size_t i = 0; i < ndp; i++) {
+        uint32_t v = dpts[i];
+        double solid = 0;
+        const sm__vec *lv = &V->ptets[v];
+        unsigned char fold;
+        for (uint32_t j = 0; j < lv->n; j++) {
+            const uint32_t *tv = V->tet + 4 * (size_t)lv->a[j];
+            const double *dh = V->dih + 6 * (size_t)lv->a[j];
+            if (!sm__first_occurrence(V, lv, j))
+                continue;
+            for (int c = 0; c < 4; c++) {
+                double sum = 0;
+                if (tv[c] != v)
+                    continue;
+                for (int e = 0; e < 6; e++)
+                    if (sm__ed[e][0] == c || sm__ed[e][1] == c)
+                        sum += dh[e];
+                solid += sum - M_PI;
+            }
+        }
+        fold = (unsigned char)(solid > 4 * M_PI * (1 + 1e-7));
+        V->nfoldp += (size_t)fold - (size_t)V->pfold[v];
+        V->pfold[v] = fold;
+    }
+
+    /* 7. components of the boundary (when it changed) and their winding numbers */
+    if (V->topo_changed) {
+        if (sm__grow((void **)&V->parent, &V->capparent, V->nf ? V->nf : 1, sizeof(uint32_t), 0))
+            goto done;
+        for (size_t r = 0; r < V->nf; r++)
+            V->parent[r] = (uint32_t)r;
+        for (size_t e = 0; e < V->nel; e++) {
+            const sm__vec *l = &V->elist[e];
+            for (uint32_t j = 1; j < l->n; j++) {
+                uint32_t x = sm__find32(V->parent, l->a[j]), y = sm__find32(V->parent, l->a[0]);
+                if (x != y)
+                    V->parent[x] = y;
+            }
+        }
+        /* seed: the face with the smallest sorted key, as the full check takes them */
+        V->comps.n = 0;
+        for (size_t r = 0; r < V->nf; r++) {
+            uint32_t root;
+            if (!V->f[r].alive)
+                continue;
+            root = sm__find32(V->parent, (uint32_t)r);
+            if (root == r) {
+                if (sm__vec_push(&V->comps, (uint32_t)r))
+                    goto done;
+            }
+        }
+        /* seeds[root] computed below through a pass over the records */
+        V->topo_changed = 0;
+    }
+    res->boundary_components = V->comps.n;
+    {
+        /* seed per component: min key among its records */
+        uint32_t *seed = NULL;
+        size_t nc = V->comps.n;
+        if (nc) {
+            seed = sm_malloc_array(V->nf, sizeof(uint32_t));
+            if (!seed)
+                goto done;
+            for (size_t c = 0; c < nc; c++)
+                seed[V->comps.a[c]] = V->comps.a[c];
+            for (size_t r = 0; r < V->nf; r++) {
+                uint32_t root;
+                if (!V->f[r].alive)
+                    continue;
+                root = sm__find32(V->parent, (uint32_t)r);
+                if (sm__less3(V->f[r].s, V->f[seed[root]].s))
+                    seed[root] = (uint32_t)r;
+            }
+        }
+        for (size_t c = 0; c < nc; c++) {
+            uint32_t root = V->comps.a[c], sd = seed[root];
+            const sm__frec *S = &V->f[sd];
+            double q[3], wind = 0;
+            sm__windslot *W = NULL;
+            if (!sm__wind_point(m, S, q))
+                continue;
+            /* the first components keep their faces' solid angles while their seed stays */
+            if (c < SM__WIND_CACHE) {
+                W = &V->wind[c];
+                if (W->seed != sd || W->seedver != S->ver) {
+                    W->seed = sd;
+                    W->seedver = S->ver;
+                    if (W->cap)
+                        memset(W->cver, 0, W->cap * sizeof(uint32_t));
+                }
+            }
+            if (W && W->cap < V->nf) {
+                size_t c1 = W->cap, c2 = W->cap;
+                if (sm__grow((void **)&W->contrib, &c1, V->nf, sizeof(double), 1) ||
+                    sm__grow((void **)&W->cver, &c2, V->nf, sizeof(uint32_t), 1)) {
+                    sm_free(seed);
+                    goto done;
+                }
+                W->cap = c1;
+            }
+            for (size_t r = 0; r < V->nf; r++) {
+                const sm__frec *F = &V->f[r];
+                if (!F->alive)
+                    continue;
+                if (W) {
+                    if (W->cver[r] != F->ver) {
+                        W->contrib[r] = sm__solid_angle(q, m->p + 3 * (size_t)F->v[0],
+                                                        m->p + 3 * (size_t)F->v[1],
+                                                        m->p + 3 * (size_t)F->v[2]);
+                        W->cver[r] = F->ver;
+                    }
+                    wind += W->contrib[r];
+                } else {
+                    wind += sm__solid_angle(q, m->p + 3 * (size_t)F->v[0],
+                                            m->p + 3 * (size_t)F->v[1], m->p + 3 * (size_t)F->v[2]);
+                }
+            }
+            wind /= 4.0 * M_PI;
+            if (fabs(wind) < 0.5)
+                continue;
+            res->wrapped_components++;
+            if (bad_point)
+                for (size_t r = 0; r < V->nf; r++)
+                    if (V->f[r].alive && sm__find32(V->parent, (uint32_t)r) == root)
+                        for (int k = 0; k < 3; k++)
+                            if (V->f[r].v[k] >= m->nsurf)
+                                bad_point[V->f[r].v[k]] = 1;
+        }
+        sm_free(seed);
+    }
+
+    /* 8. the result */
+    res->boundary_faces = V->nalive;
+    res->inverted_tets = V->ninv;
+    res->flat_tets = V->nflat;
+    res->crossing_pairs = V->pairs;
+    res->nonmanifold_faces = V->nonman.n;
+    res->folded_edges = V->folded.n;
+    res->folded_points = V->nfoldp;
+    {
+        size_t out = 0;
+        int first = 1;
+        if (V->pairs)
+            for (size_t r = 0; r < V->nf; r++) {
+                const sm__frec *F = &V->f[r];
+                if (!F->alive || !F->part.n)
+                    continue;
+                for (uint32_t j = 0; j < F->part.n; j++) {
+                    const sm__frec *G = &V->f[F->part.a[j]];
+                    if (F->part.a[j] < r)
+                        continue;
+                    if (first) {
+                        for (int k = 0; k < 3; k++)
+                            res->first_crossing[k] = (m->p[3 * (size_t)F->v[0] + (size_t)k] +
+                                                      m->p[3 * (size_t)G->v[0] + (size_t)k]) * 0.5;
+                        first = 0;
+                    }
+                    if (pairs_out && out < max_pairs) {
+                        pairs_out[2 * out] = F->tet;
+                        pairs_out[2 * out + 1] = G->tet;
+                        out++;
+                    }
+                }
+                if (bad_point)
+                    for (int c = 0; c < 3; c++)
+                        if (F->v[c] >= m->nsurf)
+                            bad_point[F->v[c]] = 1;
+            }
+    }
+    if (bad_point) {
+        if (V->ninv + V->nflat)
+            for (size_t k = 0; k < m->ntet; k++)
+                if (V->inv[k] || V->flat[k])
+                    for (int j = 0; j < 4; j++)
+                        if (V->tet[4 * k + (size_t)j] >= m->nsurf)
+                            bad_point[V->tet[4 * k + (size_t)j]] = 1;
+        if (V->folded.n)
+            for (size_t i = 0; i < V->folded.cap; i++)
+                if (V->folded.used[i]) {
+                    uint32_t a = (uint32_t)V->folded.k[i].a, b = (uint32_t)V->folded.k[i].b;
+                    if (a >= m->nsurf) bad_point[a] = 1;
+                    if (b >= m->nsurf) bad_point[b] = 1;
+                }
+        if (V->nfoldp)
+            for (size_t v = m->nsurf; v < m->np; v++)
+                if (V->pfold[v])
+                    bad_point[v] = 1;
+    }
+    st = SM_OK;
+done:
+    sm_free(changed);
+    sm_free(dpts);
+    sm_free(found);
+    sm_free(dedges);
+    sm_free(dfaces);
+    sm_free(drec);
+    sm_free(rrec);
+    sm_free(efold);
+    if (st != SM_OK)
+        sm__validator_clear(V); /* the state may be half updated: the next check starts over */
     return st;
 }

@@ -29,4 +29,22 @@ typedef struct sm_validate_result {
 sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
                             sm_validate_result *res, size_t *pairs_out, size_t max_pairs);
 
+/* Incremental validation of a sequence of meshes in which point i and tet k keep their
+ * meaning from one mesh to the next (a point may move, a tet may get other points or be
+ * absent: first index SM_NO_TET). The first check is a full validation; later ones redo only
+ * what the changed points and tets touch: their orientations, the boundary faces they own
+ * and the face pairs those faces take part in (a multi-level grid over the boundary faces
+ * finds every pair whose bounding boxes meet), the edge fans and point stars around them,
+ * and the winding numbers (cached per face, so only changed faces are summed anew). The
+ * counts and flags equal those of sm_validate_shell() on the same mesh (the winding number
+ * is summed in another order, which matters only for a point on a boundary face); the
+ * crossing pairs in pairs_out may come in another order. Tets with an absent first index are
+ * skipped; other indices must be below np (else SM_EINVAL). */
+#define SM_NO_TET UINT32_MAX
+typedef struct sm_validator sm_validator;
+sm_status sm_validator_create(sm_validator **out);
+void sm_validator_destroy(sm_validator *v);
+sm_status sm_validator_check(sm_validator *v, const sm_tetmesh *m, unsigned char *bad_point,
+                             sm_validate_result *res, size_t *pairs_out, size_t max_pairs);
+
 #endif

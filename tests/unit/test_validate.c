@@ -3,6 +3,11 @@
 #include "core/makevalid.h"
 #include "core/predicates.h"
 #include "core/validate.h"
+#include "core/alloc.h"
+#include "core/shell.h"
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
 
 static void test_orient3d_signs(void)
 {
@@ -178,6 +183,191 @@ static void test_makevalid_octahedron(void)
     sm_mesh_destroy(s);
 }
 
+/* UV sphere of radius 1, outward (nlat rings between the poles, nlon segments). */
+static sm_mesh *uv_sphere(int nlat, int nlon)
+{
+    sm_mesh *m = NULL;
+    size_t nv = (size_t)(nlat - 1) * (size_t)nlon + 2, nt = 2 * (size_t)nlon * (size_t)(nlat - 1), t = 0;
+    REQUIRE(sm_mesh_create(nv, nt, &m) == SM_OK);
+    m->v[2] = 1;
+    m->v[3 * (nv - 1) + 2] = -1;
+    for (int i = 1; i < nlat; i++)
+        for (int j = 0; j < nlon; j++) {
+            double th = M_PI * i / nlat, ph = 2 * M_PI * j / nlon;
+            double *x = m->v + 3 * (1 + (size_t)(i - 1) * (size_t)nlon + (size_t)j);
+            x[0] = sin(th) * cos(ph);
+            x[1] = sin(th) * sin(ph);
+            x[2] = cos(th);
+        }
+#define RING(i, j) ((uint32_t)(1 + (size_t)((i) - 1) * (size_t)nlon + (size_t)(((j) + nlon) % nlon)))
+    for (int j = 0; j < nlon; j++) {
+        uint32_t *f = m->t + 3 * t++;
+        f[0] = 0; f[1] = RING(1, j); f[2] = RING(1, j + 1);
+        f = m->t + 3 * t++;
+        f[0] = (uint32_t)(nv - 1); f[1] = RING(nlat - 1, j + 1); f[2] = RING(nlat - 1, j);
+    }
+    for (int i = 1; i < nlat - 1; i++)
+        for (int j = 0; j < nlon; j++) {
+            uint32_t *f = m->t + 3 * t++;
+            f[0] = RING(i, j); f[1] = RING(i + 1, j); f[2] = RING(i + 1, j + 1);
+            f = m->t + 3 * t++;
+            f[0] = RING(i, j); f[1] = RING(i + 1, j + 1); f[2] = RING(i, j + 1);
+        }
+#undef RING
+    REQUIRE(t == nt);
+    return m;
+}
+
+static uint64_t rng_state = 88172645463325252ULL;
+static double rnd(void)
+{
+    rng_state ^= rng_state << 13;
+    rng_state ^= rng_state >> 7;
+    rng_state ^= rng_state << 17;
+    return (double)(rng_state >> 11) / 9007199254740992.0;
+}
+
+/* The full check of m with absent tets (first index SM_NO_TET) left out. */
+static void full_check(const sm_tetmesh *m, unsigned char *bad, sm_validate_result *vr)
+{
+    sm_tetmesh *c = NULL;
+    size_t n = 0;
+    for (size_t k = 0; k < m->ntet; k++)
+        n += m->tet[4 * k] != SM_NO_TET;
+    REQUIRE(sm_tetmesh_create(m->np, n, &c) == SM_OK);
+    memcpy(c->p, m->p, 3 * m->np * sizeof(double));
+    c->nsurf = m->nsurf;
+    n = 0;
+    for (size_t k = 0; k < m->ntet; k++)
+        if (m->tet[4 * k] != SM_NO_TET)
+            memcpy(c->tet + 4 * n++, m->tet + 4 * k, 4 * sizeof(uint32_t));
+    memset(bad, 0, m->np);
+    REQUIRE(sm_validate_shell(c, bad, vr, NULL, 0) == SM_OK);
+    sm_tetmesh_destroy(c);
+}
+
+/* The incremental validator agrees with a full validation after random local moves of inner
+ * points (small and large: crossings, inversions and folds come and go), removed and
+ * restored tets, and welds (a point replaced by its neighbour in some tets). */
+static void test_validator_incremental(void)
+{
+    sm_mesh *s = uv_sphere(14, 24);
+    sm_extrusion *e = NULL;
+    sm_tetmesh *tm = NULL;
+    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0};
+    sm_validator *val = NULL;
+    uint32_t *orig = NULL;
+    unsigned char *bi, *bf;
+    int nonzero = 0, valid_seen = 0;
+    REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
+    for (size_t i = 0; i < s->nv; i++) {
+        for (int k = 0; k < 3; k++)
+            e->dir[3 * i + (size_t)k] = -s->v[3 * i + (size_t)k];
+        e->len[i] = 0.3;
+    }
+    REQUIRE(sm_shell_build(s, e, &o, &tm, NULL, NULL, NULL) == SM_OK);
+    REQUIRE(sm_validator_create(&val) == SM_OK);
+    bi = calloc(tm->np, 1);
+    bf = calloc(tm->np, 1);
+    orig = malloc(4 * tm->ntet * sizeof(uint32_t));
+    REQUIRE(bi && bf && orig);
+    memcpy(orig, tm->tet, 4 * tm->ntet * sizeof(uint32_t));
+    for (int it = 0; it < 60; it++) {
+        sm_validate_result ri, rf;
+        if (it > 0) {
+            /* a local change around a random inner point */
+            size_t c = tm->nsurf + (size_t)(rnd() * (double)(tm->np - tm->nsurf));
+            double amp = it % 3 == 0 ? 0.6 : 0.05, cpos[3];
+            memcpy(cpos, tm->p + 3 * c, sizeof cpos);
+            for (size_t q = tm->nsurf; q < tm->np; q++) {
+                double d2 = 0;
+                for (int k = 0; k < 3; k++)
+                    d2 += (tm->p[3 * q + (size_t)k] - cpos[k]) * (tm->p[3 * q + (size_t)k] - cpos[k]);
+                if (d2 < 0.09 && rnd() < 0.7)
+                    for (int k = 0; k < 3; k++)
+                        tm->p[3 * q + (size_t)k] += amp * (rnd() - 0.5);
+            }
+            for (size_t k = 0; k < tm->ntet; k++) {
+                double r = rnd();
+                if (r < 0.01)
+                    tm->tet[4 * k] = SM_NO_TET;               /* removed */
+                else if (r < 0.05 && tm->tet[4 * k] == SM_NO_TET)
+                    memcpy(tm->tet + 4 * k, orig + 4 * k, 4 * sizeof(uint32_t)); /* back */
+                else if (r < 0.052 && tm->tet[4 * k] != SM_NO_TET)
+                    tm->tet[4 * k + 3] = tm->tet[4 * ((k + 1) % tm->ntet) + 3]; /* "weld" */
+            }
+            if (it % 10 == 0) /* now and then everything back where it was: valid again */
+                memcpy(tm->tet, orig, 4 * tm->ntet * sizeof(uint32_t));
+        }
+        memset(bi, 0, tm->np);
+        REQUIRE(sm_validator_check(val, tm, bi, &ri, NULL, 0) == SM_OK);
+        full_check(tm, bf, &rf);
+        CHECK_EQ(ri.boundary_faces, rf.boundary_faces);
+        CHECK_EQ(ri.inverted_tets, rf.inverted_tets);
+        CHECK_EQ(ri.flat_tets, rf.flat_tets);
+        CHECK_EQ(ri.crossing_pairs, rf.crossing_pairs);
+        CHECK_EQ(ri.nonmanifold_faces, rf.nonmanifold_faces);
+        CHECK_EQ(ri.boundary_components, rf.boundary_components);
+        CHECK_EQ(ri.wrapped_components, rf.wrapped_components);
+        CHECK_EQ(ri.folded_edges, rf.folded_edges);
+        CHECK_EQ(ri.folded_points, rf.folded_points);
+        CHECK(memcmp(bi, bf, tm->np) == 0);
+        nonzero += ri.crossing_pairs > 0 && ri.inverted_tets > 0;
+        valid_seen += ri.crossing_pairs == 0 && ri.inverted_tets == 0 && ri.folded_edges == 0;
+    }
+    CHECK(nonzero > 5);   /* the moves did make the shell invalid */
+    CHECK(valid_seen > 0);
+    free(bi);
+    free(bf);
+    free(orig);
+    sm_validator_destroy(val);
+    sm_tetmesh_destroy(tm);
+    sm_extrusion_destroy(e);
+    sm_mesh_destroy(s);
+}
+
+/* Out of memory at every allocation of a check: an error, no leak, and the next check (full
+ * again) agrees with sm_validate_shell. */
+static void test_validator_oom(void)
+{
+    sm_mesh *s = uv_sphere(6, 8);
+    sm_extrusion *e = NULL;
+    sm_tetmesh *tm = NULL;
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0};
+    REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
+    for (size_t i = 0; i < s->nv; i++) {
+        for (int k = 0; k < 3; k++)
+            e->dir[3 * i + (size_t)k] = -s->v[3 * i + (size_t)k];
+        e->len[i] = 0.5;
+    }
+    REQUIRE(sm_shell_build(s, e, &o, &tm, NULL, NULL, NULL) == SM_OK);
+    for (unsigned long n = 1; n < 400; n++) {
+        sm_validator *val = NULL;
+        sm_validate_result ri, rf;
+        unsigned char bi[512] = {0}, bf[512];
+        sm_status st;
+        REQUIRE(tm->np <= sizeof bi);
+        REQUIRE(sm_validator_create(&val) == SM_OK);
+        sm_alloc_fail_after(n);
+        st = sm_validator_check(val, tm, bi, &ri, NULL, 0);
+        sm_alloc_fail_after(0);
+        CHECK(st == SM_OK || st == SM_ENOMEM);
+        memset(bi, 0, sizeof bi);
+        REQUIRE(sm_validator_check(val, tm, bi, &ri, NULL, 0) == SM_OK);
+        full_check(tm, bf, &rf);
+        CHECK_EQ(ri.boundary_faces, rf.boundary_faces);
+        CHECK_EQ(ri.folded_points, rf.folded_points);
+        CHECK(memcmp(bi, bf, tm->np) == 0);
+        sm_validator_destroy(val);
+        if (st == SM_OK)
+            break;
+    }
+    sm_tetmesh_destroy(tm);
+    sm_extrusion_destroy(e);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("validate", T(test_orient3d_signs), T(test_orient3d_exact_fallback),
           T(test_segment_crossing), T(test_validate_two_tets),
-          T(test_validate_folded_edge), T(test_makevalid_octahedron))
+          T(test_validate_folded_edge), T(test_makevalid_octahedron),
+          T(test_validator_incremental), T(test_validator_oom))
