@@ -712,7 +712,7 @@ static int32_t descend(const sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A,
  * neighbours, descend from the best (always on the first pass, else only after a change).
  * Returns 1 if the node's triangle changed, after marking its neighbours dirty. */
 static int refine_node(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A, uint8_t *dirty,
-                       const ptrdiff_t off26[26], int i, int j, int k, int first)
+                       int i, int j, int k, int first)
 {
     const float band2 = (float)(SDF_BAND * SDF_BAND);
     size_t q = node_index(c, i, j, k);
@@ -729,21 +729,33 @@ static int refine_node(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A, uint8
             interior = 2;   /* all 6 axis neighbours agree: see the descent below */
     }
     if (interior == 1) {
-        uint32_t any = 0;
-        for (x = 0; x < 26; x++)
-            any |= (uint32_t)c->tri[(ptrdiff_t)q + off26[x]] ^ (uint32_t)t0;
-        if (any)
-            for (x = 0; x < 26; x++) {
-                int32_t u = c->tri[(ptrdiff_t)q + off26[x]];
-                int y;
-                if (u == t0)
-                    continue;
-                u = TRI_ID(u);
-                for (y = 0; y < nc && cand[y] != u; y++)
-                    ;
-                if (y == nc)
-                    cand[nc++] = u;
-            }
+        /* distinct neighbour triangles other than ours, in one pass over the 26 (runs of
+         * equal values are common: compare with the last one seen first) */
+        const ptrdiff_t sy = c->nx, sz = (ptrdiff_t)c->nx * c->ny;
+        const int32_t *tq = c->tri + q - 1;
+        int32_t nb[27], diff[27], last = t0;
+        int nd = 0;
+        /* the 3 x 3 rows of the neighbourhood (the centre is t0 itself), then the values
+         * that differ from ours, without branches */
+        for (dk = -1; dk <= 1; dk++)
+            for (dj = -1; dj <= 1; dj++)
+                memcpy(nb + 3 * (3 * (dk + 1) + dj + 1), tq + dj * sy + dk * sz, 3 * sizeof *nb);
+        for (x = 0; x < 27; x++) {
+            diff[nd] = nb[x];
+            nd += nb[x] != t0;
+        }
+        for (x = 0; x < nd; x++) {
+            int32_t u = diff[x];
+            int y;
+            if (u == last)
+                continue;
+            last = u;
+            u = TRI_ID(u);
+            for (y = 0; y < nc && cand[y] != u; y++)
+                ;
+            if (y == nc)
+                cand[nc++] = u;
+        }
     } else if (interior == 0) {
         for (dk = k > 0 ? -1 : 0; dk <= (k < c->nz - 1 ? 1 : 0); dk++)
             for (dj = j > 0 ? -1 : 0; dj <= (j < c->ny - 1 ? 1 : 0); dj++)
@@ -771,19 +783,23 @@ static int refine_node(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A, uint8
             bf = f;
         }
     }
-    /* first pass: descend everywhere except where all 6 axis neighbours share our triangle
-     * (there the sweeps' answer stands: it is wrong at well under 0.1 % of such nodes, and
-     * then by far less than the tolerance); later passes: only after an improvement */
-    if ((first && interior != 2) || best < (double)c->d2[q]) {
+    {
         /* a neighbour's triangle sharing no vertex with ours marks a medial zone, where
          * distinct surface parts compete and the wider descent is worth its cost */
         const uint32_t *bv = c->m->t + 3 * (size_t)bt;
-        int wide = 0;
+        int wide = 0, go;
         for (x = 0; x < nc && !wide; x++) {
             const uint32_t *uv = c->m->t + 3 * (size_t)cand[x];
             wide = !tri_has(uv, bv[0]) && !tri_has(uv, bv[1]) && !tri_has(uv, bv[2]);
         }
-        bt = descend(c, T, A, p, bt, bf, &best, &bf, wide);
+        /* first pass: descend except where all 6 axis neighbours share our triangle (there
+         * the sweeps' answer stands: it is wrong at well under 0.1 % of such nodes, and then
+         * by far less than the tolerance) or where the closest point is inside our face and
+         * no neighbour's triangle is nearer or far away on the surface; later passes: only
+         * after an improvement */
+        go = best < (double)c->d2[q] || (first && interior != 2 && (wide || bf != FEAT_FACE));
+        if (go)
+            bt = descend(c, T, A, p, bt, bf, &best, &bf, wide);
     }
     /* compare as stored: ties between triangles sharing the closest vertex must not flip
      * back and forth through rounding */
@@ -811,16 +827,9 @@ static sm_status refine_stage(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A
                               uint8_t *dirty, int *passes)
 {
     const float band2 = (float)(SDF_BAND * SDF_BAND);
-    const ptrdiff_t sy = c->nx, sz = (ptrdiff_t)c->nx * c->ny;
-    ptrdiff_t off26[26];
     atomic_int stop = 0;
-    int pass, n = 0, di, dj, dk;
+    int pass;
     long li;
-    for (dk = -1; dk <= 1; dk++)
-        for (dj = -1; dj <= 1; dj++)
-            for (di = -1; di <= 1; di++)
-                if (di || dj || dk)
-                    off26[n++] = di + dj * sy + dk * sz;
 #pragma omp parallel for schedule(static) num_threads(c->threads)
     for (li = 0; li < (long)c->nnodes; li++)
         dirty[li] = c->d2[li] > band2;
@@ -842,7 +851,7 @@ static sm_status refine_stage(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A
                         if (!drow[i])
                             continue;
                         dirty[node_index(c, i, j, (int)k)] = 0;
-                        changed += refine_node(c, T, A, dirty, off26, i, j, (int)k, pass == 0);
+                        changed += refine_node(c, T, A, dirty, i, j, (int)k, pass == 0);
                     }
                 }
             }
