@@ -244,12 +244,14 @@ for l in open('$TMP/sdf.out'):
     m = re.search(r'(\d+)\s*x\s*(\d+)\s*x\s*(\d+)\s+([0-9.]+)(\s+[0-9.]+)?', l)
     if m and not l.startswith('mesh'):
         a, b, c, s, u = m.groups()
-        print(int(a) * int(b) * int(c), s, (u or 'null').strip()); break")
+        st = re.search(r'\|\s*([0-9.]+)\s+([0-9.]+)\s+([0-9.]+)\s+([0-9.]+)\s*\|', l)
+        print(int(a) * int(b) * int(c), s, (u or 'null').strip(),
+              '[%s]' % ','.join(st.groups()) if st else 'null'); break")
                 set -- $line
                 emit "$(jq -cn --arg mesh "$name" --argjson n "$n" --argjson nodes "$1" \
-                    --argjson s "$2" --argjson u "$3" --argjson rss "$RSS" \
+                    --argjson s "$2" --argjson u "$3" --argjson st "$4" --argjson rss "$RSS" \
                     '{kind: "ours_sdf", key: [$mesh, $n], nodes: $nodes, seconds: $s,
-                      cpu_seconds: $u, rss_mb: ($rss / 1024)}')"
+                      cpu_seconds: $u, stage_cpu: $st, rss_mb: ($rss / 1024)}')"
                 continue
             fi
             say "bench_sdf $name N=$n failed: $(head -c 300 "$TMP/sdf.err")"

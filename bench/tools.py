@@ -4,6 +4,7 @@ midpoint subdivision, medians of raw result lines, and the Markdown tables.
 Usage: tools.py subdivide IN.obj OUT.obj LEVELS | convert IN.obj OUT.{stl,off} |
        tetvol FILE.msh | report RAW.jsonl [OUT.md]"""
 import json
+import os
 import statistics
 import sys
 
@@ -257,10 +258,16 @@ def key_ratios(recs, summ, meta):
                           max(x[2] for x in rs), min(x[3] for x in rs), max(x[3] for x in rs)))
     b = osdf.get(('bunny', 256))
     if b:
-        out.append('- Bunny at N = 256: our field %.2f s for %s nodes = %.1f M nodes/s (issue 8 '
-                   'target: 10 M/s, about 1.7 s); peak memory %.0f MB (%s).'
-                   % (b[0]['seconds'], '{:,}'.format(b[0]['nodes']),
-                      b[0]['nodes'] / b[0]['seconds'] / 1e6, b[0].get('rss_mb') or 0,
+        stc = b[0].get('stage_cpu')
+        out.append('- Bunny at N = 256: our field %.2f s wall (%s s cpu) for %s nodes = %.1f M '
+                   'nodes/s, %.1f M/s counted as 256^3 nodes (issue 8 target: 10 M/s of '
+                   '256^3, about 1.7 s on 2 threads)%s; peak memory %.0f MB (%s).'
+                   % (b[0]['seconds'], fmt(b[0].get('cpu_seconds')),
+                      '{:,}'.format(b[0]['nodes']),
+                      b[0]['nodes'] / b[0]['seconds'] / 1e6, 256 ** 3 / b[0]['seconds'] / 1e6,
+                      '; cpu per stage: band %.2f, sweeps %.2f, refinement %.2f, sign %.2f s'
+                      % tuple(stc) if stc and len(stc) == 4 else '',
+                      b[0].get('rss_mb') or 0,
                       meta.get('ours_sdf_source', '?').split(';')[0].split(' (')[0]))
     nmax = max((k[2] for k in summ), default=None)
     mem = [(k[0], k[1], sm['rss']) for k, sm in summ.items() if sm and k[2] == nmax]
@@ -466,6 +473,16 @@ def cmd_report(raw, out_path=None):
     md.append('')
     md.append('\nPeak memory of the VDB process includes about 40 MB of OpenVDB/TBB/Boost '
               'libraries and the mesh; `grid_mb` in the raw results is the grid alone.\n')
+    srows = [[mesh, n, fmt(runs[0]['seconds']), fmt(runs[0].get('cpu_seconds'))] +
+             [fmt(x) for x in runs[0]['stage_cpu']] for (mesh, n), runs in osdf.items()
+             if runs[0].get('stage_cpu') and len(runs[0]['stage_cpu']) == 4]
+    if srows:
+        md.append('Where our field\'s time goes (bench_sdf, CPU seconds of all threads per '
+                  'stage: exact distances in the band, the axis sweeps of closest-triangle ids, '
+                  'the refinement to a fixpoint, the sign by ray parity):\n')
+        md.append(table(['mesh', 'N', 'wall s', 'cpu s', 'band', 'sweeps', 'refinement',
+                         'sign'], srows, ['l'] + ['r'] * 7))
+        md.append('')
 
     # 3. scaling
     sc = group(recs, 'scale')
@@ -545,6 +562,10 @@ def cmd_report(raw, out_path=None):
         md.append('')
 
     md[header_end:header_end] = key_ratios(recs, summ, meta)
+    # the hand-written reading of the numbers (profiles, before/after), kept with the bench
+    an = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'analysis.md')
+    if os.path.exists(an):
+        md.append('\n' + open(an).read().rstrip('\n'))
     text = '\n'.join(md) + '\n'
     sys.stdout.write(text)
     if out_path:
