@@ -821,6 +821,7 @@ typedef struct sm__centry {
 typedef struct sm__cellrec {
     long long c[3];
     int level;
+    uint32_t at;             /* position in its level's list of cells */
     sm__centry *e;
     uint32_t n, cap;
 } sm__cellrec;
@@ -859,6 +860,7 @@ struct sm_validator {
     sm__hmap gmap;           /* (level, cell) -> index into cells */
     sm__cellrec *cells;
     size_t ncell, capcell;
+    sm__vec cellfree;        /* cell records no grid cell uses */
     sm__vec lvl_cells[SM__LEVELS];
     size_t pairs;
     /* components */
@@ -888,6 +890,7 @@ static void sm__validator_clear(sm_validator *V)
         sm_free(V->cells[i].e);
     for (int l = 0; l < SM__LEVELS; l++)
         sm_free(V->lvl_cells[l].a);
+    sm_free(V->cellfree.a);
     for (int w = 0; w < SM__WIND_CACHE; w++) {
         sm_free(V->wind[w].contrib);
         sm_free(V->wind[w].cver);
@@ -1015,16 +1018,22 @@ static int sm__grid_add(sm_validator *V, uint32_t r)
                 if (ci) {
                     c = *ci;
                 } else {
-                    if (sm__grow((void **)&V->cells, &V->capcell, V->ncell + 1,
-                                 sizeof *V->cells, 0))
-                        return -1;
-                    c = (uint32_t)V->ncell++;
+                    if (V->cellfree.n) {
+                        c = V->cellfree.a[--V->cellfree.n];
+                    } else {
+                        if (sm__grow((void **)&V->cells, &V->capcell, V->ncell + 1,
+                                     sizeof *V->cells, 0))
+                            return -1;
+                        c = (uint32_t)V->ncell++;
+                        V->cells[c].e = NULL;
+                        V->cells[c].cap = 0;
+                    }
                     V->cells[c].c[0] = x;
                     V->cells[c].c[1] = y;
                     V->cells[c].c[2] = z;
                     V->cells[c].level = l;
-                    V->cells[c].e = NULL;
-                    V->cells[c].n = V->cells[c].cap = 0;
+                    V->cells[c].n = 0;
+                    V->cells[c].at = V->lvl_cells[l].n;
                     if (sm__hput(&V->gmap, key, c) || sm__vec_push(&V->lvl_cells[l], c))
                         return -1;
                 }
@@ -1065,14 +1074,24 @@ static void sm__grid_remove(sm_validator *V, uint32_t r)
     for (long long z = F->clo[2]; z <= F->chi[2]; z++)
         for (long long y = F->clo[1]; y <= F->chi[1]; y++)
             for (long long x = F->clo[0]; x <= F->chi[0]; x++) {
-                uint32_t *ci = sm__hget(&V->gmap, sm__cellkey(F->level, x, y, z));
+                sm__hkey key = sm__cellkey(F->level, x, y, z);
+                uint32_t *ci = sm__hget(&V->gmap, key);
                 if (ci) {
-                    sm__cellrec *C = &V->cells[*ci];
+                    uint32_t c = *ci;
+                    sm__cellrec *C = &V->cells[c];
                     for (uint32_t i = 0; i < C->n; i++)
                         if (C->e[i].face == r) {
                             C->e[i] = C->e[--C->n];
                             break;
                         }
+                    if (C->n == 0 && sm__vec_push(&V->cellfree, c) == 0) {
+                        /* an empty cell goes (faces move through space round by round) */
+                        sm__vec *L = &V->lvl_cells[C->level];
+                        uint32_t last = L->a[--L->n];
+                        L->a[C->at] = last;
+                        V->cells[last].at = C->at;
+                        sm__hdel(&V->gmap, key);
+                    }
                 }
             }
 }
@@ -1126,8 +1145,8 @@ static size_t sm__dedupe(uint32_t *keys, size_t n, int w)
     while (cap < 2 * n)
         cap *= 2;
     ta = sm_malloc_array(cap, sizeof *ta);
-    tb = sm_malloc_array(cap, sizeof *tb);
-    if (!ta || !tb) {
+    tb = w == 3 ? sm_malloc_array(cap, sizeof *tb) : NULL; /* w = 2: the key is one word */
+    if (!ta || (w == 3 && !tb)) {
         sm_free(ta);
         sm_free(tb);
         return SIZE_MAX;
@@ -1138,12 +1157,13 @@ static size_t sm__dedupe(uint32_t *keys, size_t n, int w)
         uint64_t a = ((uint64_t)x[0] << 32) | x[1], b = w == 3 ? x[2] : 0;
         sm__hkey hk = {a, b};
         size_t j = sm__hhash(hk) & (cap - 1);
-        while (ta[j] != UINT64_MAX && (ta[j] != a || tb[j] != b))
+        while (ta[j] != UINT64_MAX && (ta[j] != a || (tb && tb[j] != b)))
             j = (j + 1) & (cap - 1);
         if (ta[j] != UINT64_MAX)
             continue;
         ta[j] = a;
-        tb[j] = b;
+        if (tb)
+            tb[j] = b;
         memmove(keys + (size_t)w * u, x, (size_t)w * sizeof(uint32_t));
         u++;
     }
