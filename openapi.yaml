@@ -879,10 +879,12 @@ components:
           type: integer
           minimum: 0
           maximum: 5
-          default: 3
+          default: 2
           description: |
             `potential`: subdivisions of the icosahedron whose vertices are the ray
-            directions, 10 4^k + 2 rays per gradient evaluation (3: the report's 642).
+            directions, 10 4^k + 2 rays per gradient evaluation (default 2: 162
+            directions; 3 is the report's 642, the same fill on the test meshes for 4 times
+            the rays).
         step:
           type: number
           exclusiveMinimum: 0

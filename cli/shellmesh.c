@@ -127,7 +127,7 @@ static void usage(FILE *f)
         "      --merge-tol S      force: traces meet within S steps, (0, 8] (0.5)\n"
         "      --exponent M       potential: m of the potential 1/r^m, 1..8 (1)\n"
         "      --sphere-level K   potential: icosphere subdivisions, 10 4^K + 2 rays per\n"
-        "                         evaluation, 0..5 (3: 642)\n"
+        "                         evaluation, 0..5 (2: 162)\n"
         "      --step S           potential: trace step (or adaptive start step) in grid\n"
         "                         cells, (0, 8] (0.5)\n"
         "      --fixed-step       potential: fixed step as in the report (default adaptive)\n"

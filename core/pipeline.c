@@ -46,7 +46,7 @@ void sm_params_default(sm_params *p)
     p->stop_at_junction = 1;
     p->merge_tol = 0.5;
     p->exponent = 1;
-    p->sphere_level = 3;
+    p->sphere_level = 2;
     p->step = 0.5;
     p->adaptive = 1;
     p->junction_tol = 1.0;

@@ -69,7 +69,7 @@ typedef struct sm_params {
     double merge_tol;    /* traces meet within merge_tol steps, (0, 8] (0.5) */
     /* method potential (core/potential.h) */
     int exponent;        /* m of the generalized potential, 1..8 (1) */
-    int sphere_level;    /* icosphere subdivisions for the ray directions, 0..5 (3: 642) */
+    int sphere_level;    /* icosphere subdivisions for the ray directions, 0..5 (2: 162) */
     double step;         /* trace step (fixed) or start step (adaptive), grid cells,
                             (0, 8] (0.5) */
     int adaptive;        /* 1: adaptive step (default), 0: fixed step as in the report */

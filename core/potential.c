@@ -32,7 +32,7 @@ void sm_potential_opts_default(sm_potential_opts *o)
 {
     memset(o, 0, sizeof *o);
     o->m = 1;
-    o->level = 3;
+    o->level = 2;
     o->step = 1.0;
     o->min_step = 0.0;
     o->adaptive = 1;

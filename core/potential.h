@@ -25,7 +25,7 @@
 
 typedef struct sm_potential_opts {
     int m;               /* exponent of the potential, 1..8 (1, as in the report's Fig. 17) */
-    int level;           /* icosphere subdivisions, 0..5 (3: 642 rays per evaluation) */
+    int level;           /* icosphere subdivisions, 0..5 (2: 162 rays per evaluation) */
     double step;         /* fixed step, or the adaptive start step (mesh units, > 0) */
     double min_step;     /* adaptive: shortest step, where the bisection ends; 0 = step / 4 */
     int adaptive;        /* 1: adaptive step (default), 0: fixed step as in Fig. 16 */

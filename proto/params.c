@@ -440,7 +440,7 @@ const char *sm_params_help(void)
            "  merge_tol     force: traces meet within this many steps, (0, 8] (0.5)\n"
            "  exponent      potential: m of the potential 1/r^m, integer 1..8 (1)\n"
            "  sphere_level  potential: icosphere subdivisions for the rays, integer 0..5,\n"
-           "                10 4^k + 2 rays per evaluation (3: 642)\n"
+           "                10 4^k + 2 rays per evaluation (2: 162)\n"
            "  step          potential: trace step (fixed) or start step (adaptive) in grid\n"
            "                cells, (0, 8] (0.5)\n"
            "  adaptive      potential: adaptive step, boolean (true)\n"

@@ -361,12 +361,12 @@ static void potential_parameters(void)
     sm_tet_format f = SM_TET_MSH;
     sm_report r;
     char *json = NULL;
-    const char *s = "{\"method\":\"potential\",\"exponent\":2,\"sphere_level\":2,"
+    const char *s = "{\"method\":\"potential\",\"exponent\":2,\"sphere_level\":1,"
                     "\"step\":1.5,\"adaptive\":false,\"junction_tol\":0,"
                     "\"trace_end\":\"junction\",\"postprocess\":false}";
     sm_params_default(&p);
     CHECK_EQ(p.exponent, 1);
-    CHECK_EQ(p.sphere_level, 3);
+    CHECK_EQ(p.sphere_level, 2);
     CHECK_NEAR(p.step, 0.5, 0);
     CHECK_EQ(p.adaptive, 1);
     CHECK_NEAR(p.junction_tol, 1.0, 0);
@@ -375,7 +375,7 @@ static void potential_parameters(void)
     CHECK_EQ(from_json(s, &p, &f, &r), SM_OK);
     CHECK_EQ(p.method, SM_METHOD_POTENTIAL);
     CHECK_EQ(p.exponent, 2);
-    CHECK_EQ(p.sphere_level, 2);
+    CHECK_EQ(p.sphere_level, 1);
     CHECK_NEAR(p.step, 1.5, 0);
     CHECK_EQ(p.adaptive, 0);
     CHECK_NEAR(p.junction_tol, 0.0, 0);
@@ -385,7 +385,7 @@ static void potential_parameters(void)
     REQUIRE(sm_params_to_json(&p, SM_TET_UNKNOWN, &json) == SM_OK);
     CHECK(strstr(json, "\"method\":\"potential\"") != NULL);
     CHECK(strstr(json, "\"trace_end\":\"junction\"") != NULL);
-    CHECK(strstr(json, "\"sphere_level\":2") != NULL);
+    CHECK(strstr(json, "\"sphere_level\":1") != NULL);
     sm_free(json);
     CHECK_EQ(from_json("{\"step\":0}", &p, &f, &r), SM_EINVAL);
     CHECK_STR(r.error, "parameter 'step' must be a number in (0, 8] (got 0)");
