@@ -1,5 +1,6 @@
 # shellmesh: one Makefile. Configs: release (default, build/), debug (build/debug/),
-# sanitize (ASan+UBSan, build/sanitize/). Usage: make [config=debug] [target]
+# sanitize (ASan+UBSan, build/sanitize/), tsan (ThreadSanitizer, build/tsan/), fuzz (clang,
+# libFuzzer + ASan + UBSan, build/fuzz/; used by make fuzz). Usage: make [config=debug] [target]
 config ?= release
 ifeq ($(config),release)
   B := build
@@ -10,8 +11,17 @@ else ifeq ($(config),debug)
 else ifeq ($(config),sanitize)
   B := build/sanitize
   OPT := -O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+else ifeq ($(config),tsan)
+  B := build/tsan
+  OPT := -O1 -g -fsanitize=thread -fno-omit-frame-pointer
+else ifeq ($(config),fuzz)
+  B := build/fuzz
+  OPT := -O1 -g -fsanitize=address,undefined,fuzzer-no-link -fno-omit-frame-pointer \
+    -fno-sanitize-recover=undefined
+  CC := clang
+  CXX := clang++
 else
-  $(error unknown config '$(config)': use release, debug or sanitize)
+  $(error unknown config '$(config)': use release, debug, sanitize, tsan or fuzz)
 endif
 
 CC ?= cc
@@ -40,14 +50,22 @@ UNIT_SRC := $(wildcard tests/unit/test_*.c)
 UNIT_BIN := $(UNIT_SRC:tests/unit/%.c=$(B)/tests/%)
 BENCH_SRC := $(wildcard bench/*.c)
 BENCH_BIN := $(BENCH_SRC:bench/%.c=$(B)/bench/%)
+FUZZ_SRC := $(wildcard tests/fuzz/fuzz_*.c)
+FUZZ_NAMES := $(FUZZ_SRC:tests/fuzz/fuzz_%.c=%)
+# the harnesses linked with tests/fuzz/replay.c (no libFuzzer): make test replays
+# tests/fuzz/regressions/ and the seed corpora through them
+REPLAY_BIN := $(FUZZ_NAMES:%=$(B)/fuzz/replay_%)
+FUZZ_BIN := $(FUZZ_NAMES:%=$(B)/fuzz/fuzz_%)
+FUZZ_SECONDS ?= 60
+LOAD_BIN := $(B)/load/shload
 CLI := $(B)/shellmesh
 SHELLD := $(if $(wildcard server/main.c),$(B)/shelld,)
 
-.PHONY: all deps test unit integration run bench clean
+.PHONY: all deps test unit integration run bench clean fuzz fuzz-build fuzz-run load
 # keep intermediate objects (test and bench objects are otherwise deleted after linking,
 # which also prints after the test summary)
 .SECONDARY:
-all: deps $(CLI) $(SHELLD) $(UNIT_BIN) $(BENCH_BIN)
+all: deps $(CLI) $(SHELLD) $(UNIT_BIN) $(BENCH_BIN) $(REPLAY_BIN) $(LOAD_BIN)
 
 deps:
 	@./scripts/install-deps.sh
@@ -77,6 +95,32 @@ $(B)/tests/%: $(B)/obj/tests/unit/%.o $(SERVER_OBJ) $(LIB)
 $(B)/bench/%: $(B)/obj/bench/%.o $(LIB)
 	@mkdir -p $(@D)
 	$(CXX) $(LDFLAGS_ALL) -o $@ $^ $(LDLIBS_ALL)
+
+$(B)/fuzz/replay_%: $(B)/obj/tests/fuzz/fuzz_%.o $(B)/obj/tests/fuzz/replay.o $(SERVER_OBJ) $(LIB)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS_ALL) -o $@ $^ $(LDLIBS_ALL)
+
+$(B)/fuzz/fuzz_%: $(B)/obj/tests/fuzz/fuzz_%.o $(SERVER_OBJ) $(LIB)
+	@mkdir -p $(@D)
+	$(CXX) $(LDFLAGS_ALL) -fsanitize=fuzzer -o $@ $^ $(LDLIBS_ALL)
+
+$(B)/load/shload: $(B)/obj/tests/load/shload.o
+	@mkdir -p $(@D)
+	$(CC) $(LDFLAGS_ALL) -o $@ $^ -lm -lpthread
+
+# libFuzzer: every harness for FUZZ_SECONDS (60) from its seeds in tests/fuzz/corpus/; a crash,
+# leak, timeout or out-of-memory input is copied to tests/fuzz/regressions/NAME/.
+fuzz: deps
+	@$(MAKE) --no-print-directory config=fuzz fuzz-run
+
+fuzz-build: $(FUZZ_BIN)
+
+fuzz-run: fuzz-build
+	@FUZZ_SECONDS=$(FUZZ_SECONDS) BUILD=$(B) ./tests/fuzz/run.sh $(FUZZ)
+
+# Bounded load test on 127.0.0.1 (tests/load/run.sh; LOAD_SECONDS, default 30).
+load: all
+	@BUILD=$(B) ./tests/load/run.sh
 
 # Every test: unit binaries (each test forked in isolation) and the integration scripts.
 test: all

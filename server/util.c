@@ -53,7 +53,9 @@ int sm_util_is_id(const char *s)
 
 int sm_util_ct_equal(const char *a, size_t an, const char *b, size_t bn)
 {
-    unsigned diff = (unsigned)(an ^ bn);
+    /* The lengths are compared as a whole: folding an ^ bn into an unsigned would let a
+     * length differing by a multiple of 2^32 compare equal. */
+    unsigned diff = an != bn;
     for (size_t i = 0; i < bn; i++) {
         unsigned char x = i < an ? (unsigned char)a[i] : 0;
         diff |= (unsigned)(x ^ (unsigned char)b[i]);

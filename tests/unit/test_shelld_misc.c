@@ -101,8 +101,39 @@ static void ids_and_comparison(void)
     CHECK(!sm_util_ct_equal("secret!", 7, "secret", 6));
     CHECK(!sm_util_ct_equal("secre", 5, "secret", 6));
     CHECK(!sm_util_ct_equal("", 0, "secret", 6));
+    /* lengths that agree modulo 2^32 are still different lengths */
+    CHECK(!sm_util_ct_equal("secret", (size_t)6 + ((size_t)1 << 32), "secret", 6));
     sm_util_rfc3339(1700000000.25, ts, sizeof ts);
     CHECK_STR(ts, "2023-11-14T22:13:20.250Z");
+}
+
+/* Details quote client bytes; the document must still be UTF-8 JSON (found by fuzz_params:
+ * an unknown parameter name of 0xff bytes, and a '%.64s' cut through a multi-byte
+ * character). Valid characters are kept, each invalid byte becomes U+FFFD. */
+static void problem_documents_are_utf8(void)
+{
+    const char *detail = "unknown parameter 'lay\xff\xfe' caf\xc3\xa9 \xe2\x82 \xed\xa0\x80 "
+                         "\xc0\xaf \xf0\x9f\x98\x80";
+    char *s = sm_problem_json(SM_PB_PARAMS, detail, "/jobs/\x80x", NULL);
+    cJSON *o;
+    REQUIRE(s != NULL);
+    for (const unsigned char *u = (const unsigned char *)s; *u; u++)
+        CHECK(*u != 0xff && *u != 0xfe && *u != 0xc0 && *u != 0xed);
+    o = sm__json_parse(s, strlen(s), NULL);
+    REQUIRE(o != NULL);
+    CHECK_STR(cJSON_GetObjectItem(o, "detail")->valuestring,
+              "unknown parameter 'lay\xef\xbf\xbd\xef\xbf\xbd' caf\xc3\xa9 "
+              "\xef\xbf\xbd\xef\xbf\xbd \xef\xbf\xbd\xef\xbf\xbd\xef\xbf\xbd "
+              "\xef\xbf\xbd\xef\xbf\xbd \xf0\x9f\x98\x80");
+    CHECK_STR(cJSON_GetObjectItem(o, "instance")->valuestring, "/jobs/\xef\xbf\xbdx");
+    cJSON_Delete(o);
+    sm_free(s);
+    /* out of memory: no document, no leak */
+    sm_alloc_fail_after(1);
+    CHECK(sm_problem_json(SM_PB_PARAMS, detail, "/x", NULL) == NULL);
+    sm_alloc_fail_after(2);
+    CHECK(sm_problem_json(SM_PB_PARAMS, detail, "/x", NULL) == NULL);
+    sm_alloc_fail_after(0);
 }
 
 static void config_flags_env_and_errors(void)
@@ -171,5 +202,5 @@ static void config_flags_env_and_errors(void)
     CHECK(strstr(sm_config_help(), "--max-results-bytes") != NULL);
 }
 
-TEST_MAIN("shelld_misc", T(problem_documents), T(metrics_text), T(ids_and_comparison),
+TEST_MAIN("shelld_misc", T(problem_documents), T(problem_documents_are_utf8), T(metrics_text), T(ids_and_comparison),
           T(config_flags_env_and_errors))
