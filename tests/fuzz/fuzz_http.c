@@ -2,7 +2,7 @@
  * daemon's pieces in this process (job store, one worker, libmicrohttpd on 127.0.0.1, port
  * chosen by the kernel), twice: without a token and with the token "fuzz-token". Each input
  * is raw bytes sent on a fresh connection (first byte: which daemon), the write side is then
- * closed and the answers read until the server closes or goes quiet (at most 2 s). Checked: every answer
+ * closed and the answers read until the server closes or goes quiet. Checked: every answer
  * starts with an HTTP/1.x status line, and a problem+json body with a Content-Length is
  * well-formed UTF-8 JSON. Jobs that a valid upload creates run on the worker as usual. */
 #include <arpa/inet.h>
@@ -150,6 +150,22 @@ static void check_answer(const unsigned char *a, size_t n)
     }
 }
 
+/* 1 once a of n holds a whole answer with a Content-Length body. */
+static int answer_complete(const unsigned char *a, size_t n)
+{
+    const unsigned char *hend = memmem(a, n, "\r\n\r\n", 4);
+    char head[2048];
+    const char *cl;
+    size_t hn;
+    if (!hend)
+        return 0;
+    hn = (size_t)(hend - a) < sizeof head - 1 ? (size_t)(hend - a) : sizeof head - 1;
+    memcpy(head, a, hn);
+    head[hn] = '\0';
+    cl = strcasestr(head, "\r\nContent-Length:");
+    return cl && (size_t)(a + n - (hend + 4)) >= (size_t)strtoul(cl + 17, NULL, 10);
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     struct sockaddr_in sa;
@@ -187,22 +203,23 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             break;   /* answered (or closed) before the whole input went out */
     }
     shutdown(fd, SHUT_WR);
-    /* libmicrohttpd keeps an idle keep-alive connection open until its timeout even after
-     * the client's FIN: once an answer has arrived, 50 ms of silence ends the input. */
+    /* libmicrohttpd keeps a connection open until its timeout even after the client's FIN
+     * (idle keep-alive, or a body shorter than its Content-Length): once an answer has
+     * arrived 50 ms of silence ends the input, before that 100 ms (a ?wait=true request
+     * then ends as a client that went away while waiting). */
     while (now() < until) {
         struct pollfd p = {fd, POLLIN, 0};
         ssize_t k;
-        int ready = poll(&p, 1, got > 0 ? 50 : 100);
-        if (ready <= 0 && got > 0)
+        if (poll(&p, 1, got > 0 ? 50 : 100) <= 0)
             break;
-        if (ready <= 0)
-            continue;
         k = recv(fd, got < sizeof ans ? ans + got : ans, got < sizeof ans ? sizeof ans - got
                                                                         : sizeof ans, 0);
         if (k <= 0)
             break;
         if (got < sizeof ans)
             got += (size_t)k;
+        if (answer_complete(ans, got))
+            break;   /* later pipelined requests are then cut off: a client going away */
     }
     close(fd);
     check_answer(ans, got);
