@@ -419,14 +419,16 @@ extern "C" sm_status sm_draco_prefilter(const void *buf, size_t n, const sm_read
         unsigned major = c.u8(), minor = c.u8(), type = c.u8(), method = c.u8();
         unsigned flags = c.u8();
         flags |= (unsigned)c.u8() << 8;
-        if (major != 2 || minor != 2) {
-            sm_report_error(r, "Draco byte 5: bitstream version %u.%u is not supported (2.2 "
-                               "is)", major, minor);
-            return SM_EPARSE;
-        }
+        // The type first: Draco writes point clouds as version 2.3, and "a point cloud" is
+        // the better reason.
         if (type != 1) {
             sm_report_error(r, "Draco byte 7: encoder type %u is not a triangle mesh (1)%s",
                             type, type == 0 ? "; the stream is a point cloud" : "");
+            return SM_EPARSE;
+        }
+        if (major != 2 || minor != 2) {
+            sm_report_error(r, "Draco byte 5: bitstream version %u.%u is not supported (2.2 "
+                               "is)", major, minor);
             return SM_EPARSE;
         }
         if (method > 1) {

@@ -118,7 +118,9 @@ static enum MHD_Result send_problem(request *rq, sm_problem p, const char *fmt, 
     vsnprintf(detail, sizeof detail, fmt, ap);
     va_end(ap);
     sm_metrics_reject(rq->h->m, p);
-    SM_LOGI(rq->id[0] ? rq->id : NULL, "%d %s: %s", sm_problem_status(p), rq->path, detail);
+    /* the log's job field only ever holds a well-formed id (rq->id may be client bytes) */
+    SM_LOGI(sm_util_is_id(rq->id) ? rq->id : NULL, "%d %s: %s", sm_problem_status(p), rq->path,
+            detail);
     body = sm_problem_json(p, detail, rq->path, NULL);
     if (!body)
         return MHD_NO;
@@ -604,6 +606,12 @@ static sm_job *find_job(request *rq)
 
 static enum MHD_Result not_found_job(request *rq)
 {
+    if (!sm_util_is_id(rq->id)) {
+        const char *given = rq->path + 6;   /* after "/jobs/" */
+        int n = (int)strcspn(given, "/");
+        return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.*s%s': job ids are 32 lowercase "
+                            "hexadecimal digits", n > 40 ? 40 : n, given, n > 40 ? "..." : "");
+    }
     return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.40s': unknown, deleted, evicted or "
                         "expired (finished jobs are kept %.0f s)", rq->id,
                         rq->h->cfg->result_ttl);

@@ -50,8 +50,10 @@ void sm_log(sm_log_level l, const char *job, const char *fmt, ...)
     n += k;
     if (n > (int)sizeof line - 2)
         n = (int)sizeof line - 2;
-    for (int i = 0; i < n; i++)   /* one event, one line */
-        if (line[i] == '\n' || line[i] == '\r')
+    /* one event, one line, and no terminal escapes: messages quote client bytes (paths,
+     * names), so every control character becomes a space */
+    for (int i = 0; i < n; i++)
+        if ((unsigned char)line[i] < 0x20 || line[i] == 0x7f)
             line[i] = ' ';
     line[n++] = '\n';
     if (write(STDERR_FILENO, line, (size_t)n) < 0) {
