@@ -223,8 +223,11 @@ sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_pro
     if (st != SM_OK)
         return st;
     res = sm_calloc_array(1, sizeof *res);
-    if (!res)
+    if (!res) {
+        if (r)
+            sm_report_error(r, "%s", sm_status_str(SM_ENOMEM));
         return SM_ENOMEM;
+    }
     memset(&sst, 0, sizeof sst);
 
 #define SM__CHECK_CANCEL()             \
