@@ -1056,7 +1056,12 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
     struct addrinfo hints, *ai = NULL;
     struct sockaddr_storage addr;
     char portstr[16];
-    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL |
+    /* poll(), not epoll: with epoll, libmicrohttpd 0.9.75 misses a client's FIN that arrives
+     * together with a burst of body bytes (edge-triggered, the socket is not read to EAGAIN),
+     * so a client that sends part of an upload and disconnects held its connection and its
+     * upload reservation until --conn-timeout (tests/api/faults.sh). poll() sees it at once;
+     * with at most 1024 connections over the pool threads its cost is negligible. */
+    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_POLL |
                      MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG;
     long cores = sysconf(_SC_NPROCESSORS_ONLN);
     unsigned pool = cores < 2 ? 2 : cores > 8 ? 8 : (unsigned)cores;
