@@ -61,7 +61,7 @@ LOAD_BIN := $(B)/load/shload
 CLI := $(B)/shellmesh
 SHELLD := $(if $(wildcard server/main.c),$(B)/shelld,)
 
-.PHONY: all deps test unit integration run bench clean fuzz fuzz-build fuzz-run load
+.PHONY: all deps test unit integration run bench clean fuzz fuzz-build fuzz-run load tsan
 # keep intermediate objects (test and bench objects are otherwise deleted after linking,
 # which also prints after the test summary)
 .SECONDARY:
@@ -117,6 +117,11 @@ fuzz-build: $(FUZZ_BIN)
 
 fuzz-run: fuzz-build
 	@FUZZ_SECONDS=$(FUZZ_SECONDS) BUILD=$(B) ./tests/fuzz/run.sh $(FUZZ)
+
+# The daemon's unit and API tests under ThreadSanitizer (tests/tsan.sh).
+tsan: deps
+	@$(MAKE) --no-print-directory config=tsan all
+	@BUILD=build/tsan ./tests/tsan.sh
 
 # Bounded load test on 127.0.0.1 (tests/load/run.sh; LOAD_SECONDS, default 30).
 load: all

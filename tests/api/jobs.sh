@@ -43,7 +43,7 @@ wait_state "$A" canceled 10
 t1=$(date +%s.%N)
 dt=$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.3f", b - a }')
 lim=2   # the core checks the flag inside every stage; sanitizer builds run ~10x slower
-case "$BUILD" in *sanitize*) lim=15;; esac
+case "$BUILD" in *sanitize*|*tsan*) lim=15;; esac
 awk -v d="$dt" -v l="$lim" 'BEGIN { exit !(d < l) }' || fail "cancel took $dt s (limit $lim s)"
 wait "$SSE"
 grep '^event:' "$TMP/a.sse" | tail -n 1 | grep -q canceled || fail "A's stream did not end with canceled"

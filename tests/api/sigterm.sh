@@ -43,7 +43,7 @@ stop_shelld 30
 wait "$HOLD"
 expect_problem "$TMP/w" 503 "$(cat "$TMP/w.code")"
 lim=10
-case "$BUILD" in *sanitize*) lim=40;; esac
+case "$BUILD" in *sanitize*|*tsan*) lim=40;; esac
 [ $(( $(date +%s) - t0 )) -le $lim ] || fail "shutdown took $(( $(date +%s) - t0 )) s"
 grep -q "drain timeout" "$LOG" || fail "no drain timeout in the log"
 note "drain timeout: job canceled, held wait=true got 503, exit 0 in $(( $(date +%s) - t0 )) s"

@@ -81,12 +81,12 @@ bunny_drc() {
     fi
 }
 
-# req OUT_PREFIX curl-args...: runs curl (30 s limit); writes OUT_PREFIX.body, .headers;
+# req OUT_PREFIX curl-args...: runs curl (REQ_TIMEOUT s limit, 30); writes OUT_PREFIX.body, .headers;
 # prints the status code.
 req() {
     out=$1
     shift
-    curl -s -m 30 -o "$out.body" -D "$out.headers" -w '%{http_code}' "$@"
+    curl -s -m "${REQ_TIMEOUT:-30}" -o "$out.body" -D "$out.headers" -w '%{http_code}' "$@"
 }
 
 # header NAME FILE: value of a response header (case-insensitive), CR stripped.
