@@ -8,7 +8,7 @@
 #include <string.h>
 #include <unistd.h>
 
-typedef enum { O_STR, O_INT, O_SIZE, O_SECS, O_LEVEL } okind;
+typedef enum { O_STR, O_INT, O_SIZE, O_SECS, O_LEVEL, O_TOKEN_FILE } okind;
 
 typedef struct opt {
     const char *flag;    /* without "--" */
@@ -30,6 +30,7 @@ static const opt opts[] = {
     {"result-ttl", "SHELLD_RESULT_TTL", O_SECS, 1, 30 * 86400, OFF(result_ttl)},
     {"max-results-bytes", "SHELLD_MAX_RESULTS_BYTES", O_SIZE, 0, 1e15, OFF(max_results_bytes)},
     {"token", "SHELLD_TOKEN", O_STR, 0, 0, OFF(token)},
+    {"token-file", "SHELLD_TOKEN_FILE", O_TOKEN_FILE, 0, 0, OFF(token)},
     {"log-level", "SHELLD_LOG_LEVEL", O_LEVEL, 0, 0, OFF(log_level)},
     {"threads", "SHELLD_THREADS", O_INT, 0, 256, OFF(threads)},
     {"conn-timeout", "SHELLD_CONN_TIMEOUT", O_INT, 1, 3600, OFF(conn_timeout)},
@@ -86,6 +87,8 @@ const char *sm_config_help(void)
            "                           [SHELLD_MAX_RESULTS_BYTES]\n"
            "  --token TOKEN            require 'Authorization: Bearer TOKEN' on every route\n"
            "                           but /healthz (none) [SHELLD_TOKEN]\n"
+           "  --token-file FILE        the token from the first line of FILE (kept out of the\n"
+           "                           process list) [SHELLD_TOKEN_FILE]\n"
            "  --log-level LEVEL        error, warn, info or debug (info) [SHELLD_LOG_LEVEL]\n"
            "  --threads N              OpenMP threads per job, 0 = cores / workers (0)\n"
            "                           [SHELLD_THREADS]\n"
@@ -143,6 +146,36 @@ static int set_opt(sm_config *c, const opt *o, const char *val, const char *from
         }
         strcpy(p, val);
         return 0;
+    case O_TOKEN_FILE: {
+        /* The token's value never appears in a message, only the file's name. */
+        FILE *f = fopen(val, "r");
+        size_t n;
+        if (!f) {
+            snprintf(err, errn, "%s: --%s: cannot open '%s': %s", from, o->flag, val,
+                     strerror(errno));
+            return -1;
+        }
+        if (!fgets(c->token, sizeof c->token, f))
+            c->token[0] = '\0';
+        n = strlen(c->token);
+        if (n == sizeof c->token - 1 && c->token[n - 1] != '\n' && fgetc(f) != EOF) {
+            fclose(f);
+            memset(c->token, 0, sizeof c->token);
+            snprintf(err, errn, "%s: --%s: the token in '%s' is longer than %zu bytes", from,
+                     o->flag, val, sizeof c->token - 1);
+            return -1;
+        }
+        fclose(f);
+        while (n > 0 && (c->token[n - 1] == '\n' || c->token[n - 1] == '\r' ||
+                         c->token[n - 1] == ' ' || c->token[n - 1] == '\t'))
+            c->token[--n] = '\0';
+        if (n == 0) {
+            snprintf(err, errn, "%s: --%s: '%s' holds no token on its first line", from,
+                     o->flag, val);
+            return -1;
+        }
+        return 0;
+    }
     case O_LEVEL:
         if (sm_log_level_from_name(val, (sm_log_level *)(void *)p) != 0) {
             snprintf(err, errn, "%s: --%s must be one of error, warn, info, debug (got '%s')",

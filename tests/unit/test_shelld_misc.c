@@ -136,6 +136,48 @@ static void problem_documents_are_utf8(void)
     sm_alloc_fail_after(0);
 }
 
+/* --token-file: the first line, trailing whitespace dropped; errors name the file, never
+ * the token. */
+static void config_token_file(void)
+{
+    sm_config c;
+    char err[512], path[] = "/tmp/sm_token_XXXXXX", longp[] = "/tmp/sm_token_XXXXXX";
+    int fd = mkstemp(path), fd2 = mkstemp(longp);
+    char big[400];
+    REQUIRE(fd >= 0 && fd2 >= 0);
+    REQUIRE(write(fd, "s3cr3t-t0ken \r\nsecond line\n", 27) == 27);
+    close(fd);
+    memset(big, 'k', sizeof big);
+    REQUIRE(write(fd2, big, sizeof big) == (ssize_t)sizeof big);
+    close(fd2);
+    sm_config_default(&c);
+    {
+        char *a[] = {"shelld", "--token-file", path, NULL};
+        CHECK_EQ(sm_config_parse(&c, 3, a, err, sizeof err), 0);
+        CHECK_STR(c.token, "s3cr3t-t0ken");
+    }
+    {
+        char *a[] = {"shelld", "--token-file", longp, NULL};
+        CHECK_EQ(sm_config_parse(&c, 3, a, err, sizeof err), -1);
+        CHECK(strstr(err, "longer than 255 bytes") != NULL);
+        CHECK(strstr(err, "kkkk") == NULL);
+        CHECK_STR(c.token, "");
+    }
+    {
+        char *a[] = {"shelld", "--token-file", "/nonexistent/token", NULL};
+        CHECK_EQ(sm_config_parse(&c, 3, a, err, sizeof err), -1);
+        CHECK(strstr(err, "cannot open '/nonexistent/token'") != NULL);
+    }
+    REQUIRE(truncate(path, 0) == 0);
+    {
+        char *a[] = {"shelld", "--token-file", path, NULL};
+        CHECK_EQ(sm_config_parse(&c, 3, a, err, sizeof err), -1);
+        CHECK(strstr(err, "holds no token") != NULL);
+    }
+    unlink(path);
+    unlink(longp);
+}
+
 static void config_flags_env_and_errors(void)
 {
     sm_config c;
@@ -203,4 +245,4 @@ static void config_flags_env_and_errors(void)
 }
 
 TEST_MAIN("shelld_misc", T(problem_documents), T(problem_documents_are_utf8), T(metrics_text), T(ids_and_comparison),
-          T(config_flags_env_and_errors))
+          T(config_flags_env_and_errors), T(config_token_file))
