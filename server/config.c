@@ -31,6 +31,8 @@ static const opt opts[] = {
     {"max-results-bytes", "SHELLD_MAX_RESULTS_BYTES", O_SIZE, 0, 1e15, OFF(max_results_bytes)},
     {"token", "SHELLD_TOKEN", O_STR, 0, 0, OFF(token)},
     {"token-file", "SHELLD_TOKEN_FILE", O_TOKEN_FILE, 0, 0, OFF(token)},
+    {"tls-cert", "SHELLD_TLS_CERT", O_STR, 0, 0, OFF(tls_cert)},
+    {"tls-key", "SHELLD_TLS_KEY", O_STR, 0, 0, OFF(tls_key)},
     {"log-level", "SHELLD_LOG_LEVEL", O_LEVEL, 0, 0, OFF(log_level)},
     {"threads", "SHELLD_THREADS", O_INT, 0, 256, OFF(threads)},
     {"conn-timeout", "SHELLD_CONN_TIMEOUT", O_INT, 1, 3600, OFF(conn_timeout)},
@@ -89,6 +91,9 @@ const char *sm_config_help(void)
            "                           but /healthz (none) [SHELLD_TOKEN]\n"
            "  --token-file FILE        the token from the first line of FILE (kept out of the\n"
            "                           process list) [SHELLD_TOKEN_FILE]\n"
+           "  --tls-cert FILE          serve HTTPS (GnuTLS) with this PEM certificate chain;\n"
+           "                           needs --tls-key (none: plain HTTP) [SHELLD_TLS_CERT]\n"
+           "  --tls-key FILE           PEM private key of --tls-cert [SHELLD_TLS_KEY]\n"
            "  --log-level LEVEL        error, warn, info or debug (info) [SHELLD_LOG_LEVEL]\n"
            "  --threads N              OpenMP threads per job, 0 = cores / workers (0)\n"
            "                           [SHELLD_THREADS]\n"
@@ -140,7 +145,7 @@ static int set_opt(sm_config *c, const opt *o, const char *val, const char *from
     size_t sz = 0;
     switch (o->k) {
     case O_STR:
-        if (strlen(val) >= (o->off == OFF(host) ? sizeof c->host : sizeof c->token)) {
+        if (strlen(val) >= sizeof c->token) {   /* every string field has 256 bytes */
             snprintf(err, errn, "%s: value of --%s is too long", from, o->flag);
             return -1;
         }
@@ -249,6 +254,10 @@ int sm_config_parse(sm_config *c, int argc, char **argv, char *err, size_t errn)
         }
         if (set_opt(c, o, val, "argument", err, errn) != 0)
             return -1;
+    }
+    if (!c->tls_cert[0] != !c->tls_key[0]) {
+        snprintf(err, errn, "--tls-cert and --tls-key go together (one of them is missing)");
+        return -1;
     }
     return 0;
 }

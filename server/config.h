@@ -16,6 +16,8 @@ typedef struct sm_config {
     double result_ttl;         /* seconds a finished job is kept */
     size_t max_results_bytes;  /* memory for finished results, oldest evicted first */
     char token[256];           /* bearer token, "" = no authentication */
+    char tls_cert[256];        /* PEM certificate (chain) file: HTTPS when set, with tls_key */
+    char tls_key[256];         /* PEM private key file */
     sm_log_level log_level;
     int threads;               /* OpenMP threads per job, 0 = max(1, cores / workers) */
     int conn_timeout;          /* idle connection timeout, seconds */

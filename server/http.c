@@ -38,6 +38,7 @@ struct sm_http {
     atomic_size_t upload_bytes;   /* bodies being received, bounded by upload_cap */
     size_t upload_cap;
     sem_t render_slots;           /* previews rendering at once: --workers */
+    char *tls_cert, *tls_key;     /* PEM text of --tls-cert / --tls-key, NULL for HTTP */
 };
 
 typedef enum route {
@@ -1050,9 +1051,42 @@ static void mhd_log(void *cls, const char *fm, va_list ap)
 }
 #pragma GCC diagnostic pop
 
+/* A whole PEM file as a NUL-terminated string (at most 1 MiB), or NULL with err set. */
+static char *read_pem(const char *path, const char *what, char *err, size_t errn)
+{
+    FILE *f = fopen(path, "rb");
+    char *buf;
+    size_t n;
+    if (!f) {
+        snprintf(err, errn, "cannot open %s '%s'", what, path);
+        return NULL;
+    }
+    buf = sm_malloc_array((size_t)1 << 20, 1);
+    n = buf ? fread(buf, 1, ((size_t)1 << 20) - 1, f) : 0;
+    fclose(f);
+    if (!buf || n == 0) {
+        snprintf(err, errn, "cannot read %s '%s'", what, path);
+        sm_free(buf);
+        return NULL;
+    }
+    buf[n] = '\0';
+    return buf;
+}
+
+static void free_secret(char *s)
+{
+    if (s) {
+        volatile char *v = s;
+        for (size_t i = 0; s[i]; i++)
+            v[i] = 0;   /* the private key does not outlive the daemon in freed memory */
+        sm_free(s);
+    }
+}
+
 sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_metrics *m,
                         sm_http **out, int *port, char *err, size_t errn)
 {
+    struct MHD_OptionItem tls[3];
     struct addrinfo hints, *ai = NULL;
     struct sockaddr_storage addr;
     char portstr[16];
@@ -1094,6 +1128,23 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
         sm_free(h);
         return SM_EINTERNAL;
     }
+    memset(tls, 0, sizeof tls);
+    tls[0].option = tls[1].option = tls[2].option = MHD_OPTION_END;
+    if (cfg->tls_cert[0]) {
+        h->tls_cert = read_pem(cfg->tls_cert, "--tls-cert", err, errn);
+        h->tls_key = h->tls_cert ? read_pem(cfg->tls_key, "--tls-key", err, errn) : NULL;
+        if (!h->tls_key) {
+            sm_free(h->tls_cert);
+            sem_destroy(&h->render_slots);
+            sm_free(h);
+            return SM_EIO;
+        }
+        flags |= MHD_USE_TLS;
+        tls[0].option = MHD_OPTION_HTTPS_MEM_CERT;
+        tls[0].ptr_value = h->tls_cert;
+        tls[1].option = MHD_OPTION_HTTPS_MEM_KEY;
+        tls[1].ptr_value = h->tls_key;
+    }
     h->cfg = cfg;
     /* Bodies in flight: as many as the queue and the workers can hold. */
     h->upload_cap = cfg->max_upload * (size_t)(cfg->queue + cfg->workers);
@@ -1107,10 +1158,17 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_me
                             MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->conn_timeout,
                             MHD_OPTION_CONNECTION_LIMIT, (unsigned)1024,
                             MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+                            MHD_OPTION_ARRAY, tls,
                             MHD_OPTION_END);
     if (!h->d) {
-        snprintf(err, errn, "cannot listen on %s:%d (address in use or not permitted?)",
-                 cfg->host, cfg->port);
+        if (h->tls_cert)
+            snprintf(err, errn, "cannot listen with TLS on %s:%d (address in use, or the "
+                     "certificate and key do not load or do not match)", cfg->host, cfg->port);
+        else
+            snprintf(err, errn, "cannot listen on %s:%d (address in use or not permitted?)",
+                     cfg->host, cfg->port);
+        free_secret(h->tls_key);
+        sm_free(h->tls_cert);
         sem_destroy(&h->render_slots);
         sm_free(h);
         return SM_EIO;
@@ -1157,5 +1215,7 @@ void sm_http_stop(sm_http *h)
         return;   /* leave h allocated: the writers still reference it */
     }
     sem_destroy(&h->render_slots);
+    free_secret(h->tls_key);
+    sm_free(h->tls_cert);
     sm_free(h);
 }

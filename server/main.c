@@ -86,8 +86,9 @@ int main(int argc, char **argv)
         sm_jobq_destroy(q);
         return 1;
     }
-    SM_LOGI(NULL, "listening on http://%s%s%s:%d workers=%d threads/job=%d queue=%d "
-            "max-upload=%zu auth=%s", strchr(cfg.host, ':') ? "[" : "", cfg.host,
+    SM_LOGI(NULL, "listening on %s://%s%s%s:%d workers=%d threads/job=%d queue=%d "
+            "max-upload=%zu auth=%s", cfg.tls_cert[0] ? "https" : "http",
+            strchr(cfg.host, ':') ? "[" : "", cfg.host,
             strchr(cfg.host, ':') ? "]" : "", port, cfg.workers, wctx.threads, cfg.queue,
             cfg.max_upload, cfg.token[0] ? "bearer" : "none");
 

@@ -41,9 +41,10 @@ start_shelld() {
     PID=$!
     i=0
     while [ $i -lt 100 ]; do
-        port=$(sed -n 's/.*listening on http:\/\/127\.0\.0\.1:\([0-9]*\).*/\1/p' "$LOG" | head -n 1)
+        port=$(sed -n 's/.*listening on https\{0,1\}:\/\/127\.0\.0\.1:\([0-9]*\).*/\1/p' "$LOG" | head -n 1)
         if [ -n "$port" ]; then
-            URL="http://127.0.0.1:$port"
+            scheme=$(sed -n 's/.*listening on \(https\{0,1\}\):.*/\1/p' "$LOG" | head -n 1)
+            URL="$scheme://127.0.0.1:$port"
             return 0
         fi
         kill -0 "$PID" 2>/dev/null || fail "shelld exited at start-up"
