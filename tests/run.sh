@@ -2,6 +2,8 @@
 # shellmesh: runs every test and prints one closing line "N passed, N failed".
 #   tests/run.sh            unit binaries, then integration scripts
 #   tests/run.sh unit       unit binaries only
+# SM_SKIP="name ..." leaves out integration scripts by name (e.g. cli_methods), each
+# reported as a SKIP line.
 # Unit binaries print PASS/FAIL lines; integration scripts (tests/integration/*.sh and
 # tests/api/*.sh) exit 0 on success and are counted as one test each.
 set -u
@@ -14,6 +16,7 @@ failed_names=""
 log=$(mktemp)
 for t in "$BUILD"/tests/test_*; do
     [ -x "$t" ] || continue
+    start=$(date +%s)
     "$t" >"$log" 2>&1
     grep -E '^(PASS|FAIL) ' "$log"
     grep -E '^  ' "$log" | head -40
@@ -24,11 +27,13 @@ for t in "$BUILD"/tests/test_*; do
     fi
     passed=$((passed + p)); failed=$((failed + f))
     [ "$f" -gt 0 ] && failed_names="$failed_names $(basename "$t")"
+    echo "TIME $(basename "$t") $(( $(date +%s) - start )) s"
 done
 if [ "${1:-all}" != "unit" ]; then
     for s in tests/integration/*.sh tests/api/*.sh; do
         [ -f "$s" ] || continue
         name=$(basename "$s" .sh)
+        case " ${SM_SKIP:-} " in *" $name "*) echo "SKIP integration.$name"; continue ;; esac
         start=$(date +%s)
         if sh "$s" >"$log" 2>&1; then
             echo "PASS integration.$name ($(( $(date +%s) - start )) s)"

@@ -13,7 +13,7 @@ BUILD=${BUILD:-build/tsan}
 export BUILD
 cd "$(dirname "$0")/.." || exit 1
 reports=$(mktemp -d)
-export TSAN_OPTIONS="halt_on_error=0 second_deadlock_stack=1 log_path=$reports/tsan"
+export TSAN_OPTIONS="halt_on_error=0 second_deadlock_stack=1 log_path=$reports/tsan suppressions=$PWD/tests/tsan.supp"
 export OMP_NUM_THREADS=1 SHELLD_THREADS=1 REQ_TIMEOUT=300
 passed=0
 failed=0

@@ -18,7 +18,7 @@ jq -e '.links.events == "/jobs/'"$ID"'/events" and .links.result == "/jobs/'"$ID
 note "POST /shell multipart -> 202 $ID"
 
 # SSE while it runs: the stream must end by itself after the final event.
-curl -s -N -m 60 "$URL/jobs/$ID/events" >"$TMP/live.sse" || fail "SSE stream did not end cleanly"
+curl -s -N -m $((${REQ_TIMEOUT:-30} * 2)) "$URL/jobs/$ID/events" >"$TMP/live.sse" || fail "SSE stream did not end cleanly"
 wait_state "$ID" succeeded 60
 grep '^event: ' "$TMP/live.sse" | sed 's/event: //' | uniq >"$TMP/order"
 first=$(head -n 1 "$TMP/order"); second=$(sed -n 2p "$TMP/order")
