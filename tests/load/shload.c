@@ -1,12 +1,13 @@
 /* shload: a small load client for shelld on loopback (make load, tests/load/run.sh).
  *   shload --port P [--conns 8] [--seconds 30] [--mesh FILE] [--query Q] [--sse N]
- *          [--sse-job ID] [--token T] [--get-ratio K]
+ *          [--sse-job ID] [--token T] [--get-ratio K] [--delete 1]
  * --conns threads each keep one HTTP/1.1 keep-alive connection and loop for --seconds:
  * POST /shell?Q with the Draco mesh as application/x-draco (202 = accepted; the job id is
  * kept), and after every submission K status requests GET /jobs/{id}. --sse connections
  * subscribe to GET /jobs/{sse-job}/events and stay open (idle, heartbeats only) for the whole
  * run. Afterwards every accepted job is polled until it is final: an accepted job that is
- * missing (404) or not succeeded counts as lost. Prints request counts by status and reason,
+ * missing (404) or not succeeded counts as lost; with --delete 1 each one is then deleted
+ * (204), as a client that has its result would. Prints request counts by status and reason,
  * throughput, latency p50/p90/p99/max, the SSE subscribers still open at the end, and
  * "lost N" last; exit status 0 when nothing was lost and every subscriber stayed open. */
 #include <arpa/inet.h>
@@ -25,7 +26,7 @@
 #include <time.h>
 #include <unistd.h>
 
-static int port = 0, conns = 8, seconds = 30, nsse = 0, get_ratio = 1;
+static int port = 0, conns = 8, seconds = 30, nsse = 0, get_ratio = 1, delete_after = 0;
 static const char *query = "resolution=16";
 static const char *token = NULL;
 static const char *sse_job = NULL;
@@ -413,6 +414,7 @@ int main(int argc, char **argv)
         else if (!strcmp(k, "--sse-job")) sse_job = v;
         else if (!strcmp(k, "--token")) token = v;
         else if (!strcmp(k, "--get-ratio")) get_ratio = atoi(v);
+        else if (!strcmp(k, "--delete")) delete_after = atoi(v);
         else {
             fprintf(stderr, "shload: unknown option %s\n", k);
             return 2;
@@ -480,6 +482,11 @@ int main(int argc, char **argv)
                 if (code == 200 && json_str(body, "status", st, sizeof st) == 0 &&
                     (!strcmp(st, "succeeded") || !strcmp(st, "failed") ||
                      !strcmp(st, "canceled"))) {
+                    if (delete_after &&
+                        request(&c, "DELETE", path, NULL, 0, NULL, body, sizeof body) != 204) {
+                        lost++;
+                        fprintf(stderr, "job %s: DELETE did not answer 204\n", total.ids[i]);
+                    }
                     if (!strcmp(st, "succeeded"))
                         succeeded++;
                     else {
