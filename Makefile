@@ -36,7 +36,7 @@ WARN := -Wall -Wextra -Wshadow -Wpointer-arith -Wformat=2
 CFLAGS_ALL := -std=c11 -D_GNU_SOURCE $(OPT) $(WARN) -Wstrict-prototypes -Wmissing-prototypes \
   -ffp-contract=off -fopenmp -MMD -MP -I. -I/usr/include/cjson $(CFLAGS)
 CXXFLAGS_ALL := -std=c++17 -D_GNU_SOURCE $(OPT) $(WARN) -ffp-contract=off -MMD -MP -I. $(CXXFLAGS)
-LDLIBS_ALL := -fopenmp -lembree3 -ldraco -lmicrohttpd -lcjson -lpng -lgmp -lm -lpthread $(LDLIBS)
+LDLIBS_ALL := -fopenmp -lembree3 -ldraco -lmicrohttpd -lhiredis -lcjson -lpng -lgmp -lm -lpthread $(LDLIBS)
 LDFLAGS_ALL := $(OPT) $(LDFLAGS)
 
 CORE_SRC := $(wildcard core/*.c)
@@ -61,7 +61,8 @@ LOAD_BIN := $(B)/load/shload
 CLI := $(B)/shellmesh
 SHELLD := $(if $(wildcard server/main.c),$(B)/shelld,)
 
-.PHONY: all deps test unit integration run bench clean fuzz fuzz-build fuzz-run load tsan
+.PHONY: all deps test unit integration run bench results clean fuzz fuzz-build fuzz-run \
+  load tsan
 # keep intermediate objects (test and bench objects are otherwise deleted after linking,
 # which also prints after the test summary)
 .SECONDARY:
@@ -139,6 +140,11 @@ run: all
 
 bench: all
 	@BUILD=$(B) ./bench/run.sh
+
+# The method x mesh x resolution table of docs/RESULTS.md (about 15 minutes); also kept in
+# $(B)/results.md.
+results: all
+	@RESOLUTIONS="$${RESOLUTIONS:-64 128 256}" ./scripts/results.sh $(B) | tee $(B)/results.md
 
 clean:
 	rm -rf build

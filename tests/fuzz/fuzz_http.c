@@ -80,7 +80,7 @@ static void start(daemon_ *d, const char *token)
     d->wctx.threads = 1;
     if (sm_jobq_create(1, 2, sm_worker_run, &d->wctx, &d->q) != SM_OK)
         abort();
-    if (sm_http_start(&d->cfg, &d->store, d->q, &d->metrics, &d->http, &d->port, err,
+    if (sm_http_start(&d->cfg, &d->store, d->q, NULL, &d->metrics, &d->http, &d->port, err,
                       sizeof err) != SM_OK) {
         fprintf(stderr, "fuzz_http: %s\n", err);
         abort();

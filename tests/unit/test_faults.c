@@ -99,6 +99,7 @@ static void pipeline_sdf(void)
     sm_params p;
     outcome o;
     small_params(&p);
+    p.method = SM_METHOD_SDF;
     p.layers = 2;
     o = pipeline_faults(&p);
     CHECK_EQ(o.other, 0);
@@ -129,6 +130,18 @@ static void pipeline_junctions_geometric(void)
     p.layers = 3;
     p.spacing = SM_SPACING_GEOMETRIC;
     p.keep_traces = 1;
+    o = pipeline_faults(&p);
+    CHECK_EQ(o.other, 0);
+    CHECK_EQ(o.ok, 1);
+    CHECK_EQ(o.nomem, (int)o.total);
+}
+
+static void pipeline_force(void)
+{
+    sm_params p;
+    outcome o;
+    small_params(&p);
+    p.method = SM_METHOD_FORCE;
     o = pipeline_faults(&p);
     CHECK_EQ(o.other, 0);
     CHECK_EQ(o.ok, 1);
@@ -258,6 +271,6 @@ static void draco_every_allocation(void)
     sm_mesh_destroy(m);
 }
 
-TEST_MAIN("faults", T(pipeline_sdf), T(pipeline_aof_preprocess),
+TEST_MAIN("faults", T(pipeline_sdf), T(pipeline_force), T(pipeline_aof_preprocess),
           T(pipeline_junctions_geometric), T(diagnostics_json), T(readers_every_allocation),
           T(draco_every_allocation))
