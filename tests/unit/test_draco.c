@@ -373,7 +373,17 @@ static void sandbox_memory_limit(void)
     sm_report_init(&r);
     CHECK_EQ(sm_draco_decode_safe(buf, n, NULL, &(sm_draco_sandbox){4u << 20, 10}, &a, &r),
              SM_ELIMIT);
-    CHECK(strstr(r.error, "memory limit of 4 MiB") != NULL);
+    {
+        int ok = strstr(r.error, "memory limit of 4 MiB") != NULL;
+#ifdef __SANITIZE_ADDRESS__
+        /* Under ASan the child may instead hang in ASan's own out-of-memory path (its
+         * internal mmap fails at the limit); the parent's wall-clock kill still ends it. */
+        ok = ok || strstr(r.error, "wall-clock limit") != NULL;
+#endif
+        if (!ok)
+            fprintf(stderr, "  error: %s\n", r.error);
+        CHECK(ok);
+    }
     CHECK(a == NULL);
     sm_free(buf);
     sm_mesh_destroy(m);
