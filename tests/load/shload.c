@@ -432,6 +432,8 @@ int main(int argc, char **argv)
     if (nsse > 0)
         sse_start();
     th = calloc((size_t)conns, sizeof *th);
+    if (!th)
+        return 2;
     t0 = now();
     t_end = t0 + seconds;
     for (int i = 0; i < conns; i++)
@@ -514,5 +516,13 @@ int main(int argc, char **argv)
     conn_close(&c);
     lost += failed + canceled;
     printf("lost %zu\n", lost);
+    for (int i = 0; i < nsse; i++)
+        if (sse_fd[i] >= 0)
+            close(sse_fd[i]);
+    free(sse_fd);
+    free(th);
+    free(mesh);
+    free(total.lat);
+    free(total.ids);
     return lost == 0 && (nsse == 0 || open_end == nsse) ? 0 : 1;
 }
