@@ -17,6 +17,7 @@ extern "C" {
 #include <vector>
 #include <fcntl.h>
 #include <poll.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -238,8 +239,15 @@ bool sm__write_all(int fd, const void *buf, size_t n)
 
 // Runs in the forked child: limits, decode, results down the pipe, _exit. Never returns.
 [[noreturn]] void sm__child(int wfd, int max_fd, const struct rlimit *as,
-                            const struct rlimit *cpu, const void *buf, size_t n)
+                            const struct rlimit *cpu, const void *buf, size_t n, pid_t parent)
 {
+    // Never outlive the caller: if the daemon dies (SIGKILL, crash) while this child
+    // decodes, the kernel kills the child too, instead of leaving it behind for good (the
+    // parent's wall-clock kill then cannot happen). Checked again after arming, in case the
+    // parent died in between.
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (getppid() != parent)
+        _exit(120);
     static const int sigs[] = {SIGPIPE, SIGXCPU, SIGSEGV, SIGBUS, SIGABRT, SIGTERM,
                                SIGINT,  SIGHUP,  SIGCHLD, SIGUSR1, SIGUSR2, SIGALRM};
     sigset_t none;
@@ -614,6 +622,7 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     if (getrlimit(RLIMIT_NOFILE, &nofile) == 0 && nofile.rlim_cur != RLIM_INFINITY)
         max_fd = nofile.rlim_cur > 65536 ? 65536 : (int)nofile.rlim_cur;
 
+    const pid_t self = getpid();
     int pfd[2];
     if (pipe2(pfd, O_CLOEXEC) != 0) {
         sm_report_error(r, "Draco sandbox: pipe failed: %s", strerror(errno));
@@ -629,7 +638,7 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     }
     if (pid == 0) {
         close(pfd[0]);
-        sm__child(pfd[1], max_fd, &as, &cpu, buf, n);
+        sm__child(pfd[1], max_fd, &as, &cpu, buf, n, self);
     }
     close(pfd[1]);
 
