@@ -40,6 +40,7 @@ struct sm_http {
     atomic_size_t upload_bytes;   /* bodies being received, bounded by upload_cap */
     size_t upload_cap;
     sem_t render_slots;           /* previews rendering at once: --workers */
+    char *tls_cert, *tls_key;     /* PEM text of --tls-cert / --tls-key, NULL for HTTP */
 };
 
 typedef enum route {
@@ -123,7 +124,9 @@ static enum MHD_Result send_problem(request *rq, sm_problem p, const char *fmt, 
     vsnprintf(detail, sizeof detail, fmt, ap);
     va_end(ap);
     sm_metrics_reject(rq->h->m, p);
-    SM_LOGI(rq->id[0] ? rq->id : NULL, "%d %s: %s", sm_problem_status(p), rq->path, detail);
+    /* the log's job field only ever holds a well-formed id (rq->id may be client bytes) */
+    SM_LOGI(sm_util_is_id(rq->id) ? rq->id : NULL, "%d %s: %s", sm_problem_status(p), rq->path,
+            detail);
     body = sm_problem_json(p, detail, rq->path, NULL);
     if (!body)
         return MHD_NO;
@@ -637,6 +640,12 @@ static sm_job *find_job(request *rq)
 
 static enum MHD_Result not_found_job(request *rq)
 {
+    if (!sm_util_is_id(rq->id)) {
+        const char *given = rq->path + 6;   /* after "/jobs/" */
+        int n = (int)strcspn(given, "/");
+        return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.*s%s': job ids are 32 lowercase "
+                            "hexadecimal digits", n > 40 ? 40 : n, given, n > 40 ? "..." : "");
+    }
     return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.40s': unknown, deleted, evicted or "
                         "expired (finished jobs are kept %.0f s)", rq->id,
                         rq->h->cfg->result_ttl);
@@ -1327,13 +1336,51 @@ static void mhd_log(void *cls, const char *fm, va_list ap)
 }
 #pragma GCC diagnostic pop
 
+/* A whole PEM file as a NUL-terminated string (at most 1 MiB), or NULL with err set. */
+static char *read_pem(const char *path, const char *what, char *err, size_t errn)
+{
+    FILE *f = fopen(path, "rb");
+    char *buf;
+    size_t n;
+    if (!f) {
+        snprintf(err, errn, "cannot open %s '%s'", what, path);
+        return NULL;
+    }
+    buf = sm_malloc_array((size_t)1 << 20, 1);
+    n = buf ? fread(buf, 1, ((size_t)1 << 20) - 1, f) : 0;
+    fclose(f);
+    if (!buf || n == 0) {
+        snprintf(err, errn, "cannot read %s '%s'", what, path);
+        sm_free(buf);
+        return NULL;
+    }
+    buf[n] = '\0';
+    return buf;
+}
+
+static void free_secret(char *s)
+{
+    if (s) {
+        volatile char *v = s;
+        for (size_t i = 0; s[i]; i++)
+            v[i] = 0;   /* the private key does not outlive the daemon in freed memory */
+        sm_free(s);
+    }
+}
+
 sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_redis *rb,
                         sm_metrics *m, sm_http **out, int *port, char *err, size_t errn)
 {
+    struct MHD_OptionItem tls[3];
     struct addrinfo hints, *ai = NULL;
     struct sockaddr_storage addr;
     char portstr[16];
-    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL |
+    /* poll(), not epoll: with epoll, libmicrohttpd 0.9.75 misses a client's FIN that arrives
+     * together with a burst of body bytes (edge-triggered, the socket is not read to EAGAIN),
+     * so a client that sends part of an upload and disconnects held its connection and its
+     * upload reservation until --conn-timeout (tests/api/faults.sh). poll() sees it at once;
+     * with at most 1024 connections over the pool threads its cost is negligible. */
+    unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_POLL |
                      MHD_ALLOW_SUSPEND_RESUME | MHD_USE_ERROR_LOG;
     long cores = sysconf(_SC_NPROCESSORS_ONLN);
     unsigned pool = cores < 2 ? 2 : cores > 8 ? 8 : (unsigned)cores;
@@ -1366,6 +1413,23 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_re
         sm_free(h);
         return SM_EINTERNAL;
     }
+    memset(tls, 0, sizeof tls);
+    tls[0].option = tls[1].option = tls[2].option = MHD_OPTION_END;
+    if (cfg->tls_cert[0]) {
+        h->tls_cert = read_pem(cfg->tls_cert, "--tls-cert", err, errn);
+        h->tls_key = h->tls_cert ? read_pem(cfg->tls_key, "--tls-key", err, errn) : NULL;
+        if (!h->tls_key) {
+            sm_free(h->tls_cert);
+            sem_destroy(&h->render_slots);
+            sm_free(h);
+            return SM_EIO;
+        }
+        flags |= MHD_USE_TLS;
+        tls[0].option = MHD_OPTION_HTTPS_MEM_CERT;
+        tls[0].ptr_value = h->tls_cert;
+        tls[1].option = MHD_OPTION_HTTPS_MEM_KEY;
+        tls[1].ptr_value = h->tls_key;
+    }
     h->cfg = cfg;
     /* Bodies in flight: as many as the queue and the workers can hold. */
     h->upload_cap = cfg->max_upload * (size_t)(cfg->queue + cfg->workers);
@@ -1380,10 +1444,17 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_re
                             MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->conn_timeout,
                             MHD_OPTION_CONNECTION_LIMIT, (unsigned)1024,
                             MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+                            MHD_OPTION_ARRAY, tls,
                             MHD_OPTION_END);
     if (!h->d) {
-        snprintf(err, errn, "cannot listen on %s:%d (address in use or not permitted?)",
-                 cfg->host, cfg->port);
+        if (h->tls_cert)
+            snprintf(err, errn, "cannot listen with TLS on %s:%d (address in use, or the "
+                     "certificate and key do not load or do not match)", cfg->host, cfg->port);
+        else
+            snprintf(err, errn, "cannot listen on %s:%d (address in use or not permitted?)",
+                     cfg->host, cfg->port);
+        free_secret(h->tls_key);
+        sm_free(h->tls_cert);
         sem_destroy(&h->render_slots);
         sm_free(h);
         return SM_EIO;
@@ -1432,5 +1503,7 @@ void sm_http_stop(sm_http *h)
         return;   /* leave h allocated: the writers still reference it */
     }
     sem_destroy(&h->render_slots);
+    free_secret(h->tls_key);
+    sm_free(h->tls_cert);
     sm_free(h);
 }

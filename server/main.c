@@ -98,8 +98,9 @@ int main(int argc, char **argv)
         sm_redis_destroy(rb);
         return 1;
     }
-    SM_LOGI(NULL, "listening on http://%s%s%s:%d workers=%d threads/job=%d queue=%d%s%s "
-            "max-upload=%zu auth=%s", strchr(cfg.host, ':') ? "[" : "", cfg.host,
+    SM_LOGI(NULL, "listening on %s://%s%s%s:%d workers=%d threads/job=%d queue=%d%s%s "
+            "max-upload=%zu auth=%s", cfg.tls_cert[0] ? "https" : "http",
+            strchr(cfg.host, ':') ? "[" : "", cfg.host,
             strchr(cfg.host, ':') ? "]" : "", port, cfg.workers, wctx.threads, cfg.queue,
             rb ? " " : "", rb ? cfg.queue_url : "", cfg.max_upload,
             cfg.token[0] ? "bearer" : "none");

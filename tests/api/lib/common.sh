@@ -41,9 +41,10 @@ start_shelld() {
     PID=$!
     i=0
     while [ $i -lt 100 ]; do
-        port=$(sed -n 's/.*listening on http:\/\/127\.0\.0\.1:\([0-9]*\).*/\1/p' "$LOG" | head -n 1)
+        port=$(sed -n 's/.*listening on https\{0,1\}:\/\/127\.0\.0\.1:\([0-9]*\).*/\1/p' "$LOG" | head -n 1)
         if [ -n "$port" ]; then
-            URL="http://127.0.0.1:$port"
+            scheme=$(sed -n 's/.*listening on \(https\{0,1\}\):.*/\1/p' "$LOG" | head -n 1)
+            URL="$scheme://127.0.0.1:$port"
             return 0
         fi
         kill -0 "$PID" 2>/dev/null || fail "shelld exited at start-up"
@@ -81,12 +82,12 @@ bunny_drc() {
     fi
 }
 
-# req OUT_PREFIX curl-args...: runs curl (30 s limit); writes OUT_PREFIX.body, .headers;
+# req OUT_PREFIX curl-args...: runs curl (REQ_TIMEOUT s limit, 30); writes OUT_PREFIX.body, .headers;
 # prints the status code.
 req() {
     out=$1
     shift
-    curl -s -m 30 -o "$out.body" -D "$out.headers" -w '%{http_code}' "$@"
+    curl -s -m "${REQ_TIMEOUT:-30}" -o "$out.body" -D "$out.headers" -w '%{http_code}' "$@"
 }
 
 # header NAME FILE: value of a response header (case-insensitive), CR stripped.
