@@ -39,6 +39,10 @@ typedef struct daemon_ {
 
 static daemon_ D[2];
 
+/* tests/fuzz/replay.c: the daemons run until the process ends, so the replay _exit()s. */
+extern const int sm_fuzz_live_threads;
+const int sm_fuzz_live_threads = 1;
+
 static void *ticker(void *arg)
 {
     (void)arg;

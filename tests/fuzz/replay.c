@@ -7,7 +7,14 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 #include "fuzz.h"
+
+/* Defined as 1 by harnesses whose daemons keep threads running to the end (fuzz_http): the
+ * replay then ends with _exit(), so that no library's static destructor runs under a live
+ * thread (Embree's destroyed mutexes throw "pthread_mutex_lock failed" in a worker that is
+ * still tracing a job). */
+extern const int sm_fuzz_live_threads __attribute__((weak));
 
 static int replay_file(const char *path, int verbose)
 {
@@ -96,5 +103,9 @@ int main(int argc, char **argv)
         }
     }
     printf("replayed %zu inputs\n", count);
+    fflush(stdout);
+    fflush(stderr);
+    if (&sm_fuzz_live_threads != NULL && sm_fuzz_live_threads)
+        _exit(0);
     return 0;
 }
