@@ -3,7 +3,7 @@
 #   tests/run.sh            unit binaries, then integration scripts
 #   tests/run.sh unit       unit binaries only
 # SM_SKIP="name ..." leaves out integration scripts by name (e.g. cli_methods), each
-# reported as a SKIP line.
+# reported as a SKIP line; SM_NO_API=1 leaves out every tests/api/ script (the daemon).
 # Unit binaries print PASS/FAIL lines; integration scripts (tests/integration/*.sh and
 # tests/api/*.sh) exit 0 on success and are counted as one test each.
 set -u
@@ -34,6 +34,9 @@ if [ "${1:-all}" != "unit" ]; then
         [ -f "$s" ] || continue
         name=$(basename "$s" .sh)
         case " ${SM_SKIP:-} " in *" $name "*) echo "SKIP integration.$name"; continue ;; esac
+        case "$s" in tests/api/*)
+            [ -n "${SM_NO_API:-}" ] && { echo "SKIP integration.$name"; continue; } ;;
+        esac
         start=$(date +%s)
         if sh "$s" >"$log" 2>&1; then
             echo "PASS integration.$name ($(( $(date +%s) - start )) s)"
