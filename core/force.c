@@ -244,12 +244,16 @@ static int chord_ok(const sm__aof_ctx *c, size_t i, const double e[3])
 
 /* ---- merges ------------------------------------------------------------------------ */
 
-static uint64_t cell_key(const float x[3], double inv)
+static uint64_t key_of(int64_t a, int64_t b, int64_t cc)
 {
-    int64_t a = (int64_t)floor((double)x[0] * inv), b = (int64_t)floor((double)x[1] * inv),
-            cc = (int64_t)floor((double)x[2] * inv);
     return ((uint64_t)a & 0x1fffff) | (((uint64_t)b & 0x1fffff) << 21) |
            (((uint64_t)cc & 0x1fffff) << 42);
+}
+
+static uint64_t cell_key(const float x[3], double inv)
+{
+    return key_of((int64_t)floor((double)x[0] * inv), (int64_t)floor((double)x[1] * inv),
+                  (int64_t)floor((double)x[2] * inv));
 }
 
 static uint64_t mix(uint64_t k)
@@ -260,12 +264,6 @@ static uint64_t mix(uint64_t k)
     k *= 0xc4ceb9fe1a85ec53ULL;
     k ^= k >> 33;
     return k;
-}
-
-static uint64_t key_of(int64_t a, int64_t b, int64_t cc)
-{
-    return ((uint64_t)a & 0x1fffff) | (((uint64_t)b & 0x1fffff) << 21) |
-           (((uint64_t)cc & 0x1fffff) << 42);
 }
 
 typedef struct phash {
