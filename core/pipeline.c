@@ -11,6 +11,7 @@
 #include "preprocess.h"
 #include "shell.h"
 #include <math.h>
+#include <omp.h>
 #include <string.h>
 #include <time.h>
 
@@ -242,8 +243,8 @@ static sm_status sm__inner_surface(const sm_mesh *m, const sm_extrusion *e, sm_m
     return SM_OK;
 }
 
-sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_progress *pr,
-                          sm_result **out, sm_report *r)
+static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
+                                  const sm_progress *pr, sm_result **out, sm_report *r)
 {
     sm_status st;
     sm_result *res = NULL;
@@ -515,4 +516,22 @@ done:
     sm_result_destroy(res);
     return st;
 #undef SM__CHECK_CANCEL
+}
+
+/* The stages that take no thread count of their own (validation, diagnostics, the shell's
+ * checks) use the calling thread's OpenMP default; p->threads caps them too for the length
+ * of the run (a per-thread setting in OpenMP, so other jobs' threads are not touched). With
+ * one thread every run of the same input makes the same allocations in the same order,
+ * which the fault-injection tests rely on. */
+sm_status sm_pipeline_run(const sm_mesh *input, const sm_params *p, const sm_progress *pr,
+                          sm_result **out, sm_report *r)
+{
+    const int saved = omp_get_max_threads();
+    sm_status st;
+    if (p && p->threads > 0)
+        omp_set_num_threads(p->threads);
+    st = sm__pipeline_run(input, p, pr, out, r);
+    if (p && p->threads > 0)
+        omp_set_num_threads(saved);
+    return st;
 }

@@ -4,6 +4,11 @@
  * leaks (every test is a forked process that exits normally). One thread, so that the
  * allocation sequence is deterministic. */
 #include <stdio.h>
+#include <omp.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <string.h>
 #include "check.h"
 #include "core/alloc.h"
@@ -148,6 +153,91 @@ static void pipeline_force(void)
     CHECK_EQ(o.nomem, (int)o.total);
 }
 
+/* threads = 1 caps every stage, also those without a thread count of their own (the
+ * validator, the diagnostics): then the allocation count of a run never varies, and the
+ * caller's OpenMP default is back afterwards. Each counted run is the first of a new
+ * process (forked before this process used OpenMP), since a cold OpenMP pool is where two
+ * threads split the dynamic loops differently from run to run. */
+static atomic_int spin_stop;
+
+static void *spinner(void *arg)
+{
+    (void)arg;
+    while (!atomic_load(&spin_stop))
+        ;
+    return NULL;
+}
+
+static unsigned long count_in_child(const sm_mesh *m, const sm_params *p)
+{
+    int fd[2];
+    unsigned long count = 0;
+    pid_t pid;
+    if (pipe(fd) != 0)
+        return 0;
+    pid = fork();
+    if (pid == 0) {
+        sm_result *res = NULL;
+        sm_report r;
+        pthread_t busy[2];
+        int nbusy = 0;
+        /* two busy threads compete for the cores, as other jobs would */
+        while (nbusy < 2 && pthread_create(&busy[nbusy], NULL, spinner, NULL) == 0)
+            nbusy++;
+        sm_report_init(&r);
+        sm_alloc_fail_after(0);
+        if (sm_pipeline_run(m, p, NULL, &res, &r) == SM_OK)
+            count = sm_alloc_count();
+        atomic_store(&spin_stop, 1);
+        while (nbusy > 0)
+            pthread_join(busy[--nbusy], NULL);
+        sm_result_destroy(res);
+        if (write(fd[1], &count, sizeof count) != (ssize_t)sizeof count)
+            _exit(1);
+        _exit(0);
+    }
+    close(fd[1]);
+    if (pid < 0 || read(fd[0], &count, sizeof count) != (ssize_t)sizeof count)
+        count = 0;
+    close(fd[0]);
+    if (pid > 0)
+        waitpid(pid, NULL, 0);
+    return count;
+}
+
+static void pipeline_threads_cap(void)
+{
+    sm_params p;
+    sm_mesh *m = octa();
+    unsigned long first = 0;
+    int differ = 0;
+    REQUIRE(m);
+    small_params(&p);
+    p.method = SM_METHOD_AOF;
+    p.preprocess = 1;
+    p.split_area = 0.05;
+    for (int i = 0; i < 16; i++) {
+        unsigned long c = count_in_child(m, &p);
+        REQUIRE(c > 0);
+        if (i == 0)
+            first = c;
+        else if (c != first)
+            differ++;
+    }
+    printf("  %d of 16 runs made a different number of allocations\n", differ);
+    CHECK_EQ(differ, 0);
+    omp_set_num_threads(2);
+    {
+        sm_result *res = NULL;
+        sm_report r;
+        sm_report_init(&r);
+        REQUIRE(sm_pipeline_run(m, &p, NULL, &res, &r) == SM_OK);
+        sm_result_destroy(res);
+    }
+    CHECK_EQ(omp_get_max_threads(), 2);
+    sm_mesh_destroy(m);
+}
+
 /* The diagnostics JSON of a finished result, every allocation failing in turn. */
 static void diagnostics_json(void)
 {
@@ -272,5 +362,5 @@ static void draco_every_allocation(void)
 }
 
 TEST_MAIN("faults", T(pipeline_sdf), T(pipeline_force), T(pipeline_aof_preprocess),
-          T(pipeline_junctions_geometric), T(diagnostics_json), T(readers_every_allocation),
+          T(pipeline_junctions_geometric), T(pipeline_threads_cap), T(diagnostics_json), T(readers_every_allocation),
           T(draco_every_allocation))
