@@ -11,14 +11,18 @@ extern "C" {
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <atomic>
 #include <memory>
 #include <new>
 #include <string>
 #include <vector>
 #include <fcntl.h>
 #include <poll.h>
+#include <sys/mman.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
+#include <sys/signalfd.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
@@ -400,6 +404,396 @@ sm_status sm__child_status(int status, bool have_status, bool timed_out,
     return SM_ELIMIT;
 }
 
+
+// RLIMIT_AS = base + max_memory and RLIMIT_CPU = cpu_seconds for a decoding child, within
+// this process's own hard limits; *max_fd bounds the descriptors the child closes.
+bool sm__child_limits(const sm_draco_sandbox &sb, size_t base, struct rlimit *as,
+                      struct rlimit *cpu, int *max_fd)
+{
+    struct rlimit as_old, cpu_old, nofile;
+    if (getrlimit(RLIMIT_AS, &as_old) != 0 || getrlimit(RLIMIT_CPU, &cpu_old) != 0)
+        return false;
+    as->rlim_cur = as->rlim_max = (rlim_t)(base + sb.max_memory);
+    if (as_old.rlim_max != RLIM_INFINITY && as->rlim_max > as_old.rlim_max)
+        as->rlim_cur = as->rlim_max = as_old.rlim_max;
+    cpu->rlim_cur = sb.cpu_seconds;
+    cpu->rlim_max = (rlim_t)sb.cpu_seconds + 1;
+    if (cpu_old.rlim_max != RLIM_INFINITY && cpu->rlim_max > cpu_old.rlim_max) {
+        cpu->rlim_max = cpu_old.rlim_max;
+        if (cpu->rlim_cur > cpu->rlim_max)
+            cpu->rlim_cur = cpu->rlim_max;
+    }
+    *max_fd = 1024;
+    if (getrlimit(RLIMIT_NOFILE, &nofile) == 0 && nofile.rlim_cur != RLIM_INFINITY)
+        *max_fd = nofile.rlim_cur > 65536 ? 65536 : (int)nofile.rlim_cur;
+    return true;
+}
+
+// ---- the zygote: a single-threaded process that forks the decoding children ----
+//
+// fork() in a multi-threaded process copies only the calling thread: locks that other
+// threads held (in malloc, in a sanitizer's allocator, in the C++ runtime) stay locked in
+// the child forever. The daemon therefore starts this helper while it is still single-
+// threaded, and every later decode asks it for a child. One request = one SOCK_SEQPACKET
+// message on the shared control socket: a ZygoteReq plus three descriptors (a memfd with the
+// stream, the write end of the result pipe, the caller's end of a private reply socket).
+// On the reply socket the zygote answers "started" with the child's pid, then "exited"
+// with its wait status; a byte written by the caller (or the caller closing it) kills the
+// child, which the zygote does only while the child is unreaped, so a pid is never reused
+// under a kill. The zygote ends when the control socket closes or the daemon dies.
+
+const uint32_t kZygoteMagic = 0x5a59474f;   // "ZYGO"
+const size_t kZygoteMaxKids = 512;
+
+struct ZygoteReq {
+    uint32_t magic;
+    uint32_t cpu_seconds;
+    uint64_t n;            // bytes of the stream in the memfd
+    uint64_t max_memory;
+};
+
+enum { kZStarted = 1, kZExited = 2, kZFailed = 3 };
+struct ZygoteMsg {
+    int32_t kind;     // kZ*
+    int32_t pid;      // kZStarted
+    int32_t status;   // kZExited: waitpid status
+    int32_t err;      // kZFailed: errno of fork
+};
+
+std::atomic<int> g_zygote_fd{-1};
+pid_t g_zygote_pid = -1;
+
+void sm__zsend(int fd, const ZygoteMsg &m)
+{
+    while (send(fd, &m, sizeof m, MSG_NOSIGNAL | MSG_DONTWAIT) < 0 && errno == EINTR) {
+    }
+}
+
+// The decoding child, forked by the zygote: maps the stream, then runs as sm__child().
+[[noreturn]] void sm__zygote_kid(int memfd, int wfd, const ZygoteReq &q, pid_t zygote)
+{
+    void *buf = mmap(nullptr, (size_t)q.n, PROT_READ, MAP_PRIVATE, memfd, 0);
+    if (buf == MAP_FAILED)
+        _exit(123);
+    close(memfd);
+    sm_draco_sandbox sb = {(size_t)q.max_memory, q.cpu_seconds};
+    struct rlimit as, cpu;
+    int max_fd;
+    if (!sm__child_limits(sb, sm__mapped_bytes(), &as, &cpu, &max_fd))
+        _exit(121);
+    sm__child(wfd, max_fd, &as, &cpu, buf, (size_t)q.n, zygote);
+}
+
+[[noreturn]] void sm__zygote_main(int ctl, pid_t daemon)
+{
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (getppid() != daemon)
+        _exit(0);
+    prctl(PR_SET_NAME, "shelld-draco", 0, 0, 0);
+    // the daemon's terminal signals are its own business: this process ends with it
+    signal(SIGINT, SIG_IGN);
+    signal(SIGTERM, SIG_IGN);
+    signal(SIGHUP, SIG_IGN);
+    signal(SIGPIPE, SIG_IGN);
+    sigset_t chld;
+    sigemptyset(&chld);
+    sigaddset(&chld, SIGCHLD);
+    sigprocmask(SIG_BLOCK, &chld, nullptr);
+    int sfd = signalfd(-1, &chld, SFD_CLOEXEC | SFD_NONBLOCK);
+    if (sfd < 0)
+        _exit(1);
+    {   // keep stdio, the control socket and the signalfd only
+        int lo = ctl < sfd ? ctl : sfd, hi = ctl < sfd ? sfd : ctl;
+        if (lo > 3)
+            close_range(3, (unsigned)lo - 1, 0);
+        if (hi > lo + 1)
+            close_range((unsigned)lo + 1, (unsigned)hi - 1, 0);
+        close_range((unsigned)hi + 1, ~0U, 0);
+    }
+    const pid_t self = getpid();
+    struct Kid {
+        pid_t pid;
+        int reply;
+        bool killed;
+    };
+    std::vector<Kid> kids;
+    std::vector<struct pollfd> pf;
+    std::vector<size_t> which;
+    kids.reserve(kZygoteMaxKids);
+    for (;;) {
+        pf.clear();
+        which.clear();
+        pf.push_back({ctl, POLLIN, 0});
+        pf.push_back({sfd, POLLIN, 0});
+        for (size_t i = 0; i < kids.size(); i++)
+            if (!kids[i].killed) {
+                pf.push_back({kids[i].reply, POLLIN, 0});
+                which.push_back(i);
+            }
+        if (poll(pf.data(), pf.size(), -1) < 0) {
+            if (errno == EINTR)
+                continue;
+            _exit(1);
+        }
+        // kill requests first: those children are unreaped until the waitpid loop below
+        for (size_t j = 2; j < pf.size(); j++)
+            if (pf[j].revents) {
+                Kid &k = kids[which[j - 2]];
+                kill(k.pid, SIGKILL);
+                k.killed = true;
+            }
+        if (pf[1].revents) {
+            struct signalfd_siginfo si;
+            while (read(sfd, &si, sizeof si) == (ssize_t)sizeof si) {
+            }
+        }
+        int status;
+        pid_t w;
+        while ((w = waitpid(-1, &status, WNOHANG)) > 0)
+            for (size_t i = 0; i < kids.size(); i++)
+                if (kids[i].pid == w) {
+                    sm__zsend(kids[i].reply, {kZExited, w, status, 0});
+                    close(kids[i].reply);
+                    kids[i] = kids.back();
+                    kids.pop_back();
+                    break;
+                }
+        if (!pf[0].revents)
+            continue;
+        ZygoteReq q;
+        int fds[3] = {-1, -1, -1}, nfd = 0;
+        alignas(struct cmsghdr) char cbuf[CMSG_SPACE(sizeof fds)];
+        struct iovec iov = {&q, sizeof q};
+        struct msghdr mh;
+        memset(&mh, 0, sizeof mh);
+        mh.msg_iov = &iov;
+        mh.msg_iovlen = 1;
+        mh.msg_control = cbuf;
+        mh.msg_controllen = sizeof cbuf;
+        ssize_t got = recvmsg(ctl, &mh, MSG_CMSG_CLOEXEC);
+        if (got < 0 && (errno == EINTR || errno == EAGAIN))
+            continue;
+        if (got <= 0) {   // the daemon closed the socket (or is gone): end, children too
+            for (const Kid &k : kids)
+                kill(k.pid, SIGKILL);
+            while (waitpid(-1, &status, 0) > 0 || errno == EINTR) {
+            }
+            _exit(0);
+        }
+        for (struct cmsghdr *c = CMSG_FIRSTHDR(&mh); c; c = CMSG_NXTHDR(&mh, c))
+            if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_RIGHTS) {
+                size_t k = (c->cmsg_len - CMSG_LEN(0)) / sizeof(int);
+                for (size_t i = 0; i < k; i++) {
+                    int fd;
+                    memcpy(&fd, CMSG_DATA(c) + i * sizeof(int), sizeof fd);
+                    if (nfd < 3)
+                        fds[nfd++] = fd;
+                    else
+                        close(fd);
+                }
+            }
+        bool ok = got == (ssize_t)sizeof q && nfd == 3 && !(mh.msg_flags & MSG_CTRUNC) &&
+                  q.magic == kZygoteMagic && q.n > 0 && q.n <= ((uint64_t)1 << 40);
+        if (ok && kids.size() >= kZygoteMaxKids) {
+            sm__zsend(fds[2], {kZFailed, 0, 0, EAGAIN});
+            ok = false;
+        }
+        if (!ok) {
+            for (int i = 0; i < nfd; i++)
+                close(fds[i]);
+            continue;
+        }
+        pid_t pid = fork();
+        if (pid == 0) {
+            close(ctl);
+            close(sfd);
+            close(fds[2]);
+            sm__zygote_kid(fds[0], fds[1], q, self);
+        }
+        close(fds[0]);
+        close(fds[1]);
+        if (pid < 0) {
+            sm__zsend(fds[2], {kZFailed, 0, 0, errno});
+            close(fds[2]);
+            continue;
+        }
+        sm__zsend(fds[2], {kZStarted, pid, 0, 0});
+        kids.push_back({pid, fds[2], false});
+    }
+}
+
+// Reads one ZygoteMsg before the deadline: 1 ok, 0 EOF / error, -1 timeout.
+int sm__zrecv(int fd, ZygoteMsg *m, double deadline)
+{
+    for (;;) {
+        double left = deadline - sm__now();
+        struct pollfd pfd = {fd, POLLIN, 0};
+        if (left <= 0)
+            return -1;
+        int pr = poll(&pfd, 1, (int)(left * 1000.0) + 1);
+        if (pr < 0 && errno == EINTR)
+            continue;
+        if (pr < 0)
+            return 0;
+        if (pr == 0)
+            continue;
+        ssize_t k = recv(fd, m, sizeof *m, 0);
+        if (k < 0 && (errno == EINTR || errno == EAGAIN))
+            continue;
+        return k == (ssize_t)sizeof *m ? 1 : 0;
+    }
+}
+
+// A decoding child and how to reach it: forked here (reply < 0) or by the zygote.
+struct Kid {
+    pid_t pid = -1;
+    int rfd = -1;     // the result pipe's read end
+    int reply = -1;   // the zygote's reply socket, -1 for a child of this process
+};
+
+enum LaunchResult { kLaunched, kNoZygote, kLaunchFailed, kLaunchNoMem };
+
+// Asks the zygote for a child decoding buf. kNoZygote: none is running (or it is gone),
+// so the caller forks itself.
+LaunchResult sm__zygote_launch(const void *buf, size_t n, const sm_draco_sandbox &sb, Kid *kid,
+                               sm_report *r)
+{
+    int zfd = g_zygote_fd.load();
+    if (zfd < 0)
+        return kNoZygote;
+    int mfd = memfd_create("shellmesh-draco", MFD_CLOEXEC);
+    if (mfd < 0) {
+        sm_report_error(r, "Draco sandbox: memfd_create failed: %s", strerror(errno));
+        return errno == ENOMEM || errno == EMFILE ? kLaunchNoMem : kNoZygote;
+    }
+    if (!sm__write_all(mfd, buf, n)) {
+        sm_report_error(r, "Draco sandbox: cannot hand the stream to the decoder: %s",
+                        strerror(errno));
+        close(mfd);
+        return kLaunchFailed;
+    }
+    int pfd[2], sp[2];
+    if (pipe2(pfd, O_CLOEXEC) != 0) {
+        sm_report_error(r, "Draco sandbox: pipe failed: %s", strerror(errno));
+        close(mfd);
+        return kLaunchFailed;
+    }
+    if (socketpair(AF_UNIX, SOCK_SEQPACKET | SOCK_CLOEXEC, 0, sp) != 0) {
+        sm_report_error(r, "Draco sandbox: socketpair failed: %s", strerror(errno));
+        close(mfd);
+        close(pfd[0]);
+        close(pfd[1]);
+        return kLaunchFailed;
+    }
+    ZygoteReq q = {kZygoteMagic, sb.cpu_seconds, (uint64_t)n, (uint64_t)sb.max_memory};
+    int fds[3] = {mfd, pfd[1], sp[1]};
+    alignas(struct cmsghdr) char cbuf[CMSG_SPACE(sizeof fds)];
+    memset(cbuf, 0, sizeof cbuf);
+    struct iovec iov = {&q, sizeof q};
+    struct msghdr mh;
+    memset(&mh, 0, sizeof mh);
+    mh.msg_iov = &iov;
+    mh.msg_iovlen = 1;
+    mh.msg_control = cbuf;
+    mh.msg_controllen = sizeof cbuf;
+    struct cmsghdr *c = CMSG_FIRSTHDR(&mh);
+    c->cmsg_level = SOL_SOCKET;
+    c->cmsg_type = SCM_RIGHTS;
+    c->cmsg_len = CMSG_LEN(sizeof fds);
+    memcpy(CMSG_DATA(c), fds, sizeof fds);
+    ssize_t sent;
+    while ((sent = sendmsg(zfd, &mh, MSG_NOSIGNAL)) < 0 && errno == EINTR) {
+    }
+    close(mfd);
+    close(pfd[1]);
+    close(sp[1]);
+    ZygoteMsg m;
+    int rd = sent == (ssize_t)sizeof q ? sm__zrecv(sp[0], &m, sm__now() + 10.0) : 0;
+    if (rd == 1 && m.kind == kZStarted && m.pid > 0) {
+        kid->pid = m.pid;
+        kid->rfd = pfd[0];
+        kid->reply = sp[0];
+        return kLaunched;
+    }
+    close(pfd[0]);
+    close(sp[0]);
+    if (rd == 1 && m.kind == kZFailed) {
+        sm_report_error(r, "Draco sandbox: fork failed: %s", strerror(m.err));
+        return m.err == ENOMEM || m.err == EAGAIN ? kLaunchNoMem : kLaunchFailed;
+    }
+    return kNoZygote;   // the zygote is gone or does not answer
+}
+
+// Forks the decoding child from this process.
+LaunchResult sm__fork_launch(const void *buf, size_t n, const sm_draco_sandbox &sb, Kid *kid,
+                             sm_report *r)
+{
+    // Everything the child needs is computed here, before fork: it then runs only
+    // system calls and the decoder itself.
+    struct rlimit as, cpu;
+    int max_fd;
+    if (!sm__child_limits(sb, sm__mapped_bytes(), &as, &cpu, &max_fd)) {
+        sm_report_error(r, "Draco sandbox: getrlimit failed");
+        return kLaunchFailed;
+    }
+    const pid_t self = getpid();
+    int pfd[2];
+    if (pipe2(pfd, O_CLOEXEC) != 0) {
+        sm_report_error(r, "Draco sandbox: pipe failed: %s", strerror(errno));
+        return kLaunchFailed;
+    }
+    pid_t pid = fork();
+    if (pid < 0) {
+        int e = errno;
+        close(pfd[0]);
+        close(pfd[1]);
+        sm_report_error(r, "Draco sandbox: fork failed: %s", strerror(e));
+        return e == ENOMEM || e == EAGAIN ? kLaunchNoMem : kLaunchFailed;
+    }
+    if (pid == 0) {
+        close(pfd[0]);
+        sm__child(pfd[1], max_fd, &as, &cpu, buf, n, self);
+    }
+    close(pfd[1]);
+    kid->pid = pid;
+    kid->rfd = pfd[0];
+    kid->reply = -1;
+    return kLaunched;
+}
+
+void sm__kid_kill(const Kid &k)
+{
+    if (k.reply < 0) {
+        kill(k.pid, SIGKILL);
+        return;
+    }
+    char b = 'k';
+    while (send(k.reply, &b, 1, MSG_NOSIGNAL) < 0 && errno == EINTR) {
+    }
+}
+
+// Waits for the child's end; false if its status cannot be had.
+bool sm__kid_wait(const Kid &k, int *status)
+{
+    if (k.reply < 0) {
+        pid_t w;
+        while ((w = waitpid(k.pid, status, 0)) < 0 && errno == EINTR) {
+        }
+        return w == k.pid;
+    }
+    ZygoteMsg m;
+    // the child is bounded by its own CPU limit and, when the caller gave up, killed
+    double deadline = sm__now() + 60.0;
+    int rd;
+    while ((rd = sm__zrecv(k.reply, &m, deadline)) == 1 && m.kind != kZExited) {
+    }
+    close(k.reply);
+    if (rd != 1)
+        return false;
+    *status = m.status;
+    return true;
+}
+
 }  // namespace
 
 extern "C" sm_status sm_draco_prefilter(const void *buf, size_t n, const sm_read_limits *lim,
@@ -599,54 +993,22 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     if (st != SM_OK)
         return st;
 
-    // Everything the child needs is computed here, before fork: it then runs only
-    // system calls and the decoder itself.
-    struct rlimit as_old, cpu_old, nofile;
-    if (getrlimit(RLIMIT_AS, &as_old) != 0 || getrlimit(RLIMIT_CPU, &cpu_old) != 0) {
-        sm_report_error(r, "Draco sandbox: getrlimit failed");
-        return SM_EINTERNAL;
+    Kid kid;
+    LaunchResult lr = sm__zygote_launch(buf, n, sb, &kid, r);
+    if (lr == kNoZygote) {
+        if (r)
+            r->error[0] = '\0';
+        lr = sm__fork_launch(buf, n, sb, &kid, r);
     }
-    size_t base = sm__mapped_bytes();
-    struct rlimit as, cpu;
-    as.rlim_cur = as.rlim_max = (rlim_t)(base + sb.max_memory);
-    if (as_old.rlim_max != RLIM_INFINITY && as.rlim_max > as_old.rlim_max)
-        as.rlim_cur = as.rlim_max = as_old.rlim_max;
-    cpu.rlim_cur = sb.cpu_seconds;
-    cpu.rlim_max = (rlim_t)sb.cpu_seconds + 1;
-    if (cpu_old.rlim_max != RLIM_INFINITY && cpu.rlim_max > cpu_old.rlim_max) {
-        cpu.rlim_max = cpu_old.rlim_max;
-        if (cpu.rlim_cur > cpu.rlim_max)
-            cpu.rlim_cur = cpu.rlim_max;
-    }
-    int max_fd = 1024;
-    if (getrlimit(RLIMIT_NOFILE, &nofile) == 0 && nofile.rlim_cur != RLIM_INFINITY)
-        max_fd = nofile.rlim_cur > 65536 ? 65536 : (int)nofile.rlim_cur;
-
-    const pid_t self = getpid();
-    int pfd[2];
-    if (pipe2(pfd, O_CLOEXEC) != 0) {
-        sm_report_error(r, "Draco sandbox: pipe failed: %s", strerror(errno));
-        return SM_EINTERNAL;
-    }
-    pid_t pid = fork();
-    if (pid < 0) {
-        int e = errno;
-        close(pfd[0]);
-        close(pfd[1]);
-        sm_report_error(r, "Draco sandbox: fork failed: %s", strerror(e));
-        return e == ENOMEM || e == EAGAIN ? SM_ENOMEM : SM_EINTERNAL;
-    }
-    if (pid == 0) {
-        close(pfd[0]);
-        sm__child(pfd[1], max_fd, &as, &cpu, buf, n, self);
-    }
-    close(pfd[1]);
+    if (lr != kLaunched)
+        return lr == kLaunchNoMem ? SM_ENOMEM : SM_EINTERNAL;
+    const int rfd = kid.rfd;
 
     const double deadline = sm__now() + 2.0 * sb.cpu_seconds + 5.0;
     bool timed_out = false, killed = false;
     sm_mesh *m = NULL;
     WireHeader h;
-    int rd = sm__read_all(pfd[0], &h, sizeof h, deadline);
+    int rd = sm__read_all(rfd, &h, sizeof h, deadline);
     st = SM_EINTERNAL;
     if (rd == 1 && h.magic == kWireMagic && h.code == SM__CHILD_OK) {
         st = sm__check_counts(h.nv, h.nt, n, lim, r);
@@ -669,25 +1031,25 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
         float chunk[3 * 1024];
         for (size_t v0 = 0; st == SM_OK && v0 < h.nv; v0 += 1024) {
             size_t k = h.nv - v0 < 1024 ? (size_t)(h.nv - v0) : 1024;
-            rd = sm__read_all(pfd[0], chunk, 3 * k * sizeof(float), deadline);
+            rd = sm__read_all(rfd, chunk, 3 * k * sizeof(float), deadline);
             if (rd != 1)
                 st = SM_EINTERNAL;
             else
                 st = sm__store_positions(m, v0, chunk, k, r);
         }
         if (st == SM_OK && h.nt > 0) {
-            rd = sm__read_all(pfd[0], m->t, (size_t)h.nt * 3 * sizeof(uint32_t), deadline);
+            rd = sm__read_all(rfd, m->t, (size_t)h.nt * 3 * sizeof(uint32_t), deadline);
             if (rd != 1)
                 st = SM_EINTERNAL;
         }
         if (st != SM_OK && st != SM_EINTERNAL) {
-            kill(pid, SIGKILL);   // refused result: stop the child writing
+            sm__kid_kill(kid);   // refused result: stop the child writing
             killed = true;
         }
     } else if (rd == 1 && h.magic == kWireMagic && h.code == SM__CHILD_PARSE) {
         char msg[256];
         size_t len = h.nv < 255 ? (size_t)h.nv : 255;
-        if (sm__read_all(pfd[0], msg, len, deadline) != 1)
+        if (sm__read_all(rfd, msg, len, deadline) != 1)
             len = 0;
         msg[len] = '\0';
         sm_report_error(r, "Draco: %s", len ? msg : "decoder error");
@@ -695,16 +1057,13 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     }
     if (rd == -1) {
         timed_out = true;
-        kill(pid, SIGKILL);
+        sm__kid_kill(kid);
         killed = true;
     }
-    close(pfd[0]);
+    close(rfd);
 
     int status = 0;
-    pid_t w;
-    while ((w = waitpid(pid, &status, 0)) < 0 && errno == EINTR) {
-    }
-    bool have_status = w == pid;
+    bool have_status = sm__kid_wait(kid, &status);
     if (st == SM_EINTERNAL) {
         // No usable result: the child's end tells why.
         if (have_status && !killed && WIFEXITED(status) && WEXITSTATUS(status) == 0)
@@ -723,6 +1082,47 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     }
     *out = m;
     return SM_OK;
+}
+
+extern "C" sm_status sm_draco_zygote_start(sm_report *r)
+{
+    if (g_zygote_fd.load() >= 0)
+        return SM_OK;
+    int sp[2];
+    if (socketpair(AF_UNIX, SOCK_SEQPACKET | SOCK_CLOEXEC, 0, sp) != 0) {
+        sm_report_error(r, "Draco zygote: socketpair failed: %s", strerror(errno));
+        return SM_EINTERNAL;
+    }
+    const pid_t self = getpid();
+    pid_t pid = fork();
+    if (pid < 0) {
+        int e = errno;
+        close(sp[0]);
+        close(sp[1]);
+        sm_report_error(r, "Draco zygote: fork failed: %s", strerror(e));
+        return SM_EINTERNAL;
+    }
+    if (pid == 0) {
+        close(sp[0]);
+        sm__zygote_main(sp[1], self);
+    }
+    close(sp[1]);
+    g_zygote_pid = pid;
+    g_zygote_fd.store(sp[0]);
+    return SM_OK;
+}
+
+extern "C" int sm_draco_zygote_pid(void) { return g_zygote_fd.load() >= 0 ? (int)g_zygote_pid : -1; }
+
+extern "C" void sm_draco_zygote_stop(void)
+{
+    int fd = g_zygote_fd.exchange(-1);
+    if (fd < 0)
+        return;
+    close(fd);   // the zygote sees the end of its control socket, kills its children, exits
+    while (waitpid(g_zygote_pid, nullptr, 0) < 0 && errno == EINTR) {
+    }
+    g_zygote_pid = -1;
 }
 
 extern "C" sm_status sm_draco_encode(const sm_mesh *m, int qbits, void **buf, size_t *n,

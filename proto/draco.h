@@ -28,9 +28,22 @@ typedef struct sm_draco_sandbox {
 
 /* prefilter + decode in a forked child + validation. sb may be NULL for defaults. A child
  * over its memory or CPU limit gives SM_ELIMIT, a crashed child SM_EPARSE, each with a
- * message naming the limit. Safe to call from any thread of a multi-threaded process. */
+ * message naming the limit. Safe to call from any thread; in a multi-threaded process start
+ * the zygote first (below). */
 sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_read_limits *lim,
                                const sm_draco_sandbox *sb, sm_mesh **out, sm_report *r);
+
+/* The decoding zygote. fork() from a multi-threaded process leaves the child with whatever
+ * locks other threads held (malloc's, a sanitizer's, the C++ runtime's), so a long-running
+ * multi-threaded caller (shelld) calls sm_draco_zygote_start() once while it is still
+ * single-threaded: a helper process is forked then, and every later sm_draco_decode_safe()
+ * from any thread has its sandboxed child forked by that helper instead. Without a zygote,
+ * or if it died, the caller forks the child itself. The helper ends with
+ * sm_draco_zygote_stop() (which kills children still running) or with the caller.
+ * sm_draco_zygote_pid() is the helper's pid, -1 when none runs. */
+sm_status sm_draco_zygote_start(sm_report *r);
+void sm_draco_zygote_stop(void);
+int sm_draco_zygote_pid(void);
 
 /* Encodes a triangle mesh (positions quantised to qbits, 0 = lossless-ish 20 bits) into a
  * malloc'ed buffer the caller frees with sm_free(). */

@@ -9,6 +9,7 @@
 #include <time.h>
 #include <unistd.h>
 #include "../core/pipeline.h"
+#include "../proto/draco.h"
 #include "../proto/params.h"
 #include "backend.h"
 #include "config.h"
@@ -59,6 +60,15 @@ int main(int argc, char **argv)
         return 2;
     }
     sm_log_set_level(cfg.log_level);
+
+    /* Before any thread exists: the helper that forks the Draco decoding children (a fork
+     * from the multi-threaded daemon could inherit a lock held by another thread). */
+    {
+        sm_report zr;
+        sm_report_init(&zr);
+        if (sm_draco_zygote_start(&zr) != SM_OK)
+            SM_LOGW(NULL, "%s; decoding children are forked by the workers", zr.error);
+    }
 
     /* Signals are taken synchronously by this thread; every other thread inherits the mask. */
     sigemptyset(&set);
@@ -162,6 +172,7 @@ int main(int argc, char **argv)
     sm_redis_destroy(rb);
     sm_store_destroy(&store);
     sm_metrics_destroy(&metrics);
+    sm_draco_zygote_stop();
     SM_LOGI(NULL, "stopped");
     return 0;
 }

@@ -4,26 +4,15 @@
 # every format, previewed, followed over SSE and deleted; then SIGTERM. Under config=sanitize
 # LeakSanitizer checks the daemon at exit (and the job store frees every job it still
 # holds), so anything a job leaked shows as a report and a non-zero exit status. Every
-# accepted job must have succeeded.
+# accepted job must have succeeded, in every build (the Draco children are forked by the
+# daemon's single-threaded zygote, so no sanitizer lock is inherited from another thread).
 . "$(dirname "$0")/lib/common.sh"
 $PY "$ROOT/tests/api/lib/bad_inputs.py" "$TMP/in" >/dev/null || fail "inputs"
 start_shelld --workers 2 --queue 32 --result-ttl 600
 port=${URL##*:}
-if ! "$ROOT/$BUILD/load/shload" --port "$port" --conns 4 --seconds 10 --get-ratio 1 \
-    --mesh "$TMP/in/good_octa.drc" --query "resolution=12&diag_samples=16" >"$TMP/load.out" 2>&1; then
-    # Under ASan (gcc 12's libasan) a Draco child forked from the multi-threaded daemon can
-    # deadlock in the sanitizer's own locks; the parent's wall-clock limit kills it and the
-    # job fails cleanly (422). That, and only that, is tolerated in the sanitizer build, for
-    # at most 2 % of the jobs; a release build must lose nothing.
-    case "$BUILD" in *sanitize*) ;; *) fail "load client: $(cat "$TMP/load.out")" ;; esac
-    grep -q 'is gone (404)\|not final after' "$TMP/load.out" && fail "lost jobs: $(cat "$TMP/load.out")"
-    nfail=$(grep -c 'ended failed' "$TMP/load.out")
-    nwall=$(grep 'ended failed' "$TMP/load.out" | grep -c 'wall-clock limit')
-    nacc=$(sed -n 's/^accepted jobs \([0-9]*\).*/\1/p' "$TMP/load.out")
-    [ "$nfail" = "$nwall" ] && [ $((nfail * 50)) -le "${nacc:-0}" ] ||
-        fail "load client: $(cat "$TMP/load.out")"
-    note "ASan build: $nfail of $nacc decoding children hung in the sanitizer and were killed"
-fi
+"$ROOT/$BUILD/load/shload" --port "$port" --conns 4 --seconds 10 --get-ratio 1 \
+    --mesh "$TMP/in/good_octa.drc" --query "resolution=12&diag_samples=16" >"$TMP/load.out" 2>&1 ||
+    fail "load client: $(cat "$TMP/load.out")"
 n=$(sed -n 's/^accepted jobs \([0-9]*\).*/\1/p' "$TMP/load.out")
 [ "${n:-0}" -ge 20 ] || fail "only ${n:-0} jobs accepted: $(cat "$TMP/load.out")"
 note "$(grep -E '^(accepted|drained|lost)' "$TMP/load.out" | tr '\n' ' ')"

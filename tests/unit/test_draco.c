@@ -3,9 +3,13 @@
  * input, and the forked sandbox's memory limit. */
 #include <math.h>
 #include <pthread.h>
+#include <signal.h>
+#include <stdatomic.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include "check.h"
 #include "../../core/alloc.h"
 #include "../../proto/draco.h"
@@ -471,6 +475,69 @@ static void concurrent_safe_decodes(void)
     free(buf);
 }
 
+/* The zygote: started while this process is single-threaded, it forks the decoding
+ * children, so decodes from several threads fork nothing here (counted by an atfork
+ * handler); hostile streams meet the same limits; if the zygote is killed, decodes go on
+ * with children forked here. */
+static atomic_int forks_here;
+static void count_fork(void) { atomic_fetch_add(&forks_here, 1); }
+
+static void zygote_forks_the_decoders(void)
+{
+    size_t n, nh;
+    unsigned char *buf = load_file("bunny.drc", &n), *bad = load_file("hostile_alloc.drc", &nh);
+    pthread_t th[4];
+    job jobs[4];
+    sm_mesh *m = NULL;
+    sm_report r;
+    int zpid;
+    sm_report_init(&r);
+    CHECK_EQ(sm_draco_zygote_pid(), -1);
+    REQUIRE(sm_draco_zygote_start(&r) == SM_OK);
+    zpid = sm_draco_zygote_pid();
+    CHECK(zpid > 0);
+    REQUIRE(sm_draco_zygote_start(&r) == SM_OK);   /* a second start keeps the first */
+    CHECK_EQ(sm_draco_zygote_pid(), zpid);
+    REQUIRE(pthread_atfork(count_fork, NULL, NULL) == 0);
+    for (int i = 0; i < 4; i++) {
+        jobs[i] = (job){buf, n, 0};
+        REQUIRE(pthread_create(&th[i], NULL, decode_worker, &jobs[i]) == 0);
+    }
+    for (int i = 0; i < 4; i++) {
+        pthread_join(th[i], NULL);
+        CHECK_EQ(jobs[i].ok, 5);
+    }
+    sm_report_init(&r);
+    CHECK_EQ(sm_draco_decode_safe(bad, nh, NULL, &(sm_draco_sandbox){64u << 20, 10}, &m, &r),
+             SM_ELIMIT);
+    CHECK(strstr(r.error, "memory limit of 64 MiB") != NULL);
+    CHECK(m == NULL);
+    CHECK_EQ(atomic_load(&forks_here), 0);
+    /* the zygote dies: decodes fall back to children of this process */
+    REQUIRE(kill(zpid, SIGKILL) == 0);
+    usleep(100 * 1000);
+    sm_report_init(&r);
+    REQUIRE(sm_draco_decode_safe(buf, n, NULL, NULL, &m, &r) == SM_OK);
+    CHECK_EQ(m->nt, 3674);
+    sm_mesh_destroy(m);
+    m = NULL;
+    CHECK_EQ(atomic_load(&forks_here), 1);
+    sm_draco_zygote_stop();
+    CHECK_EQ(sm_draco_zygote_pid(), -1);
+    CHECK(waitpid(zpid, NULL, WNOHANG) < 0);   /* reaped by stop */
+    /* a new one, stopped with nothing running */
+    REQUIRE(sm_draco_zygote_start(&r) == SM_OK);
+    zpid = sm_draco_zygote_pid();
+    sm_report_init(&r);
+    REQUIRE(sm_draco_decode_safe(buf, n, NULL, NULL, &m, &r) == SM_OK);
+    sm_mesh_destroy(m);
+    CHECK_EQ(atomic_load(&forks_here), 2);   /* the zygote's own fork, none for the decode */
+    sm_draco_zygote_stop();
+    CHECK(kill(zpid, 0) < 0);
+    free(buf);
+    free(bad);
+}
+
 static void encode_refuses_bad_meshes(void)
 {
     sm_mesh *m = load_bunny();
@@ -494,5 +561,5 @@ static void encode_refuses_bad_meshes(void)
 TEST_MAIN("draco", T(encode_decode_bunny), T(debian_encoder_bunny), T(truncated_prefixes),
           T(random_bytes), T(prefilter_refuses_hostile_headers), T(prefilter_checks_metadata),
           T(sandbox_memory_limit), T(seams_share_positions),
-          T(sandbox_stops_hostile_allocation), T(concurrent_safe_decodes),
+          T(sandbox_stops_hostile_allocation), T(concurrent_safe_decodes), T(zygote_forks_the_decoders),
           T(encode_refuses_bad_meshes))
