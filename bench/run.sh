@@ -4,7 +4,8 @@
 # tables and writes them to docs/BENCHMARKS.md. Run by `make bench`; BUILD = build folder.
 # Knobs (environment): BENCH_RUNS (3) runs per case, BENCH_SLOW (2.5) seconds after which a
 # case is not repeated, BENCH_TIMEOUT (60) seconds after which a CLI run is stopped,
-# BENCH_RES ("64 128 256"), BENCH_METHODS (all the CLI accepts), BENCH_MESHES
+# BENCH_RES ("64 128 256"), BENCH_METHODS (all the CLI accepts), BENCH_PEER_METHOD (force:
+# the method compared whole-process with TetGen and Gmsh), BENCH_MESHES
 # (tests/data/*.obj), BENCH_SCALING (1; 0 skips part 3), BENCH_OUT (docs/BENCHMARKS.md).
 set -eu
 BUILD=${BUILD:-build}
@@ -15,7 +16,8 @@ RUNS=${BENCH_RUNS:-3}
 SLOW=${BENCH_SLOW:-2.5}
 LIMIT=${BENCH_TIMEOUT:-60}
 RES=${BENCH_RES:-64 128 256}
-MESHES=${BENCH_MESHES:-$(ls tests/data/*.obj)}
+# the closed meshes (bunny_holes is open: the potential method's test, not a peer case)
+MESHES=${BENCH_MESHES:-$(ls tests/data/*.obj | grep -v '_holes\.obj$')}
 OUT=${BENCH_OUT:-docs/BENCHMARKS.md}
 PY=/usr/bin/python3
 TOOLS="$ROOT/bench/tools.py"
@@ -86,6 +88,10 @@ fi
 methods=$(echo $methods)
 [ -n "$methods" ] || { echo "bench: the CLI accepts none of the methods" >&2; exit 1; }
 first=${methods%% *}
+# the method of the whole-process comparison with the peers: the CLI's default (force)
+# when measured, else the first
+PEER=${BENCH_PEER_METHOD:-force}
+case " $methods " in *" $PEER "*) ;; *) PEER=$first ;; esac
 # the resolution the whole-process peer comparison uses: 128 when measured, else the first
 REF=$(echo " $RES " | grep -q ' 128 ' && echo 128 || echo "${RES%% *}")
 say "methods: $methods"
@@ -207,7 +213,7 @@ for f in $MESHES; do
     done
     say "peers $name"
     tetgen_run "$f" "$name" tetgen
-    d="$TMP/last-$first-$name-$REF-default.json"
+    d="$TMP/last-$PEER-$name-$REF-default.json"
     if [ -s "$d" ]; then
         depth=$(jq '.extrusion.mean' "$d")
         sv=$(jq '.surface_volume' "$d")
@@ -324,11 +330,11 @@ elapsed=$(($(date +%s) - started))
 emit "$(jq -cn --arg cmd "${BENCH_CMD:-make bench}" --arg date "$(date -u '+%Y-%m-%d %H:%M UTC')" \
     --arg machine "$cpumodel, $(nproc) cores, $mem GB RAM, $(uname -sr); load average $load0 at the start, $load1 at the end (the machine is shared)" \
     --arg build "$BUILD (gcc $(gcc -dumpversion), -O2)" --arg commit "$commit" \
-    --arg openvdb "$(ver libopenvdb-dev)" --arg sdfsrc "$sdf_source" --argjson ref "$REF" \
+    --arg openvdb "$(ver libopenvdb-dev)" --arg sdfsrc "$sdf_source" --argjson ref "$REF" --arg peer "$PEER" --arg scalem "$first" \
     --arg note "Peers: TetGen $(ver tetgen), Gmsh $(gmsh --version 2>&1 | tail -n 1), OpenVDB $(ver libopenvdb-dev), Embree $(ver libembree-dev). Runs per case: $RUNS, fewer when a run took over $SLOW s (OpenVDB dense at N >= 256: 1 run); the whole benchmark took $elapsed s." \
     '{kind: "meta", command: $cmd, date: $date, machine: $machine, build: $build,
       commit: $commit, openvdb: $openvdb, ours_sdf_source: $sdfsrc, note: $note,
-      ref_n: $ref}')"
+      ref_n: $ref, peer_method: $peer, scale_method: $scalem}')"
 mkdir -p "$(dirname "$OUT")"
 "$PY" "$TOOLS" report "$RAW" "$OUT"
 say "wrote $OUT (raw results: $RAW) in $elapsed s"

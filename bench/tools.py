@@ -201,12 +201,20 @@ def stage_columns(summaries):
     return known + [k for k in seen if k not in known]
 
 
+def peer_method(meta, summ):
+    """The method compared whole-process with the peers (run.sh's PEER, else sdf)."""
+    m = meta.get('peer_method')
+    if m and any(k[0] == m for k in summ):
+        return m
+    return 'sdf' if any(k[0] == 'sdf' for k in summ) else (next(iter(summ))[0] if summ
+                                                           else None)
+
+
 def key_ratios(recs, summ, meta):
     """The headline numbers of the run, computed from the same records as the tables."""
     out = ['## Key ratios (ours / peer; below 1 means we are faster)\n']
     ref = meta.get('ref_n', 128)
-    method = 'sdf' if any(k[0] == 'sdf' for k in summ) else (next(iter(summ))[0] if summ
-                                                              else None)
+    method = peer_method(meta, summ)
     tg = group(recs, 'tetgen')
     gm = group(recs, 'gmsh')
     r_tg, r_gm, c_tg, c_gm = [], [], [], []
@@ -382,8 +390,7 @@ def cmd_report(raw, out_path=None):
         md.append('')
 
     # 2. peers
-    sdf_method = 'sdf' if any(k[0] == 'sdf' for k in summ) else (next(iter(summ))[0]
-                                                                  if summ else None)
+    sdf_method = peer_method(meta, summ)
     md.append('\n## 2. Peers in the same run\n')
     tg = group(recs, 'tetgen')
     gm = group(recs, 'gmsh')
@@ -488,7 +495,7 @@ def cmd_report(raw, out_path=None):
     sc = group(recs, 'scale')
     if sc:
         md.append('\n## 3. Scaling with triangles and resolution (bunny, method %s)\n'
-                  % sdf_method)
+                  % meta.get('scale_method', sdf_method))
         md.append('The bunny and its linear midpoint subdivisions (each level splits every '
                   'triangle in 4; the surface and its volume are unchanged). '
                   '`extrude us/(V N)` is the extrusion stage time per vertex per grid cell '
