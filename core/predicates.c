@@ -1,5 +1,8 @@
 /* shellmesh: exact orientation predicate: a static-error filter (the bound of Shewchuk's
- * orient3d "A" stage, derived for the expansion below) with a GMP rational fallback. */
+ * orient3d "A" stage, derived for the expansion below), then an exact stage in
+ * floating-point expansion arithmetic (error-free sums and products, Shewchuk 1997) for
+ * inputs whose magnitudes keep every partial product a normal double, and exact integer
+ * arithmetic in GMP for the rest. */
 #include "predicates.h"
 #include <float.h>
 #include <gmp.h>
@@ -13,13 +16,11 @@ unsigned long sm_predicates_exact_calls(void) { return atomic_load(&sm__exact_ca
 /* Exact sign: every double is M * 2^E with an integer mantissa M (53 bits); all 12 inputs
  * are brought to the smallest E as big integers, so differences, products and sums are
  * exact integer arithmetic (no rationals, no gcd). */
-static int sm__orient3d_exact(const double a[3], const double b[3], const double c[3],
-                              const double d[3])
+int sm_orient3d_gmp(const double a[3], const double b[3], const double c[3], const double d[3])
 {
     const double *pts[4] = {a, b, c, d};
     mpz_t v[4][3], m[3][3], t, u, det;
     int ex[4][3], emin = 0, first = 1, s;
-    atomic_fetch_add(&sm__exact_calls, 1);
     for (int i = 0; i < 4; i++)
         for (int k = 0; k < 3; k++) {
             int e = 0;
@@ -61,6 +62,136 @@ static int sm__orient3d_exact(const double a[3], const double b[3], const double
     return s;
 }
 
+/* ---- floating-point expansions: a value held exactly as a sum of doubles, nonoverlapping
+ * and in increasing magnitude, zero components dropped (the sign is that of the last). ---- */
+
+static inline void sm__two_sum(double a, double b, double *x, double *y)
+{
+    double s = a + b, bv = s - a, av = s - bv;
+    *x = s;
+    *y = (a - av) + (b - bv);
+}
+
+static inline void sm__two_diff(double a, double b, double *x, double *y)
+{
+    double s = a - b, bv = a - s, av = s + bv;
+    *x = s;
+    *y = (a - av) + (bv - b);
+}
+
+/* Veltkamp's split: a = hi + lo, each of at most 26 significant bits. */
+static inline void sm__split(double a, double *hi, double *lo)
+{
+    double c = 134217729.0 * a; /* 2^27 + 1 */
+    double big = c - a;
+    *hi = c - big;
+    *lo = a - *hi;
+}
+
+/* Dekker's product: x + y = a * b exactly (no overflow or underflow assumed). */
+static inline void sm__two_product(double a, double b, double *x, double *y)
+{
+    double p = a * b, ahi, alo, bhi, blo, e1, e2, e3;
+    sm__split(a, &ahi, &alo);
+    sm__split(b, &bhi, &blo);
+    e1 = p - ahi * bhi;
+    e2 = e1 - alo * bhi;
+    e3 = e2 - ahi * blo;
+    *x = p;
+    *y = alo * blo - e3;
+}
+
+/* e += b (Shewchuk's grow-expansion with zero elimination); returns the new length. */
+static int sm__grow(double *e, int n, double b)
+{
+    double q = b;
+    int k = 0;
+    for (int i = 0; i < n; i++) {
+        double x, y;
+        sm__two_sum(q, e[i], &x, &y);
+        q = x;
+        if (y != 0.0)
+            e[k++] = y;
+    }
+    if (q != 0.0)
+        e[k++] = q;
+    return k;
+}
+
+/* The largest expansion of the determinant: 6 terms of 2 x 2 x 2 components, each product
+ * of three doubles 4 components, all grown into one: at most 192 + 1 components (a
+ * nonoverlapping expansion of doubles in range holds far fewer). */
+#define SM__EXP_MAX 200
+
+/* 1 if every nonzero coordinate is within [2^-250, 2^250]: then the differences' parts are
+ * multiples of 2^-302 and below 2^251, so every product of three stays a normal double
+ * with a normal rounding error, and the expansion stage is exact. */
+static int sm__in_range(const double *const pts[4])
+{
+    for (int i = 0; i < 4; i++)
+        for (int k = 0; k < 3; k++) {
+            double v = fabs(pts[i][k]);
+            if (v != 0.0 && !(v >= 0x1p-250 && v <= 0x1p250))
+                return 0;
+        }
+    return 1;
+}
+
+int sm_orient3d_expansion(const double a[3], const double b[3], const double c[3],
+                          const double d[3])
+{
+    /* det = bx (cy dz - cz dy) - by (cx dz - cz dx) + bz (cx dy - cy dx), every difference
+     * an exact two-component expansion */
+    double u[3][3][2]; /* u[row][axis] = (b|c|d - a)[axis] as hi, lo */
+    const double *rows[3] = {b, c, d};
+    static const int term[6][4] = {
+        /* axis of rows 0, 1, 2 and the sign */
+        {0, 1, 2, 1}, {0, 2, 1, -1}, {1, 0, 2, -1}, {1, 2, 0, 1}, {2, 0, 1, 1}, {2, 1, 0, -1}};
+    double e[SM__EXP_MAX];
+    int n = 0;
+    for (int r = 0; r < 3; r++)
+        for (int k = 0; k < 3; k++)
+            sm__two_diff(rows[r][k], a[k], &u[r][k][0], &u[r][k][1]);
+    for (int t = 0; t < 6; t++) {
+        const double *x = u[0][term[t][0]], *y = u[1][term[t][1]], *z = u[2][term[t][2]];
+        const double sg = term[t][3];
+        for (int i = 0; i < 2; i++) {
+            if (x[i] == 0.0)
+                continue;
+            for (int j = 0; j < 2; j++) {
+                double p1, p0;
+                if (y[j] == 0.0)
+                    continue;
+                sm__two_product(x[i], y[j], &p1, &p0);
+                for (int k = 0; k < 2; k++) {
+                    double q1, q0;
+                    if (z[k] == 0.0)
+                        continue;
+                    sm__two_product(p1, z[k], &q1, &q0);
+                    n = sm__grow(e, n, sg * q0);
+                    n = sm__grow(e, n, sg * q1);
+                    if (p0 != 0.0) {
+                        sm__two_product(p0, z[k], &q1, &q0);
+                        n = sm__grow(e, n, sg * q0);
+                        n = sm__grow(e, n, sg * q1);
+                    }
+                }
+            }
+        }
+    }
+    return n == 0 ? 0 : e[n - 1] > 0.0 ? 1 : -1;
+}
+
+static int sm__orient3d_exact(const double a[3], const double b[3], const double c[3],
+                              const double d[3])
+{
+    const double *pts[4] = {a, b, c, d};
+    atomic_fetch_add(&sm__exact_calls, 1);
+    if (sm__in_range(pts))
+        return sm_orient3d_expansion(a, b, c, d);
+    return sm_orient3d_gmp(a, b, c, d);
+}
+
 static int sm__same(const double *p, const double *q)
 {
     return p == q || (p[0] == q[0] && p[1] == q[1] && p[2] == q[2]);
@@ -84,13 +215,14 @@ int sm_orient3d(const double a[3], const double b[3], const double c[3], const d
         return 1;
     if (-det > bound)
         return -1;
-    if (!(perm > 0))
-        return 0; /* all differences zero: exactly degenerate */
     if (sm__same(d, a) || sm__same(d, b) || sm__same(d, c) || sm__same(a, b) || sm__same(a, c) ||
         sm__same(b, c))
         return 0; /* two equal points: exactly degenerate */
-    if (!isfinite(det))
-        return 0;
+    /* left: a determinant below the bound, or products that overflowed or underflowed (then
+     * the exact stage decides too) */
+    for (int k = 0; k < 3; k++)
+        if (!isfinite(a[k]) || !isfinite(b[k]) || !isfinite(c[k]) || !isfinite(d[k]))
+            return 0; /* no sign for non-finite input */
     return sm__orient3d_exact(a, b, c, d);
 }
 

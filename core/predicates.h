@@ -1,6 +1,7 @@
 /* shellmesh: exact geometric predicates on double-precision inputs. A floating-point filter
  * with a forward error bound decides almost every call; when it cannot, the determinant is
- * evaluated exactly in rational arithmetic (GMP), so the sign is always correct. */
+ * evaluated exactly: in floating-point expansion arithmetic when the coordinates' magnitudes
+ * allow (|x| in [2^-250, 2^250] or 0), else in integers (GMP). The sign is always correct. */
 #ifndef SM_PREDICATES_H
 #define SM_PREDICATES_H
 
@@ -13,6 +14,12 @@ int sm_orient3d(const double a[3], const double b[3], const double c[3], const d
  * strictly on opposite sides of its plane and the crossing point strictly inside it. */
 int sm_segment_crosses_triangle(const double p[3], const double q[3], const double a[3],
                                 const double b[3], const double c[3]);
+
+/* The two exact stages on their own (for tests): expansion arithmetic (only exact for
+ * coordinates in the range above) and GMP (any finite input). */
+int sm_orient3d_expansion(const double a[3], const double b[3], const double c[3],
+                          const double d[3]);
+int sm_orient3d_gmp(const double a[3], const double b[3], const double c[3], const double d[3]);
 
 /* Number of calls that needed the exact fallback (for statistics and tests). */
 unsigned long sm_predicates_exact_calls(void);

@@ -137,6 +137,32 @@ static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_
             return cx[0] * cy[0] + cx[1] * cy[1] + cx[2] * cy[2] > 0;
         }
     }
+    {
+        /* Each face against the other's plane first: a face in one closed half-space of the
+         * other's plane, not in the plane itself, meets that plane in at most an edge, where
+         * no edge crosses it properly (its ends are not strictly on opposite sides) and no
+         * interior point lies; so such pairs do not cross. Most pairs of the broad phase
+         * end here, after 3 to 6 orientations instead of 12 or more. (All zero: coplanar,
+         * or A without area; the full tests below decide, as before.) */
+        int pos = 0, neg = 0;
+        for (int k = 0; k < 3; k++) {
+            int sg = sm_orient3d(a[0], a[1], a[2], b[k]);
+            pos |= sg > 0;
+            neg |= sg < 0;
+        }
+        if ((pos || neg) && !(pos && neg))
+            return 0;
+        if (pos) {   /* B straddles A's plane: now A against B's */
+            pos = neg = 0;
+            for (int k = 0; k < 3; k++) {
+                int sg = sm_orient3d(b[0], b[1], b[2], a[k]);
+                pos |= sg > 0;
+                neg |= sg < 0;
+            }
+            if ((pos || neg) && !(pos && neg))
+                return 0;
+        }
+    }
     for (int k = 0; k < 3; k++) {
         if (sm_segment_crosses_triangle(a[k], a[(k + 1) % 3], b[0], b[1], b[2]))
             return 1;

@@ -6,6 +6,7 @@
 #include "core/alloc.h"
 #include "core/shell.h"
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -57,6 +58,71 @@ static void test_orient3d_exact_fallback(void)
     }
     (void)e;
     (void)before;
+}
+
+/* The expansion stage against GMP on configurations the filter cannot decide: points on
+ * lines and planes through random points (exactly degenerate or off by the rounding of their
+ * construction), one-ulp perturbations, coordinates from 2^-240 to 2^240 and mixed scales;
+ * the expansion stage must give GMP's sign every time, and sm_orient3d (which also takes
+ * the GMP path outside that range) must agree on extreme magnitudes too. */
+static double lcg(unsigned *state)
+{
+    *state = *state * 1664525u + 1013904223u;
+    return (double)(*state >> 8) / 16777216.0;
+}
+
+static void test_orient3d_expansion_matches_gmp(void)
+{
+    unsigned st = 12345;
+    int checked = 0, zeros = 0, bad = 0, bad_full = 0;
+    for (int it = 0; it < 20000; it++) {
+        double p[4][3], scale = ldexp(1.0, (int)(lcg(&st) * 480) - 240);
+        double off = (it & 1) ? 0.0 : scale * 1e3 * lcg(&st);
+        int kind = it % 5;
+        for (int i = 0; i < 3; i++)
+            for (int k = 0; k < 3; k++)
+                p[i][k] = off + scale * (lcg(&st) - 0.5);
+        for (int k = 0; k < 3; k++) {
+            double s = lcg(&st), t = lcg(&st);
+            if (kind == 0)        /* on the line p0 p1 (rounded) */
+                p[3][k] = p[0][k] + s * (p[1][k] - p[0][k]);
+            else if (kind == 1)   /* on the plane p0 p1 p2 (rounded) */
+                p[3][k] = p[0][k] + s * (p[1][k] - p[0][k]) + t * (p[2][k] - p[0][k]);
+            else if (kind == 2)   /* p2 on the line p0 p1: three collinear points */
+                p[2][k] = p[0][k] + 0.5 * (p[1][k] - p[0][k]), p[3][k] = off + scale * (s - 0.5);
+            else if (kind == 3)   /* a midpoint plane, exactly, at a dyadic offset */
+                p[3][k] = p[0][k] + 0.25 * (p[1][k] - p[0][k]) + 0.5 * (p[2][k] - p[0][k]);
+            else                  /* general position */
+                p[3][k] = off + scale * (s - 0.5);
+        }
+        if (kind == 1 && (it & 2))   /* one ulp off */
+            p[3][2] = nextafter(p[3][2], INFINITY);
+        {
+            int g = sm_orient3d_gmp(p[0], p[1], p[2], p[3]);
+            int e = sm_orient3d_expansion(p[0], p[1], p[2], p[3]);
+            int f = sm_orient3d(p[0], p[1], p[2], p[3]);
+            checked++;
+            zeros += g == 0;
+            bad += e != g;
+            bad_full += f != g;
+        }
+    }
+    /* magnitudes outside the expansion's range: sm_orient3d must still be exact */
+    for (int it = 0; it < 2000; it++) {
+        double p[4][3], scale = ldexp(1.0, (it & 1) ? 600 : -700);
+        for (int i = 0; i < 3; i++)
+            for (int k = 0; k < 3; k++)
+                p[i][k] = scale * (lcg(&st) - 0.5);
+        for (int k = 0; k < 3; k++)
+            p[3][k] = p[0][k] + lcg(&st) * (p[1][k] - p[0][k]);
+        bad_full += sm_orient3d(p[0], p[1], p[2], p[3]) != sm_orient3d_gmp(p[0], p[1], p[2], p[3]);
+        checked++;
+    }
+    printf("  %d configurations (%d exactly degenerate): %d expansion and %d sm_orient3d "
+           "signs differ from GMP\n", checked, zeros, bad, bad_full);
+    CHECK(zeros > 1000);
+    CHECK_EQ(bad, 0);
+    CHECK_EQ(bad_full, 0);
 }
 
 static void test_segment_crossing(void)
@@ -368,6 +434,7 @@ static void test_validator_oom(void)
 }
 
 TEST_MAIN("validate", T(test_orient3d_signs), T(test_orient3d_exact_fallback),
+          T(test_orient3d_expansion_matches_gmp),
           T(test_segment_crossing), T(test_validate_two_tets),
           T(test_validate_folded_edge), T(test_makevalid_octahedron),
           T(test_validator_incremental), T(test_validator_oom))
