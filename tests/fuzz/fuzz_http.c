@@ -17,6 +17,7 @@
 #include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
+#include "../../proto/draco.h"
 #include "../../server/config.h"
 #include "../../server/http.h"
 #include "../../server/jobq.h"
@@ -98,6 +99,12 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
     (void)argv;
     signal(SIGPIPE, SIG_IGN);
     sm_log_set_level(getenv("SM_FUZZ_LOG") ? SM_LOG_DEBUG : SM_LOG_ERROR);
+    {   /* as shelld does, before any thread: the Draco children come from the zygote */
+        sm_report zr;
+        sm_report_init(&zr);
+        if (sm_draco_zygote_start(&zr) != SM_OK)
+            fprintf(stderr, "fuzz_http: %s\n", zr.error);
+    }
     start(&D[0], "");
     start(&D[1], "fuzz-token");
     if (pthread_create(&t, NULL, ticker, NULL) != 0)

@@ -436,8 +436,10 @@ static void sandbox_stops_hostile_allocation(void)
     free(buf);
 }
 
-/* Sandboxed decodes from several threads at once: each child closes the other decodes'
- * pipes, so no parent waits on a sibling's child. */
+/* Sandboxed decodes from several threads at once, as shelld makes them (children forked by
+ * the zygote; forking from a multi-threaded process can inherit another thread's locks, and
+ * under ASan does hang now and then): each child closes the other decodes' pipes, so no
+ * caller waits on a sibling's child. */
 typedef struct job {
     const unsigned char *buf;
     size_t n;
@@ -464,6 +466,9 @@ static void concurrent_safe_decodes(void)
     unsigned char *buf = load_file("bunny.drc", &n);
     pthread_t th[4];
     job jobs[4];
+    sm_report r;
+    sm_report_init(&r);
+    REQUIRE(sm_draco_zygote_start(&r) == SM_OK);
     for (int i = 0; i < 4; i++) {
         jobs[i] = (job){buf, n, 0};
         REQUIRE(pthread_create(&th[i], NULL, decode_worker, &jobs[i]) == 0);
@@ -472,6 +477,7 @@ static void concurrent_safe_decodes(void)
         pthread_join(th[i], NULL);
         CHECK_EQ(jobs[i].ok, 5);
     }
+    sm_draco_zygote_stop();
     free(buf);
 }
 
