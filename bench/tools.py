@@ -282,10 +282,12 @@ def key_ratios(recs, summ, meta):
     for m in sorted({x[0] for x in mem}):
         mm = max((x for x in mem if x[0] == m), key=lambda x: x[2])
         nodes = next(iter(osdf.get((mm[1], nmax), [])), {}).get('nodes')
+        field = m != 'potential'   # rays on the surface, no grid
         out.append('- Peak memory at N = %s, method %s: at most %.0f MB (%s)%s.'
                    % (nmax, m, mm[2], mm[1], '; its float32 field alone is %.0f MB (%s nodes '
                       'x 4 bytes)' % (nodes * 4 / 1048576.0, '{:,}'.format(nodes))
-                      if nodes else ''))
+                      if nodes and field else '; no distance field (rays)' if not field
+                      else ''))
     by = {}
     for (m, mesh, n), sm in summ.items():
         if sm and m == method:

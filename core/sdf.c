@@ -475,10 +475,17 @@ static inline void relax(const sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *
                          size_t nb, const double p[3])
 {
     int32_t t = c->tri[nb];
-    float d;
+    float d, dq = c->d2[q], dn = c->d2[nb];
     int f;
-    if (t < 0 || t == c->tri[q] || c->d2[q] <= (float)(SDF_BAND * SDF_BAND))
+    if (t < 0 || t == c->tri[q] || dq <= (float)(SDF_BAND * SDF_BAND))
         return;     /* nothing new (same triangle and feature), or q is final */
+    if (dn > dq) {
+        /* nb's triangle is at least d(nb) - 1 from q (nb is one cell away): when that is
+         * beyond q's own distance (with a margin for the float storage), it cannot win */
+        float s = sqrtf(dq) + 1.0f;
+        if (dn > s * s * 1.0001f + 1e-6f)
+            return;
+    }
     t = TRI_ID(t);
     d = (float)tri_dist2_feat(T + t, p, &f);
     if (d < c->d2[q]) {
