@@ -310,12 +310,11 @@ double sm__now()
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-// Reads exactly n bytes before the deadline. Returns 1 on success, 0 on EOF / error,
-// -1 on timeout.
-int sm__read_all(int fd, void *buf, size_t n, double deadline)
+// Waits until fd is readable (or at its end) before the deadline: 1 readable, 0 poll error,
+// -1 timeout.
+int sm__wait_readable(int fd, double deadline)
 {
-    char *p = static_cast<char *>(buf);
-    while (n > 0) {
+    for (;;) {
         double left = deadline - sm__now();
         struct pollfd pfd = {fd, POLLIN, 0};
         if (left <= 0)
@@ -325,8 +324,21 @@ int sm__read_all(int fd, void *buf, size_t n, double deadline)
             continue;
         if (pr < 0)
             return 0;
-        if (pr == 0)
-            continue;   // the loop re-checks the deadline
+        if (pr > 0)
+            return 1;
+        // pr == 0: the loop re-checks the deadline
+    }
+}
+
+// Reads exactly n bytes before the deadline. Returns 1 on success, 0 on EOF / error,
+// -1 on timeout.
+int sm__read_all(int fd, void *buf, size_t n, double deadline)
+{
+    char *p = static_cast<char *>(buf);
+    while (n > 0) {
+        int w = sm__wait_readable(fd, deadline);
+        if (w != 1)
+            return w;
         ssize_t k = read(fd, p, n);
         if (k < 0 && (errno == EINTR || errno == EAGAIN))
             continue;
@@ -626,17 +638,9 @@ void sm__zsend(int fd, const ZygoteMsg &m)
 int sm__zrecv(int fd, ZygoteMsg *m, double deadline)
 {
     for (;;) {
-        double left = deadline - sm__now();
-        struct pollfd pfd = {fd, POLLIN, 0};
-        if (left <= 0)
-            return -1;
-        int pr = poll(&pfd, 1, (int)(left * 1000.0) + 1);
-        if (pr < 0 && errno == EINTR)
-            continue;
-        if (pr < 0)
-            return 0;
-        if (pr == 0)
-            continue;
+        int w = sm__wait_readable(fd, deadline);
+        if (w != 1)
+            return w;
         ssize_t k = recv(fd, m, sizeof *m, 0);
         if (k < 0 && (errno == EINTR || errno == EAGAIN))
             continue;

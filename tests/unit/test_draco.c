@@ -436,10 +436,8 @@ static void sandbox_stops_hostile_allocation(void)
     free(buf);
 }
 
-/* Sandboxed decodes from several threads at once, as shelld makes them (children forked by
- * the zygote; forking from a multi-threaded process can inherit another thread's locks, and
- * under ASan does hang now and then): each child closes the other decodes' pipes, so no
- * caller waits on a sibling's child. */
+/* Sandboxed decodes from several threads at once (zygote_forks_the_decoders): each child
+ * closes the other decodes' pipes, so no caller waits on a sibling's child. */
 typedef struct job {
     const unsigned char *buf;
     size_t n;
@@ -460,31 +458,11 @@ static void *decode_worker(void *arg)
     return NULL;
 }
 
-static void concurrent_safe_decodes(void)
-{
-    size_t n;
-    unsigned char *buf = load_file("bunny.drc", &n);
-    pthread_t th[4];
-    job jobs[4];
-    sm_report r;
-    sm_report_init(&r);
-    REQUIRE(sm_draco_zygote_start(&r) == SM_OK);
-    for (int i = 0; i < 4; i++) {
-        jobs[i] = (job){buf, n, 0};
-        REQUIRE(pthread_create(&th[i], NULL, decode_worker, &jobs[i]) == 0);
-    }
-    for (int i = 0; i < 4; i++) {
-        pthread_join(th[i], NULL);
-        CHECK_EQ(jobs[i].ok, 5);
-    }
-    sm_draco_zygote_stop();
-    free(buf);
-}
-
 /* The zygote: started while this process is single-threaded, it forks the decoding
- * children, so decodes from several threads fork nothing here (counted by an atfork
- * handler); hostile streams meet the same limits; if the zygote is killed, decodes go on
- * with children forked here. */
+ * children (as shelld does: forking from a multi-threaded process can inherit another
+ * thread's locks, and under ASan did hang now and then), so decodes from several threads at
+ * once fork nothing here (counted by an atfork handler); hostile streams meet the same
+ * limits; if the zygote is killed, decodes go on with children forked here. */
 static atomic_int forks_here;
 static void count_fork(void) { atomic_fetch_add(&forks_here, 1); }
 
@@ -567,5 +545,5 @@ static void encode_refuses_bad_meshes(void)
 TEST_MAIN("draco", T(encode_decode_bunny), T(debian_encoder_bunny), T(truncated_prefixes),
           T(random_bytes), T(prefilter_refuses_hostile_headers), T(prefilter_checks_metadata),
           T(sandbox_memory_limit), T(seams_share_positions),
-          T(sandbox_stops_hostile_allocation), T(concurrent_safe_decodes), T(zygote_forks_the_decoders),
+          T(sandbox_stops_hostile_allocation), T(zygote_forks_the_decoders),
           T(encode_refuses_bad_meshes))
