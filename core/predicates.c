@@ -88,7 +88,9 @@ static inline void sm__split(double a, double *hi, double *lo)
     *lo = a - *hi;
 }
 
-/* Dekker's product: x + y = a * b exactly (no overflow or underflow assumed). */
+/* Dekker's product: x + y = a * b exactly (no overflow or underflow assumed; needs every
+ * product and difference rounded on its own, which -ffp-contract=off in the Makefile keeps:
+ * a compiler fusing them into FMAs would break it). */
 static inline void sm__two_product(double a, double b, double *x, double *y)
 {
     double p = a * b, ahi, alo, bhi, blo, e1, e2, e3;
