@@ -2,6 +2,7 @@
  * the AOF maximum, medial vertices follow the medial surface with the slip-off correction of
  * section 3.1, are ignored (3.2) or are filled from their neighbours (see aof.h). */
 #include "aof_internal.h"
+#include "vec3.h"
 #include "alloc.h"
 #include <math.h>
 #include <string.h>
@@ -28,13 +29,6 @@ void sm_aof_opts_default(sm_aof_opts *o)
     o->keep_traces = 0;
 }
 
-static double dot3(const double a[3], const double b[3])
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static double norm3(const double a[3]) { return sqrt(dot3(a, a)); }
-
 static void axpy(const double p[3], double t, const double d[3], double out[3])
 {
     for (int k = 0; k < 3; k++)
@@ -44,7 +38,7 @@ static void axpy(const double p[3], double t, const double d[3], double out[3])
 static double dist3(const double a[3], const double b[3])
 {
     double v[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
-    return norm3(v);
+    return sm_norm3(v);
 }
 
 sm_status sm__aof_ctx_init(sm__aof_ctx *c, const sm_mesh *m, const sm_grid *g,
@@ -81,7 +75,7 @@ sm_status sm__aof_ctx_init(sm__aof_ctx *c, const sm_mesh *m, const sm_grid *g,
         n[0] = u[1] * w[2] - u[2] * w[1];
         n[1] = u[2] * w[0] - u[0] * w[2];
         n[2] = u[0] * w[1] - u[1] * w[0];
-        len = norm3(n);
+        len = sm_norm3(n);
         for (int k = 0; k < 3; k++)
             n[k] = len > 0 ? n[k] / len : 0.0;
         for (int k = 0; k < 3; k++)
@@ -113,7 +107,7 @@ double sm__aof_cone_margin(const sm__aof_ctx *c, size_t i, const double d[3])
 {
     double worst = 1.0;
     for (size_t k = c->vt_off[i]; k < c->vt_off[i + 1]; k++) {
-        double v = -dot3(d, c->fn + 3 * (size_t)c->vt[k]);
+        double v = -sm_dot3(d, c->fn + 3 * (size_t)c->vt[k]);
         if (v < worst)
             worst = v;
     }
@@ -343,7 +337,7 @@ static void trace_medial(const sm__aof_ctx *c, const double p[3], sm__aof_trace 
             }
             /* eq. 15-17: search toward the medial surface, against grad phi */
             sm_grid_gradient(c->g, qf, gt);
-            gl = norm3(gt);
+            gl = sm_norm3(gt);
             if (gl < 1e-9) {
                 t->outcome = SM__AOF_SLIPPED;
                 break;
@@ -353,14 +347,14 @@ static void trace_medial(const sm__aof_ctx *c, const double p[3], sm__aof_trace 
             /* eq. 18-19: back-projection onto the step sphere around q */
             for (int k = 0; k < 3; k++)
                 dn[k] = qs[k] - q[k];
-            ln = norm3(dn);
+            ln = sm_norm3(dn);
             if (ln < 1e-12 * step) {
                 t->outcome = SM__AOF_SLIPPED;
                 break;
             }
             for (int k = 0; k < 3; k++)
                 dn[k] /= ln;
-            if (dot3(dn, d) < AOF_MAX_TURN_COS) {
+            if (sm_dot3(dn, d) < AOF_MAX_TURN_COS) {
                 t->outcome = SM__AOF_SLIPPED;
                 break;
             }
@@ -402,7 +396,7 @@ void sm__aof_trace_vertex(const sm__aof_ctx *c, size_t i, sm__aof_trace *t)
     /* eq. 1: the inward direction -grad phi(p); the vertex normal where the field's gradient
      * is too weak or leaves the inward cone of the vertex's triangles */
     sm_grid_gradient(c->g, p, n);
-    gl = norm3(n);
+    gl = sm_norm3(n);
     for (int k = 0; k < 3; k++)
         d[k] = gl > 1e-9 ? -n[k] / gl : 0.0;
     if (gl <= 1e-9 || sm__aof_cone_margin(c, i, d) <= 0.05) {
@@ -425,7 +419,7 @@ void sm__aof_trace_vertex(const sm__aof_ctx *c, size_t i, sm__aof_trace *t)
 int sm__aof_segment_ok(const sm__aof_ctx *c, size_t i, const double e[3])
 {
     const double *p = c->m->v + 3 * i;
-    double v[3] = {e[0] - p[0], e[1] - p[1], e[2] - p[2]}, len = norm3(v), d[3], prev;
+    double v[3] = {e[0] - p[0], e[1] - p[1], e[2] - p[2]}, len = sm_norm3(v), d[3], prev;
     size_t n;
     if (!(len > 1e-12) || len > c->max_len)
         return 0;
@@ -449,7 +443,7 @@ int sm__aof_segment_ok(const sm__aof_ctx *c, size_t i, const double e[3])
 void sm__aof_set_end(const sm_mesh *m, sm_extrusion *e, size_t i, const double q[3])
 {
     const double *p = m->v + 3 * i;
-    double v[3] = {q[0] - p[0], q[1] - p[1], q[2] - p[2]}, len = norm3(v);
+    double v[3] = {q[0] - p[0], q[1] - p[1], q[2] - p[2]}, len = sm_norm3(v);
     if (len > 0.0) {
         for (int k = 0; k < 3; k++)
             e->dir[3 * i + (size_t)k] = v[k] / len;
@@ -680,9 +674,9 @@ static int folded(const sm_mesh *m, const double *x, size_t t)
     ni[0] = u[1] * w[2] - u[2] * w[1];
     ni[1] = u[2] * w[0] - u[0] * w[2];
     ni[2] = u[0] * w[1] - u[1] * w[0];
-    nn = dot3(no, no);
-    ii = dot3(ni, ni);
-    return ii > UNFOLD_AREA2 * nn && dot3(ni, no) <= UNFOLD_COS * sqrt(ii * nn);
+    nn = sm_dot3(no, no);
+    ii = sm_dot3(ni, ni);
+    return ii > UNFOLD_AREA2 * nn && sm_dot3(ni, no) <= UNFOLD_COS * sqrt(ii * nn);
 }
 
 size_t sm__aof_unfold(const sm__aof_ctx *c, sm__aof_trace *tr, sm_extrusion *e)

@@ -1,6 +1,7 @@
 /* shellmesh: force-following in a curvature-flow-smoothed signed distance field (report
  * section 5; see force.h). phi < 0 inside, grad phi points outward, traces follow -grad phi. */
 #include "force.h"
+#include "vec3.h"
 #include <math.h>
 #include <omp.h>
 #include <stdint.h>
@@ -26,13 +27,6 @@ void sm_force_opts_default(sm_force_opts *o)
     o->max_length = 1e300;
     o->unfold = 1;
 }
-
-static double dot3(const double a[3], const double b[3])
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static double norm3(const double a[3]) { return sqrt(dot3(a, a)); }
 
 /* ---- curvature flow ---------------------------------------------------------------- */
 
@@ -157,7 +151,7 @@ static int trace_vertex(const sm__aof_ctx *c, const sm_grid *s, const sm_force_o
     double q[3], d[3], gq[3], gl, g0, sl = step;
     memcpy(q, p, sizeof q);
     sm_grid_gradient(s, p, gq);
-    g0 = norm3(gq);
+    g0 = sm_norm3(gq);
     for (int k = 0; k < 3; k++)
         d[k] = g0 > 1e-12 ? -gq[k] / g0 : 0.0;
     if (!(g0 > 1e-12) || sm__aof_cone_margin(c, i, d) <= 0.05) {
@@ -187,7 +181,7 @@ static int trace_vertex(const sm__aof_ctx *c, const sm_grid *s, const sm_force_o
             continue;
         }
         sm_grid_gradient(s, x, gq);
-        gl = norm3(gq);
+        gl = sm_norm3(gq);
         if (gl < o->stop_grad * g0) {
             /* the field flattens out: a critical point of phi */
             memcpy(q, x, sizeof q);
@@ -198,7 +192,7 @@ static int trace_vertex(const sm__aof_ctx *c, const sm_grid *s, const sm_force_o
         }
         for (int k = 0; k < 3; k++)
             dx[k] = -gq[k] / gl;
-        if (dot3(dx, d) < 0.0) {
+        if (sm_dot3(dx, d) < 0.0) {
             /* passed a critical point or crossed a sheet: retry shorter */
             sl *= 0.5;
             if (sl < min_step) {
@@ -223,7 +217,7 @@ static int trace_vertex(const sm__aof_ctx *c, const sm_grid *s, const sm_force_o
 static int chord_ok(const sm__aof_ctx *c, size_t i, const double e[3])
 {
     const double *p = c->m->v + 3 * i;
-    double v[3] = {e[0] - p[0], e[1] - p[1], e[2] - p[2]}, len = norm3(v), d[3];
+    double v[3] = {e[0] - p[0], e[1] - p[1], e[2] - p[2]}, len = sm_norm3(v), d[3];
     size_t n;
     if (!(len > 1e-12) || len > c->max_len)
         return 0;

@@ -1,6 +1,7 @@
 /* shellmesh: the generalized potential field method (report 5.1, 5.2; see potential.h).
  * Rays go through Embree 3 in packets of 16 that share the evaluation point as origin. */
 #include "potential.h"
+#include "vec3.h"
 #include "alloc.h"
 #include <embree3/rtcore.h>
 #include <math.h>
@@ -412,13 +413,6 @@ static int probe_inside(const sm_potential_probe *pr, size_t ndir)
     return 2 * pr->exits > ndir;
 }
 
-static double dot3(const double a[3], const double b[3])
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-static double norm3(const double a[3]) { return sqrt(dot3(a, a)); }
-
 /* One trace in progress: the current point, its probe, the step control. */
 typedef struct trace_state {
     double q[3];
@@ -451,10 +445,10 @@ static int trace_begin(const sm_potential *P, const sm_potential_opts *o, const 
             s->q[a] = v[a] + e * back[a];
         sm_potential_probe_at(P, s->q, &s->cur);
         ts->evaluations++, ts->rays += nd, ts->missed += s->cur.misses;
-        if (norm3(s->cur.g) > 0 && probe_inside(&s->cur, nd))
+        if (sm_norm3(s->cur.g) > 0 && probe_inside(&s->cur, nd))
             break;
     }
-    if (!(norm3(s->cur.g) > 0) || !probe_inside(&s->cur, nd)) {
+    if (!(sm_norm3(s->cur.g) > 0) || !probe_inside(&s->cur, nd)) {
         return 0; /* not enclosed here (an open rim, a soup): no extrusion */
     }
     if (tb_push(b, s->q, s->cur.rmin))
@@ -478,7 +472,7 @@ static int trace_advance(const sm_potential *P, const sm_potential_opts *o, trac
     const int max_steps = o->max_steps > 0 ? o->max_steps : 100000;
     sm_potential_probe nx;
     while (s->nsteps < max_steps && s->total < o->max_length) {
-        double st = o->adaptive ? s->step : s0, gl = norm3(s->cur.g), qn[3], d[3], t, c;
+        double st = o->adaptive ? s->step : s0, gl = sm_norm3(s->cur.g), qn[3], d[3], t, c;
         for (int a = 0; a < 3; a++)
             d[a] = -s->cur.g[a] / gl;
         if (o->adaptive && st > s->cur.rmin)
@@ -506,15 +500,15 @@ static int trace_advance(const sm_potential *P, const sm_potential_opts *o, trac
             }
             break;
         }
-        if (!(norm3(nx.g) > 0) || dot3(nx.g, s->cur.g) < 0) {
+        if (!(sm_norm3(nx.g) > 0) || sm_dot3(nx.g, s->cur.g) < 0) {
             /* eq. 35: the gradient reversed, a critical point lies between q and qn */
             if (o->adaptive && st > smin) {
                 s->step = 0.5 * st;
                 s->bisect = 1;
                 continue;
             }
-            if (o->adaptive && norm3(nx.g) > 0 &&
-                dot3(nx.g, s->cur.g) > -0.5 * norm3(nx.g) * gl) {
+            if (o->adaptive && sm_norm3(nx.g) > 0 &&
+                sm_dot3(nx.g, s->cur.g) > -0.5 * sm_norm3(nx.g) * gl) {
                 /* turned by less than 120 degrees: the step crossed a valley of E (the
                  * skeleton) rather than a critical point; go on from its midpoint */
                 double mq[3];
@@ -522,7 +516,7 @@ static int trace_advance(const sm_potential *P, const sm_potential_opts *o, trac
                     mq[a] = 0.5 * (s->q[a] + qn[a]);
                 sm_potential_probe_at(P, mq, &nx);
                 ts->evaluations++, ts->rays += nd, ts->missed += nx.misses;
-                if (probe_inside(&nx, nd) && norm3(nx.g) > 0) {
+                if (probe_inside(&nx, nd) && sm_norm3(nx.g) > 0) {
                     memcpy(s->q, mq, sizeof mq);
                     s->cur = nx;
                     s->total += 0.5 * st;
@@ -538,7 +532,7 @@ static int trace_advance(const sm_potential *P, const sm_potential_opts *o, trac
             s->active = 0;
             return tb_push(b, s->q, 0.5 * (s->cur.rmin + nx.rmin)) ? -1 : 0;
         }
-        c = dot3(nx.g, s->cur.g) / (norm3(nx.g) * gl);
+        c = sm_dot3(nx.g, s->cur.g) / (sm_norm3(nx.g) * gl);
         memcpy(s->q, qn, sizeof qn);
         s->cur = nx;
         s->total += st;
@@ -683,19 +677,19 @@ static double seg_seg(const double *a0, const double *a1, const double *b0, cons
         d2[k] = b1[k] - b0[k];
         r[k] = a0[k] - b0[k];
     }
-    a = dot3(d1, d1), e = dot3(d2, d2), f = dot3(d2, r);
+    a = sm_dot3(d1, d1), e = sm_dot3(d2, d2), f = sm_dot3(d2, r);
     if (a <= 1e-300 && e <= 1e-300) {
         s = t = 0;
     } else if (a <= 1e-300) {
         s = 0;
         t = fmin(fmax(f / e, 0), 1);
     } else {
-        c = dot3(d1, r);
+        c = sm_dot3(d1, r);
         if (e <= 1e-300) {
             t = 0;
             s = fmin(fmax(-c / a, 0), 1);
         } else {
-            bb = dot3(d1, d2);
+            bb = sm_dot3(d1, d2);
             den = a * e - bb * bb;
             s = den > 0 ? fmin(fmax((bb * f - c * e) / den, 0), 1) : 0;
             t = (bb * s + f) / e;
@@ -712,7 +706,7 @@ static double seg_seg(const double *a0, const double *a1, const double *b0, cons
         dd[k] = (a0[k] + s * d1[k]) - (b0[k] + t * d2[k]);
     *s_out = s;
     *t_out = t;
-    return dot3(dd, dd);
+    return sm_dot3(dd, dd);
 }
 
 /* The first junction of each trace: the smallest position (segment index + parameter) at
@@ -750,7 +744,7 @@ static int meet_test(const seg_hash *h, const sm_mesh *m, const trace_buf *tb, s
                     const double *c = tb[j].p + 4 * k, *d = tb[j].p + 4 * (k + 1);
                     const double *w0 = m->v + 3 * j;
                     double s, t, dv[3] = {v0[0] - w0[0], v0[1] - w0[1], v0[2] - w0[2]};
-                    if (j == i || c[3] <= tol || d[3] <= tol || dot3(dv, dv) <= 4 * tol * tol)
+                    if (j == i || c[3] <= tol || d[3] <= tol || sm_dot3(dv, dv) <= 4 * tol * tol)
                         continue;
                     if (root && root[j] == i)
                         continue;   /* it merged into this one: no cycles */
@@ -789,7 +783,7 @@ static double cone_margin(const double d[3], const double *fn, const size_t *vt_
     double worst = 1.0;
     for (size_t k = vt_off[i]; k < vt_off[i + 1]; k++) {
         const double *n = fn + 3 * (size_t)vt[k];
-        double c = -dot3(d, n);
+        double c = -sm_dot3(d, n);
         if (c < worst)
             worst = c;
     }
@@ -808,10 +802,10 @@ static double winding_number(const sm_mesh *m, const double q[3])
             b[k] = m->v[3 * (size_t)m->t[3 * t + 1] + (size_t)k] - q[k];
             c[k] = m->v[3 * (size_t)m->t[3 * t + 2] + (size_t)k] - q[k];
         }
-        la = norm3(a), lb = norm3(b), lc = norm3(c);
+        la = sm_norm3(a), lb = sm_norm3(b), lc = sm_norm3(c);
         det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
               a[2] * (b[0] * c[1] - b[1] * c[0]);
-        den = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
+        den = la * lb * lc + sm_dot3(a, b) * lc + sm_dot3(a, c) * lb + sm_dot3(b, c) * la;
         w += 2.0 * atan2(det, den);
     }
     return w / (4.0 * M_PI);
@@ -1087,7 +1081,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
             for (int c = 0; c < nc && !found; c++, tried++) {
                 for (int a = 0; a < 3; a++)
                     d[a] = cand[c][a] - v[a];
-                l = norm3(d);
+                l = sm_norm3(d);
                 if (l > 0) {
                     for (int a = 0; a < 3; a++)
                         d[a] /= l;
@@ -1100,7 +1094,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
             for (size_t k = last; !found && k >= 1 && k < b->n; k--, tried++) {
                 for (int a = 0; a < 3; a++)
                     d[a] = b->p[4 * k + (size_t)a] - v[a];
-                l = norm3(d);
+                l = sm_norm3(d);
                 if (l > 0) {
                     for (int a = 0; a < 3; a++)
                         d[a] /= l;

@@ -4,6 +4,7 @@
  * the Delaunay criterion flips when the opposite vertex is inside, i.e. when the two angles
  * opposite the edge add up to more than pi, which is what is done here. */
 #include "preprocess.h"
+#include "vec3.h"
 #include "alloc.h"
 #include "edges.h"
 #include <math.h>
@@ -12,41 +13,23 @@
 #define PP_MAX_PASSES 1000   /* flip passes per round; planar Delaunay flipping ends far sooner */
 #define PP_ANGLE_EPS 1e-9    /* flip only when the opposite angles exceed pi by this: no cycling */
 
-static void sub3(const double *a, const double *b, double *o)
-{
-    for (int k = 0; k < 3; k++)
-        o[k] = a[k] - b[k];
-}
-
-static void cross3(const double *a, const double *b, double *o)
-{
-    o[0] = a[1] * b[2] - a[2] * b[1];
-    o[1] = a[2] * b[0] - a[0] * b[2];
-    o[2] = a[0] * b[1] - a[1] * b[0];
-}
-
-static double dot3(const double *a, const double *b)
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
 /* Unnormalised normal (twice the area) of triangle (a, b, c). */
 static void tri_normal(const sm_mesh *m, uint32_t a, uint32_t b, uint32_t c, double *n)
 {
     double u[3], w[3];
-    sub3(m->v + 3 * (size_t)b, m->v + 3 * (size_t)a, u);
-    sub3(m->v + 3 * (size_t)c, m->v + 3 * (size_t)a, w);
-    cross3(u, w, n);
+    sm_sub3(m->v + 3 * (size_t)b, m->v + 3 * (size_t)a, u);
+    sm_sub3(m->v + 3 * (size_t)c, m->v + 3 * (size_t)a, w);
+    sm_cross3(u, w, n);
 }
 
 /* Angle at vertex c of triangle (a, b, c). */
 static double angle_at(const sm_mesh *m, uint32_t a, uint32_t b, uint32_t c)
 {
     double u[3], w[3], x[3];
-    sub3(m->v + 3 * (size_t)a, m->v + 3 * (size_t)c, u);
-    sub3(m->v + 3 * (size_t)b, m->v + 3 * (size_t)c, w);
-    cross3(u, w, x);
-    return atan2(sqrt(dot3(x, x)), dot3(u, w));
+    sm_sub3(m->v + 3 * (size_t)a, m->v + 3 * (size_t)c, u);
+    sm_sub3(m->v + 3 * (size_t)b, m->v + 3 * (size_t)c, w);
+    sm_cross3(u, w, x);
+    return atan2(sqrt(sm_dot3(x, x)), sm_dot3(u, w));
 }
 
 /* One round of conforming midpoint subdivision. */
@@ -70,7 +53,7 @@ static sm_status split_round(sm_mesh *m, double max_area, sm_preprocess_stats *s
     for (size_t t = 0; t < m->nt; t++) {
         double n[3];
         tri_normal(m, m->t[3 * t], m->t[3 * t + 1], m->t[3 * t + 2], n);
-        if (0.5 * sqrt(dot3(n, n)) <= max_area)
+        if (0.5 * sqrt(sm_dot3(n, n)) <= max_area)
             continue;
         red++;
         for (int k = 0; k < 3; k++)
@@ -142,7 +125,7 @@ static sm_status split_round(sm_mesh *m, double max_area, sm_preprocess_stats *s
                     d02[k] = p1[k] - a[k];         /* diagonal v0 - m1 */
                     d1[k] = c[k] - p0[k];          /* diagonal m0 - v2 */
                 }
-                if (dot3(d02, d02) <= dot3(d1, d1)) {
+                if (sm_dot3(d02, d02) <= sm_dot3(d1, d1)) {
                     EMIT(v[0], mk[0], mk[1]);
                     EMIT(v[0], mk[1], v[2]);
                 } else {
@@ -248,9 +231,9 @@ static size_t flip_pass(sm_mesh *m, double cos_flat)
             continue;
         tri_normal(m, a, b, c, n1);
         tri_normal(m, b, a, d, n2);
-        l1 = sqrt(dot3(n1, n1));
-        l2 = sqrt(dot3(n2, n2));
-        if (!(l1 > 0 && l2 > 0) || dot3(n1, n2) < cos_flat * l1 * l2)
+        l1 = sqrt(sm_dot3(n1, n1));
+        l2 = sqrt(sm_dot3(n2, n2));
+        if (!(l1 > 0 && l2 > 0) || sm_dot3(n1, n2) < cos_flat * l1 * l2)
             continue;
         if (angle_at(m, a, b, c) + angle_at(m, a, b, d) <= M_PI + PP_ANGLE_EPS)
             continue;
@@ -261,7 +244,7 @@ static size_t flip_pass(sm_mesh *m, double cos_flat)
         tri_normal(m, d, b, c, nb);
         for (int k = 0; k < 3; k++)
             s[k] = n1[k] / l1 + n2[k] / l2;
-        if (!(dot3(na, s) > 1e-12 * (l1 + l2)) || !(dot3(nb, s) > 1e-12 * (l1 + l2)))
+        if (!(sm_dot3(na, s) > 1e-12 * (l1 + l2)) || !(sm_dot3(nb, s) > 1e-12 * (l1 + l2)))
             continue;
         m->t[3 * t1] = c, m->t[3 * t1 + 1] = a, m->t[3 * t1 + 2] = d;
         m->t[3 * t2] = d, m->t[3 * t2 + 1] = b, m->t[3 * t2 + 2] = c;

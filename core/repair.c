@@ -2,6 +2,7 @@
  * and replaces the mesh's arrays only once every stage succeeded, so on any error the input
  * is unchanged. Every message names vertices and triangles in the input's numbering. */
 #include "repair.h"
+#include "vec3.h"
 #include "alloc.h"
 #include "edges.h"
 #include <math.h>
@@ -59,24 +60,6 @@ static size_t table_size(size_t n)
 }
 
 static const double *pos(const ctx *c, uint32_t v) { return c->pv + 3 * (size_t)v; }
-
-static void sub3(const double *a, const double *b, double *d)
-{
-    for (int k = 0; k < 3; k++)
-        d[k] = a[k] - b[k];
-}
-
-static void cross3(const double *a, const double *b, double *d)
-{
-    d[0] = a[1] * b[2] - a[2] * b[1];
-    d[1] = a[2] * b[0] - a[0] * b[2];
-    d[2] = a[0] * b[1] - a[1] * b[0];
-}
-
-static double dot3(const double *a, const double *b)
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
 
 static const char *plural(size_t n, const char *one, const char *many)
 {
@@ -163,8 +146,8 @@ static sm_status bounds(ctx *c)
     }
     {
         double d[3];
-        sub3(c->hi, c->lo, d);
-        c->diag = sqrt(dot3(d, d));
+        sm_sub3(c->hi, c->lo, d);
+        c->diag = sqrt(sm_dot3(d, d));
     }
     if (!isfinite(c->diag * c->diag)) {
         sm_report_error(c->r, "the coordinates are too large: the bounding box diagonal "
@@ -281,8 +264,8 @@ static sm_status weld(ctx *c)
                     s = cell_slot(&g, key);
                     for (uint32_t j = g.slots[s]; j != NONE; j = next[j]) {
                         double d[3], d2;
-                        sub3(p, m->v + 3 * (size_t)j, d);
-                        d2 = dot3(d, d);
+                        sm_sub3(p, m->v + 3 * (size_t)j, d);
+                        d2 = sm_dot3(d, d);
                         if (d2 <= tol2 && (d2 < bestd || (d2 == bestd && j < best))) {
                             best = j;
                             bestd = d2;
@@ -364,10 +347,10 @@ static sm_status drop_degenerate(ctx *c)
         {
             double e1[3], e2[3], nrm[3], area;
             const double *a = m->v + 3 * (size_t)t[0];
-            sub3(m->v + 3 * (size_t)t[1], a, e1);
-            sub3(m->v + 3 * (size_t)t[2], a, e2);
-            cross3(e1, e2, nrm);
-            area = 0.5 * sqrt(dot3(nrm, nrm));
+            sm_sub3(m->v + 3 * (size_t)t[1], a, e1);
+            sm_sub3(m->v + 3 * (size_t)t[2], a, e2);
+            sm_cross3(e1, e2, nrm);
+            area = 0.5 * sqrt(sm_dot3(nrm, nrm));
             if (area == 0.0 || area < min_area) {
                 if (nrep + narea++ == 0)
                     first = i;

@@ -3,6 +3,7 @@
  * by axis-wise fast sweeps, then refined to a fixpoint (26 neighbours + descent over the mesh
  * to a local minimum of the distance); the sign comes from sdf_sign.c. */
 #include "sdf.h"
+#include "vec3.h"
 #include "alloc.h"
 #include "sdf_internal.h"
 #include <float.h>
@@ -39,11 +40,6 @@ void sm_sdf_opts_default(sm_sdf_opts *o)
     o->threads = 0;
 }
 
-static double dot3(const double a[3], const double b[3])
-{
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
 static void tri_prepare(sdf_tri *t, const double a[3], const double b[3], const double c[3])
 {
     double nn;
@@ -56,10 +52,10 @@ static void tri_prepare(sdf_tri *t, const double a[3], const double b[3], const 
     t->n[0] = t->ab[1] * t->ac[2] - t->ab[2] * t->ac[1];
     t->n[1] = t->ab[2] * t->ac[0] - t->ab[0] * t->ac[2];
     t->n[2] = t->ab[0] * t->ac[1] - t->ab[1] * t->ac[0];
-    t->abab = dot3(t->ab, t->ab);
-    t->abac = dot3(t->ab, t->ac);
-    t->acac = dot3(t->ac, t->ac);
-    nn = dot3(t->n, t->n);
+    t->abab = sm_dot3(t->ab, t->ab);
+    t->abac = sm_dot3(t->ab, t->ac);
+    t->acac = sm_dot3(t->ac, t->ac);
+    nn = sm_dot3(t->n, t->n);
     /* sin^2 of the angle at a below 1e-18: the region tests below would divide by ~0 */
     t->degenerate = !(nn > 1e-18 * t->abab * t->acac) || t->abab == 0.0 || t->acac == 0.0;
     if (!t->degenerate) {
@@ -73,15 +69,15 @@ static void tri_prepare(sdf_tri *t, const double a[3], const double b[3], const 
 static double seg_dist2(const double p[3], const double p0[3], const double e[3])
 {
     double w[3] = {p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]};
-    double ee = dot3(e, e), s = 0.0, d[3];
+    double ee = sm_dot3(e, e), s = 0.0, d[3];
     if (ee > 0.0) {
-        s = dot3(w, e) / ee;
+        s = sm_dot3(w, e) / ee;
         s = s < 0.0 ? 0.0 : s > 1.0 ? 1.0 : s;
     }
     d[0] = w[0] - s * e[0];
     d[1] = w[1] - s * e[1];
     d[2] = w[2] - s * e[2];
-    return dot3(d, d);
+    return sm_dot3(d, d);
 }
 
 static double tri_dist2_degenerate(const sdf_tri *t, const double p[3])
@@ -114,11 +110,11 @@ static inline double tri_dist2_feat(const sdf_tri *t, const double p[3], int *fe
     ap[0] = p[0] - t->a[0];
     ap[1] = p[1] - t->a[1];
     ap[2] = p[2] - t->a[2];
-    d1 = dot3(t->ab, ap);
-    d2 = dot3(t->ac, ap);
+    d1 = sm_dot3(t->ab, ap);
+    d2 = sm_dot3(t->ac, ap);
     if (d1 <= 0.0 && d2 <= 0.0) {                    /* vertex a */
         *feat = FEAT_A;
-        return dot3(ap, ap);
+        return sm_dot3(ap, ap);
     }
     d3 = d1 - t->abab;                               /* ab . (p - b) */
     d4 = d2 - t->abac;                               /* ac . (p - b) */
@@ -127,7 +123,7 @@ static inline double tri_dist2_feat(const sdf_tri *t, const double p[3], int *fe
         q[0] = ap[0] - t->ab[0];
         q[1] = ap[1] - t->ab[1];
         q[2] = ap[2] - t->ab[2];
-        return dot3(q, q);
+        return sm_dot3(q, q);
     }
     vc = d1 * d4 - d3 * d2;
     if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {       /* edge ab */
@@ -136,7 +132,7 @@ static inline double tri_dist2_feat(const sdf_tri *t, const double p[3], int *fe
         q[0] = ap[0] - s * t->ab[0];
         q[1] = ap[1] - s * t->ab[1];
         q[2] = ap[2] - s * t->ab[2];
-        return dot3(q, q);
+        return sm_dot3(q, q);
     }
     d5 = d1 - t->abac;                               /* ab . (p - c) */
     d6 = d2 - t->acac;                               /* ac . (p - c) */
@@ -145,7 +141,7 @@ static inline double tri_dist2_feat(const sdf_tri *t, const double p[3], int *fe
         q[0] = ap[0] - t->ac[0];
         q[1] = ap[1] - t->ac[1];
         q[2] = ap[2] - t->ac[2];
-        return dot3(q, q);
+        return sm_dot3(q, q);
     }
     vb = d5 * d2 - d1 * d6;
     if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {       /* edge ac */
@@ -154,7 +150,7 @@ static inline double tri_dist2_feat(const sdf_tri *t, const double p[3], int *fe
         q[0] = ap[0] - s * t->ac[0];
         q[1] = ap[1] - s * t->ac[1];
         q[2] = ap[2] - s * t->ac[2];
-        return dot3(q, q);
+        return sm_dot3(q, q);
     }
     va = d3 * d6 - d5 * d4;
     if (va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0) { /* edge bc */
@@ -163,10 +159,10 @@ static inline double tri_dist2_feat(const sdf_tri *t, const double p[3], int *fe
         q[0] = ap[0] - t->ab[0] - s * (t->ac[0] - t->ab[0]);
         q[1] = ap[1] - t->ab[1] - s * (t->ac[1] - t->ab[1]);
         q[2] = ap[2] - t->ab[2] - s * (t->ac[2] - t->ab[2]);
-        return dot3(q, q);
+        return sm_dot3(q, q);
     }
     *feat = FEAT_FACE;
-    s = dot3(t->n, ap);                              /* face */
+    s = sm_dot3(t->n, ap);                              /* face */
     return s * s;
 }
 
@@ -592,7 +588,7 @@ static int vertex_closest(const sdf_tri *u, const uint32_t *uv, uint32_t v, cons
             w[k] = p[k] - u->a[k] - u->ac[k];
         }
     }
-    return dot3(w, e1) <= 0.0 && dot3(w, e2) <= 0.0;
+    return sm_dot3(w, e1) <= 0.0 && sm_dot3(w, e2) <= 0.0;
 }
 
 typedef struct descent {
