@@ -423,9 +423,12 @@ int main(int argc, char **argv)
     if (!quiet)
         fprintf(stderr,
                 "shellmesh: %zu tets, %zu points, fill %.1f %%, overlap %.2f %%, inverted %zu, "
-                "min dihedral %.2f deg, %.2f s\n",
+                "tets below 1/5/10 deg %.2f/%.2f/%.2f %%, median min dihedral %.1f deg, "
+                "%.2f s\n",
                 res->diag.tets, res->diag.points, 100.0 * res->diag.fill, 100.0 * res->diag.overlap,
-                res->diag.inverted_tets, res->diag.min_dihedral_deg, now_s() - ps.start);
+                res->diag.inverted_tets, 100.0 * res->diag.below_1_deg,
+                100.0 * res->diag.below_5_deg, 100.0 * res->diag.below_10_deg,
+                res->diag.median_min_dihedral_deg, now_s() - ps.start);
 done:
     sm_free(json);
     sm_result_destroy(res);

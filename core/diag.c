@@ -4,6 +4,7 @@
 #include "diag.h"
 #include "alloc.h"
 #include "predicates.h"
+#include "vec3.h"
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -605,6 +606,55 @@ out:
     return st;
 }
 
+/* Shares of tets whose smallest dihedral is below 1, 5 and 10 degrees and its median, from
+ * the per-tet minima tmin (degrees; a flat or inverted tet counts as 0); the smallest angle
+ * of the surface triangles. */
+static sm_status sm__quality(const sm_mesh *surface, const sm_tetmesh *m, const float *tmin,
+                             sm_diag *d)
+{
+    enum { NB = 18000 }; /* 0.01-degree bins over [0, 180) */
+    size_t *bins = sm_calloc_array(NB, sizeof(size_t));
+    size_t b1 = 0, b5 = 0, b10 = 0, acc = 0;
+    double amin = 180;
+    if (!bins)
+        return SM_ENOMEM;
+    for (size_t t = 0; t < m->ntet; t++) {
+        double a = tmin[t] > 0 ? tmin[t] : 0;
+        long b = (long)(a * 100.0);
+        b1 += a < 1.0;
+        b5 += a < 5.0;
+        b10 += a < 10.0;
+        bins[b < 0 ? 0 : b >= NB ? NB - 1 : b]++;
+    }
+    d->below_1_deg = m->ntet ? (double)b1 / (double)m->ntet : 0;
+    d->below_5_deg = m->ntet ? (double)b5 / (double)m->ntet : 0;
+    d->below_10_deg = m->ntet ? (double)b10 / (double)m->ntet : 0;
+    d->median_min_dihedral_deg = 0;
+    for (size_t b = 0; b < NB && m->ntet; b++) {
+        acc += bins[b];
+        if (2 * acc >= m->ntet) {
+            d->median_min_dihedral_deg = ((double)b + 0.5) / 100.0;
+            break;
+        }
+    }
+    sm_free(bins);
+    for (size_t t = 0; t < surface->nt; t++) {
+        const double *q[3];
+        for (int k = 0; k < 3; k++)
+            q[k] = surface->v + 3 * (size_t)surface->t[3 * t + (size_t)k];
+        for (int k = 0; k < 3; k++) {
+            const double *a = q[k], *b = q[(k + 1) % 3], *c = q[(k + 2) % 3];
+            double u[3], w[3], cr[3];
+            sm_sub3(b, a, u);
+            sm_sub3(c, a, w);
+            sm_cross3(u, w, cr);
+            amin = fmin(amin, atan2(sm_norm3(cr), sm_dot3(u, w)) * 180.0 / M_PI);
+        }
+    }
+    d->surface_min_angle_deg = surface->nt ? amin : 0;
+    return SM_OK;
+}
+
 sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int samples,
                           const sm_progress *p, sm_diag *d, sm_report *r)
 {
@@ -619,6 +669,7 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     size_t hist[SM_DIAG_HIST_BINS] = {0};
     size_t rrhist[10] = {0};
     size_t tpl[SM_DIAG_MAX_LAYERS] = {0};
+    float *tmin = NULL;
     (void)r;
 
     if (samples < 8)
@@ -638,7 +689,8 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     ns = (size_t)g.n[0] * (size_t)g.n[1] * (size_t)g.n[2];
     inside = sm_calloc_array(ns, 1);
     cover = sm_calloc_array(ns, sizeof(uint16_t));
-    if (!inside || !cover) {
+    tmin = sm_malloc_array(m->ntet ? m->ntet : 1, sizeof(float));
+    if (!inside || !cover || !tmin) {
         st = SM_ENOMEM;
         goto done;
     }
@@ -669,6 +721,8 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
         if (det <= 0)
             inverted++;
         sm__tet_quality(q, dih, &rr);
+        tmin[t] = (float)fmin(fmin(fmin(dih[0], dih[1]), fmin(dih[2], dih[3])),
+                              fmin(dih[4], dih[5]));
         for (int e = 0; e < 6; e++) {
             int b = (int)(dih[e] / 10.0);
             if (b >= SM_DIAG_HIST_BINS) b = SM_DIAG_HIST_BINS - 1;
@@ -768,9 +822,13 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     d->mean_radius_ratio = m->ntet ? rrsum / (double)m->ntet : 0;
     d->radius_ratio_below_01 = rr_low;
     memcpy(d->radius_ratio_hist, rrhist, sizeof rrhist);
+    st = sm__quality(surface, m, tmin, d);
+    if (st != SM_OK)
+        goto done;
     st = sm__missing_faces(surface, m, &d->boundary_faces_missing);
     sm_progress_update(p, "diagnostics", 1.0);
 done:
+    sm_free(tmin);
     sm__caps_free(&caps);
     sm_free(inside);
     sm_free(cover);

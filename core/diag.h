@@ -85,6 +85,12 @@ typedef struct sm_diag {
     double min_radius_ratio, mean_radius_ratio;  /* 3 r_in / R_circ, 1 = regular */
     size_t radius_ratio_below_01;
     size_t radius_ratio_hist[10];       /* 10 bins of 0.1 over [0, 1] */
+    /* element quality for simulation: each tet's smallest dihedral angle; shares of tets
+     * below 1, 5 and 10 degrees, its median (0.01-degree bins), and the smallest angle of
+     * the input triangles (a prism over a triangle can never be better than its base) */
+    double below_1_deg, below_5_deg, below_10_deg;
+    double median_min_dihedral_deg;
+    double surface_min_angle_deg;
     /* extrusion */
     double min_extrusion, mean_extrusion, max_extrusion;   /* mesh units */
     size_t zero_extrusions;

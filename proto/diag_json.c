@@ -128,6 +128,12 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(o, "max_dihedral_deg", d->max_dihedral_deg);
     ok = ok && add_obj(o, "dihedral_histogram", size_array(d->dihedral_hist, SM_DIAG_HIST_BINS));
 
+    ok = ok && add_obj(o, "quality", sub = cJSON_CreateObject());
+    ok = ok && add_num(sub, "below_1_deg", d->below_1_deg);
+    ok = ok && add_num(sub, "below_5_deg", d->below_5_deg);
+    ok = ok && add_num(sub, "below_10_deg", d->below_10_deg);
+    ok = ok && add_num(sub, "median_min_dihedral_deg", d->median_min_dihedral_deg);
+    ok = ok && add_num(sub, "surface_min_angle_deg", d->surface_min_angle_deg);
     ok = ok && add_obj(o, "radius_ratio", sub = cJSON_CreateObject());
     ok = ok && add_num(sub, "min", d->min_radius_ratio);
     ok = ok && add_num(sub, "mean", d->mean_radius_ratio);
