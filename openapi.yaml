@@ -113,6 +113,7 @@ paths:
         - {$ref: "#/components/parameters/slope"}
         - {$ref: "#/components/parameters/repair"}
         - {$ref: "#/components/parameters/allow_open"}
+        - {$ref: "#/components/parameters/allow_invalid"}
         - {$ref: "#/components/parameters/delta"}
         - {$ref: "#/components/parameters/jump"}
         - {$ref: "#/components/parameters/gap"}
@@ -570,6 +571,10 @@ components:
       name: allow_open
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/allow_open"}
+    allow_invalid:
+      name: allow_invalid
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/allow_invalid"}
     delta:
       name: delta
       in: query
@@ -772,6 +777,14 @@ components:
           type: boolean
           default: false
           description: Accept meshes with holes (a warning instead of an error).
+        allow_invalid:
+          type: boolean
+          default: false
+          description: |
+            Keep a shell that fails the exact validity checks (a tet not positive, crossing
+            boundary faces, an input triangle without exactly one tet): the job succeeds with
+            the warning `invalid_shell` and the diagnostics say where. Without it such a job
+            fails with the problem type `invalid-shell`.
         delta:
           type: number
           exclusiveMinimum: 0
@@ -1115,7 +1128,7 @@ components:
             `urn:shellmesh:problem:` + one of bad-request, bad-framing, malformed-json,
             malformed-multipart, unauthorized, not-found, method-not-allowed, not-finished,
             job-canceled, not-stored, length-required, too-large, unsupported-media-type,
-            invalid-parameters, invalid-mesh, time-limit, result-limit, too-many-streams,
+            invalid-parameters, invalid-mesh, invalid-shell, time-limit, result-limit, too-many-streams,
             internal, attempts-exhausted, queue-full, shutting-down, queue-unavailable.
         title: {type: string}
         status: {type: integer, minimum: 400, maximum: 599}

@@ -101,7 +101,7 @@ say "methods: $methods"
 ours() {
     _m=$1 _f=$2 _name=$3 _n=$4 _kind=$5 _var=${6:-default}
     _extra="" _max=$RUNS
-    [ "$_var" = no-repair ] && _extra=--no-repair _max=1
+    [ "$_var" = no-repair ] && _extra="--no-repair --allow-invalid" _max=1
     _i=0
     while [ "$_i" -lt "$_max" ]; do
         _i=$((_i + 1))

@@ -25,6 +25,7 @@ enum {
     EXIT_REFUSED = 4,   /* mesh refused by the checks (open, non-manifold, ...) */
     EXIT_OUTPUT = 5,    /* an output file could not be written */
     EXIT_INTERNAL = 6,  /* out of memory or internal error */
+    EXIT_INVALID = 7,   /* no valid shell could be built (nothing written) */
     EXIT_CANCELED = 130 /* interrupted (SIGINT / SIGTERM) */
 };
 
@@ -145,6 +146,8 @@ static void usage(FILE *f)
         "      --flip-angle D     preprocess: edges flatter than D degrees may flip (0.001)\n"
         "      --preprocess-rounds N  preprocess: split rounds, 1..8 (2)\n"
         "      --allow-open       accept meshes with holes (warning instead of error)\n"
+        "      --allow-invalid    write a shell that fails the exact validity checks (a\n"
+        "                         warning names what failed) instead of exit status 7\n"
         "      --no-repair        keep the raw extrusion: do not shorten extrusions whose\n"
         "                         inner faces cross (overlaps are then reported, not fixed)\n"
         "  -d, --diagnostics FILE write the diagnostics JSON object to FILE ('-' = stdout)\n"
@@ -163,7 +166,7 @@ static void usage(FILE *f)
         "  -h, --help             this text\n"
         "\n"
         "exit status: 0 ok, 2 bad arguments, 3 unreadable input, 4 mesh refused,\n"
-        "             5 output not written, 6 internal error, 130 interrupted\n");
+        "             5 output not written, 6 internal error, 7 no valid shell, 130 interrupted\n");
 }
 
 static int write_traces(const char *path, const sm_result *res)
@@ -195,6 +198,7 @@ static int exit_for(sm_status st)
     case SM_EEMPTY: case SM_ENONFINITE: case SM_EINDEX: case SM_EDEGENERATE:
     case SM_ENONMANIFOLD: case SM_EOPEN: case SM_ENONORIENTABLE: return EXIT_REFUSED;
     case SM_ECANCELED: return EXIT_CANCELED;
+    case SM_EINVALIDSHELL: return EXIT_INVALID;
     default: return EXIT_INTERNAL;
     }
 }
@@ -231,7 +235,7 @@ int main(int argc, char **argv)
         {"exponent", required_argument, 0, 31},  {"sphere-level", required_argument, 0, 32},
         {"step", required_argument, 0, 33},      {"fixed-step", no_argument, 0, 34},
         {"junction-tol", required_argument, 0, 35}, {"no-postprocess", no_argument, 0, 36},
-        {"trace-end", required_argument, 0, 37},
+        {"trace-end", required_argument, 0, 37}, {"allow-invalid", no_argument, 0, 38},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     const char *preview_path = NULL, *surface_path = NULL;
@@ -264,6 +268,7 @@ int main(int argc, char **argv)
         case 5: name = "weld_tol"; break;
         case 6: name = "diag_samples"; break;
         case 7: params.repair.allow_open = 1; break;
+        case 38: params.allow_invalid = 1; break;
         case 'd': diag_path = optarg; break;
         case 8: inner_path = optarg; break;
         case 9: traces_path = optarg; params.keep_traces = 1; break;

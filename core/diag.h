@@ -103,6 +103,9 @@ typedef struct sm_diag {
     /* validation and overlap repair (core/makevalid.h) */
     int repair_enabled, repair_rounds;
     size_t crossings_initial, crossings_final, surface_crossings, repair_shortened;
+    int valid;                  /* 1: the shell passed every exact check */
+    double invalid_at[3];       /* not valid: a point of a failing element */
+    size_t redirected, pinned, lifted;  /* see sm_makevalid_stats */
     double raw_tet_volume;      /* before the overlap repair */
     size_t noverlap_sites;      /* <= SM_DIAG_MAX_OVERLAPS, found in the raw shell */
     sm_overlap_site overlap_sites[SM_DIAG_MAX_OVERLAPS];

@@ -14,17 +14,174 @@
  * inward cone), and a failed growth round can always revert to the last valid shell. */
 #include "makevalid.h"
 #include "alloc.h"
+#include "cone.h"
+#include "vec3.h"
 #include <math.h>
 #include <string.h>
 
-#define SM__MV_SHRINK 40      /* shrink rounds before the fallback length */
+#define SM__MV_SHRINK 16      /* shrink rounds (x 0.9) before the thin fallback */
 #define SM__MV_FACTOR 0.9
-#define SM__MV_FLOOR 1e-4     /* fallback length, relative to the original length */
+#define SM__MV_HALVINGS 48    /* thin-fallback rounds (each halves what still fails) */
+#define SM__MV_THIN 0.1       /* thin length: this times shortest edge times cone margin */
+#define SM__MV_PIN 1e-3       /* cone margin below which a vertex stays on the surface */
 #ifndef SM__MV_GROW
 #define SM__MV_GROW 12         /* bisection steps of the growth phase */
 #endif
 #define SM__MV_RINGS 2         /* rings searched for a tried vertex behind a failure */
-#define SM__MV_MAX_ROUNDS 96  /* hard bound on build/validate rounds */
+#define SM__MV_MAX_ROUNDS 160 /* hard bound on build/validate rounds */
+
+/* Directions and lengths from which a valid shell exists. Every vertex gets a direction
+ * strictly inside its inward cone: the method's own if its margin is at least a quarter of
+ * the best one, else the max-margin direction (sm_cone_direction). A vertex whose cone is
+ * empty (a saddle whose triangles face every way) stays on the surface: its prisms become
+ * pyramids and tets. A vertex of zero length that can move gets the mean of its moving
+ * neighbours' lengths (the repair shortens it as needed), so that every triangle with a
+ * movable corner keeps its tet. thin[v] is a height at which the vertex's prisms are
+ * positive to first order: SM__MV_THIN times its shortest edge times its margin. */
+static sm_status sm__prepare(const sm_mesh *m, sm_extrusion *e, const size_t *voff,
+                             const uint32_t *vadj, double *thin, unsigned char *pinned,
+                             sm_makevalid_stats *vst)
+{
+    const size_t nv = m->nv;
+    size_t *toff = sm_calloc_array(nv + 1, sizeof(size_t)), *at = NULL;
+    uint32_t *vt = sm_malloc_array(m->nt ? 3 * m->nt : 1, sizeof(uint32_t));
+    double *fn = sm_malloc_array(m->nt ? m->nt : 1, 3 * sizeof(double));
+    double *nbuf = NULL;
+    size_t maxdeg = 0;
+    sm_status st = SM_OK;
+    if (!toff || !vt || !fn) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    for (size_t t = 0; t < m->nt; t++) {
+        const uint32_t *tv = m->t + 3 * t;
+        double a[3], b[3], c[3], len;
+        sm_sub3(m->v + 3 * (size_t)tv[1], m->v + 3 * (size_t)tv[0], a);
+        sm_sub3(m->v + 3 * (size_t)tv[2], m->v + 3 * (size_t)tv[0], b);
+        sm_cross3(a, b, c);
+        len = sm_norm3(c);
+        for (int k = 0; k < 3; k++)
+            fn[3 * t + (size_t)k] = len > 0 ? -c[k] / len : 0.0; /* inward unit normal */
+        for (int k = 0; k < 3; k++)
+            toff[tv[k] + 1]++;
+    }
+    for (size_t v = 0; v < nv; v++) {
+        maxdeg = toff[v + 1] > maxdeg ? toff[v + 1] : maxdeg;
+        toff[v + 1] += toff[v];
+    }
+    at = sm_malloc_array(nv ? nv : 1, sizeof(size_t));
+    nbuf = sm_malloc_array(maxdeg ? maxdeg : 1, 3 * sizeof(double));
+    if (!at || !nbuf) {
+        st = SM_ENOMEM;
+        goto done;
+    }
+    memcpy(at, toff, nv * sizeof(size_t));
+    for (size_t t = 0; t < m->nt; t++)
+        for (int k = 0; k < 3; k++)
+            vt[at[m->t[3 * t + (size_t)k]]++] = (uint32_t)t;
+    for (size_t v = 0; v < nv; v++) {
+        size_t k = 0;
+        double d[3], best, own, emin = INFINITY, *dir = e->dir + 3 * v;
+        for (size_t j = toff[v]; j < toff[v + 1]; j++) {
+            const double *n = fn + 3 * (size_t)vt[j];
+            if (n[0] != 0 || n[1] != 0 || n[2] != 0)
+                memcpy(nbuf + 3 * k++, n, 3 * sizeof(double));
+        }
+        for (size_t j = voff[v]; j < voff[v + 1]; j++) {
+            double u[3];
+            sm_sub3(m->v + 3 * (size_t)vadj[j], m->v + 3 * v, u);
+            emin = fmin(emin, sm_norm3(u));
+        }
+        pinned[v] = 0;
+        if (k == 0) {
+            pinned[v] = 1;
+        } else {
+            best = sm_cone_direction(nbuf, k, d);
+            own = sm_cone_margin(nbuf, k, dir);
+            if (best < SM__MV_PIN) {
+                pinned[v] = 1;
+            } else if (!(own >= 0.25 * best)) {
+                /* the direction nearest the method's with a quarter of the best margin:
+                 * dir + t d for the smallest such t (bisection), so that the end point
+                 * moves as little as the cone allows */
+                double lo = 0, hi = 1, x[3];
+                while (hi < 1e6) {
+                    for (int c = 0; c < 3; c++)
+                        x[c] = dir[c] + hi * d[c];
+                    if (sm_norm3(x) > 0) {
+                        double n = sm_norm3(x);
+                        for (int c = 0; c < 3; c++)
+                            x[c] /= n;
+                        if (sm_cone_margin(nbuf, k, x) >= 0.25 * best)
+                            break;
+                    }
+                    lo = hi;
+                    hi *= 4;
+                }
+                for (int it = 0; it < 40 && hi < 1e6; it++) {
+                    double mid = 0.5 * (lo + hi), n;
+                    for (int c = 0; c < 3; c++)
+                        x[c] = dir[c] + mid * d[c];
+                    n = sm_norm3(x);
+                    if (n > 0) {
+                        for (int c = 0; c < 3; c++)
+                            x[c] /= n;
+                    }
+                    if (n > 0 && sm_cone_margin(nbuf, k, x) >= 0.25 * best)
+                        hi = mid;
+                    else
+                        lo = mid;
+                }
+                if (hi < 1e6) {
+                    double n;
+                    for (int c = 0; c < 3; c++)
+                        x[c] = dir[c] + hi * d[c];
+                    n = sm_norm3(x);
+                    for (int c = 0; c < 3; c++)
+                        d[c] = x[c] / n;
+                }
+                own = sm_cone_margin(nbuf, k, d);
+                memcpy(dir, d, sizeof d);
+                vst->redirected++;
+            }
+            thin[v] = SM__MV_THIN * emin * own;
+        }
+        if (pinned[v]) {
+            if (e->len[v] > 0)
+                vst->pinned++;
+            e->len[v] = 0;
+            thin[v] = 0;
+        }
+    }
+    for (size_t v = 0; v < nv; v++) {
+        double sum = 0;
+        size_t n = 0;
+        if (pinned[v] || e->len[v] > 0)
+            continue;
+        for (size_t j = voff[v]; j < voff[v + 1]; j++)
+            if (e->len[vadj[j]] > 0) {
+                sum += e->len[vadj[j]];
+                n++;
+            }
+        e->len[v] = n ? sum / (double)n : 10.0 * thin[v];
+        vst->lifted++;
+    }
+    for (size_t t = 0; t < m->nt; t++) {
+        const uint32_t *tv = m->t + 3 * t;
+        if (pinned[tv[0]] && pinned[tv[1]] && pinned[tv[2]]) {
+            if (!vst->stuck_triangles)
+                vst->first_stuck = t;
+            vst->stuck_triangles++;
+        }
+    }
+done:
+    sm_free(toff);
+    sm_free(at);
+    sm_free(vt);
+    sm_free(fn);
+    sm_free(nbuf);
+    return st;
+}
 
 /* One bisection step of the growth phase: every vertex below the shortest length known to
  * fail (or its original length) tries the midpoint. Returns 0 if no vertex can grow. */
@@ -77,7 +234,8 @@ typedef struct sm__slots {
     size_t cap_tet;
 } sm__slots;
 
-static sm_status sm__slots_build(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+static sm_status sm__slots_build(const sm_mesh *m, const sm_extrusion *e,
+                                 const sm_shell_opts *o, const sm_tetmesh *tm,
                                  const uint32_t *label_point, sm__slots *S)
 {
     const size_t nv = m->nv, L = (size_t)o->layers, nl = (L + 1) * nv, nslot = 3 * L * m->nt;
@@ -109,14 +267,9 @@ static sm_status sm__slots_build(const sm_mesh *m, const sm_shell_opts *o, const
         S->tet[4 * k] = SM_NO_TET;
     while (j < tm->ntet) {
         size_t t = (size_t)tm->tri[j], l = (size_t)tm->layer[j];
-        uint32_t lab[6], tt[3][4];
-        const uint32_t *tv = m->t + 3 * t;
+        uint32_t tt[3][4];
         int i = 0;
-        for (int k = 0; k < 3; k++) {
-            lab[k] = (uint32_t)(l * nv + tv[k]);
-            lab[k + 3] = (uint32_t)((l + 1) * nv + tv[k]);
-        }
-        sm_prism_split(lab, tt);
+        sm_shell_prism_tets(m, e, o->order, t, l, tt);
         /* this prism's tets come in split order, dropped ones missing */
         for (; j < tm->ntet && (size_t)tm->tri[j] == t && (size_t)tm->layer[j] == l; j++) {
             const uint32_t *ct = tm->tet + 4 * j;
@@ -153,7 +306,8 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     unsigned char *bad = NULL, *vbad = NULL, *ever = NULL, *tried = NULL, *scratch = NULL;
     size_t *voff = NULL;
     uint32_t *vadj = NULL;
-    double *len0 = NULL, *good = NULL, *fail = NULL;
+    double *len0 = NULL, *good = NULL, *fail = NULL, *thin = NULL;
+    unsigned char *pinned = NULL;
     sm_tetmesh *tm = NULL, *best = NULL;
     sm_validate_result vr;
     size_t pairs[2 * SM_DIAG_MAX_OVERLAPS];
@@ -174,10 +328,13 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     len0 = sm_malloc_array(nv, sizeof(double));
     good = sm_malloc_array(nv, sizeof(double));
     fail = sm_malloc_array(nv, sizeof(double));
+    thin = sm_malloc_array(nv ? nv : 1, sizeof(double));
+    pinned = sm_malloc_array(nv ? nv : 1, 1);
     scratch = sm_malloc_array(nv, 1);
     voff = sm_calloc_array(nv + 1, sizeof(size_t));
     vadj = sm_malloc_array(m->nt, 6 * sizeof(uint32_t));
-    if (!label_point || !vbad || !ever || !tried || !len0 || !good || !fail || !S.p ||
+    if (!label_point || !vbad || !ever || !tried || !len0 || !good || !fail || !S.p || !thin ||
+        !pinned ||
         !S.lab_of || !bad || !scratch || !voff || !vadj || sm_validator_create(&val) != SM_OK) {
         st = SM_ENOMEM;
         goto done;
@@ -202,6 +359,9 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             }
         sm_free(at);
     }
+    st = sm__prepare(m, e, voff, vadj, thin, pinned, vst);
+    if (st != SM_OK)
+        goto done;
     memcpy(len0, e->len, nv * sizeof(double));
     for (size_t v = 0; v < nv; v++)
         fail[v] = INFINITY;
@@ -220,7 +380,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             sst->dropped_tets = tmp.dropped_tets;
         }
         /* rounds after the first re-check only what changed (same labels, same slots) */
-        st = sm__slots_build(m, o, tm, label_point, &S);
+        st = sm__slots_build(m, e, o, tm, label_point, &S);
         if (st != SM_OK)
             goto done;
         memset(bad, 0, nl);
@@ -258,6 +418,13 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             vst->initial_inverted = vr.inverted_tets + vr.flat_tets;
             vst->raw_volume = sm__tet_volume(tm);
         }
+        vst->valid = valid;
+        if (!valid)
+            for (size_t l = 0; l < nl; l++)
+                if (bad[l]) {
+                    memcpy(vst->fail_at, S.p + 3 * l, sizeof vst->fail_at);
+                    break;
+                }
         vst->final_crossings = vr.crossing_pairs + vr.wrapped_components + vr.folded_edges +
                                vr.folded_points;
         vst->final_inverted = vr.inverted_tets + vr.flat_tets;
@@ -340,13 +507,15 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                     vst->shortened_vertices++;
                 }
                 fail[v] = fmin(fail[v], e->len[v]);
-                if (shrink_rounds >= SM__MV_SHRINK)
-                    e->len[v] = fmin(e->len[v] * SM__MV_FACTOR, len0[v] * SM__MV_FLOOR);
+                if (shrink_rounds > SM__MV_SHRINK)
+                    e->len[v] = fmin(e->len[v] * 0.5, thin[v]); /* thin fallback */
                 else
                     e->len[v] *= SM__MV_FACTOR;
             }
             if (nbad == 0)
                 break; /* nothing movable is involved: the input surface crosses itself */
+            if (shrink_rounds > SM__MV_SHRINK + SM__MV_HALVINGS)
+                break; /* even the thinnest shell fails: no valid shell from these directions */
         }
     }
     if (best) {
@@ -356,6 +525,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         memcpy(e->len, good, nv * sizeof(double));
         vst->final_crossings = 0;
         vst->final_inverted = 0;
+        vst->valid = 1;
     }
     vst->final_volume = sm__tet_volume(tm);
     {
@@ -400,5 +570,7 @@ done:
     sm_free(len0);
     sm_free(good);
     sm_free(fail);
+    sm_free(thin);
+    sm_free(pinned);
     return st;
 }

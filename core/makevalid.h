@@ -19,6 +19,13 @@ typedef struct sm_makevalid_stats {
     size_t nsites;              /* crossing face pairs of the raw shell, located */
     sm_overlap_site sites[SM_DIAG_MAX_OVERLAPS];
     double final_volume;
+    int valid;                  /* 1: the returned shell passed every check */
+    double fail_at[3];          /* not valid: a point of a failing element of the last shell */
+    size_t redirected;          /* directions replaced by a direction inside the inward cone */
+    size_t pinned;              /* vertices with an empty inward cone, kept on the surface */
+    size_t lifted;              /* zero-length vertices given a length (so triangles keep tets) */
+    size_t stuck_triangles;     /* triangles none of whose corners can move (no tet possible) */
+    size_t first_stuck;
 } sm_makevalid_stats;
 
 /* Builds the shell from e (lengths are shortened in place). repair = 0 builds the raw shell

@@ -10,6 +10,7 @@
 #include "potential.h"
 #include "preprocess.h"
 #include "shell.h"
+#include <stdio.h>
 #include <math.h>
 #include <omp.h>
 #include <string.h>
@@ -37,6 +38,7 @@ void sm_params_default(sm_params *p)
     p->diag_samples = 128;
     p->keep_traces = 0;
     p->fix_overlaps = 1;
+    p->allow_invalid = 0;
     p->slope = 2.0;
     p->delta = 0.1;
     p->jump = 1.0;
@@ -172,6 +174,8 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
     SM__RANGE(p->threads >= 0 && p->threads <= 256,
               "threads: %d is out of range (allowed: 0 to 256)", p->threads);
     SM__RANGE(p->fix_overlaps == 0 || p->fix_overlaps == 1, "repair: must be true or false");
+    SM__RANGE(p->allow_invalid == 0 || p->allow_invalid == 1,
+              "allow_invalid: must be true or false");
     SM__RANGE(p->slope >= 0.0 && p->slope <= 100.0,
               "slope: %g is out of range (allowed: 0 to 100; 0 = no limit)", p->slope);
     SM__RANGE(p->delta > 0.0 && p->delta < 1.0,
@@ -241,6 +245,56 @@ static sm_status sm__inner_surface(const sm_mesh *m, const sm_extrusion *e, sm_m
             (*out)->v[3 * i + (size_t)k] = m->v[3 * i + (size_t)k] + e->len[i] * e->dir[3 * i + (size_t)k];
     memcpy((*out)->t, m->t, m->nt * 3 * sizeof(uint32_t));
     return SM_OK;
+}
+
+/* The invariant of every shell handed out: every tet positive by the exact predicate, no
+ * crossing boundary faces (the validator's checks), every input triangle the face of exactly
+ * one tet, and at least one tet. Otherwise SM_EINVALIDSHELL naming what failed and where,
+ * unless allow_invalid (then a warning; an empty shell fails either way). */
+static sm_status sm__check_valid(sm_result *res, const sm_makevalid_stats *mv,
+                                 int allow_invalid, sm_report *r)
+{
+    const sm_diag *d = &res->diag;
+    char where[160] = "";
+    if (res->tets->ntet == 0) {
+        sm_report_error(r, "no valid shell: no tet could be built (every vertex has an empty "
+                           "inward cone)");
+        return SM_EINVALIDSHELL;
+    }
+    if (mv->valid && d->inverted_tets == 0 && d->boundary_faces_missing == 0)
+        return SM_OK;
+    if (!mv->valid)
+        snprintf(where, sizeof where, "; a failing element is at (%.9g, %.9g, %.9g)",
+                 mv->fail_at[0], mv->fail_at[1], mv->fail_at[2]);
+    else if (mv->stuck_triangles) {
+        const uint32_t *tv = res->surface->t + 3 * mv->first_stuck;
+        double c[3];
+        for (int k = 0; k < 3; k++)
+            c[k] = (res->surface->v[3 * (size_t)tv[0] + (size_t)k] +
+                    res->surface->v[3 * (size_t)tv[1] + (size_t)k] +
+                    res->surface->v[3 * (size_t)tv[2] + (size_t)k]) / 3.0;
+        snprintf(where, sizeof where, "; triangle %zu at (%.9g, %.9g, %.9g) has no corner "
+                 "that can move inward", mv->first_stuck, c[0], c[1], c[2]);
+    }
+    if (allow_invalid) {
+        sm_report_warn(r, "invalid_shell", mv->final_crossings + d->inverted_tets +
+                       d->boundary_faces_missing, -1,
+                       "the shell is NOT valid (kept because allow_invalid is set): %zu crossing "
+                       "boundary-face pairs or folds, %zu inverted tets, %zu input triangles "
+                       "without exactly one tet%s%s", mv->final_crossings, d->inverted_tets,
+                       d->boundary_faces_missing, where,
+                       mv->surface_crossings ? "; the input surface crosses itself" : "");
+        return SM_OK;
+    }
+    sm_report_error(r, "no valid shell: %zu crossing boundary-face pairs or folds, %zu inverted "
+                       "or flat tets, %zu input triangles without exactly one tet remain%s%s "
+                       "(allow_invalid keeps such a shell)",
+                    mv->final_crossings, mv->final_inverted > d->inverted_tets
+                                             ? mv->final_inverted : d->inverted_tets,
+                    d->boundary_faces_missing, where,
+                    mv->surface_crossings ? "; the input surface crosses itself at "
+                                            "face pairs that no extrusion can fix" : "");
+    return SM_EINVALIDSHELL;
 }
 
 static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
@@ -406,6 +460,7 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     sho.spacing = p->spacing;
     sho.ratio = p->ratio;
     sho.weld_tol = p->weld_tol * h;
+    sho.order = NULL;
     len_method = sm_malloc_array(ex->nv, sizeof(double));
     if (!len_method) {
         st = SM_ENOMEM;
@@ -438,6 +493,11 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     res->diag.crossings_final = mv.final_crossings;
     res->diag.surface_crossings = mv.surface_crossings;
     res->diag.repair_shortened = mv.shortened_vertices;
+    res->diag.valid = mv.valid;
+    memcpy(res->diag.invalid_at, mv.fail_at, sizeof mv.fail_at);
+    res->diag.redirected = mv.redirected;
+    res->diag.pinned = mv.pinned;
+    res->diag.lifted = mv.lifted;
     res->diag.raw_tet_volume = mv.raw_volume;
     res->diag.noverlap_sites = mv.nsites;
     memcpy(res->diag.overlap_sites, mv.sites, sizeof mv.sites);
@@ -500,6 +560,9 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     if (st != SM_OK)
         goto done;
     sm_diag_add_time(&res->diag, "diagnostics", sm__now() - t0);
+    st = sm__check_valid(res, &mv, p->allow_invalid, r);
+    if (st != SM_OK)
+        goto done;
     if (p->keep_traces) {
         res->traces = ex->traces;
         ex->traces = NULL;

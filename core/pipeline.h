@@ -54,6 +54,8 @@ typedef struct sm_params {
     double slope;        /* max extrusion length change per unit of surface distance (2.0);
                             0 = unlimited */
     int fix_overlaps;    /* 1: shorten extrusions until the shell validates (default 1) */
+    int allow_invalid;   /* 1: a shell that fails the exact checks is returned with the warning
+                            "invalid_shell" instead of failing with SM_EINVALIDSHELL (0) */
     /* AOF methods aof and junctions (core/aof.h) */
     double delta;        /* medial threshold on the flux F, (0, 1) (0.1) */
     double jump;         /* discontinuity stop |F(q) - F(p)| / F(p) > jump, (0, 100] (1.0) */

@@ -79,6 +79,39 @@ void sm_prism_split(const uint32_t lab[6], uint32_t tets[3][4])
     }
 }
 
+uint8_t sm_shell_default_order(const sm_extrusion *e, const uint32_t tri[3])
+{
+    uint64_t key[3];
+    uint8_t ord = 0;
+    for (int k = 0; k < 3; k++)
+        key[k] = ((uint64_t)(e->len[tri[k]] > 0.0) << 32) | tri[k];
+    for (int k = 0; k < 3; k++) {
+        int r = (key[(k + 1) % 3] < key[k]) + (key[(k + 2) % 3] < key[k]);
+        ord |= (uint8_t)(r << (2 * k));
+    }
+    return ord;
+}
+
+void sm_shell_prism_tets(const sm_mesh *m, const sm_extrusion *e, const uint8_t *ord,
+                         size_t t, size_t l, uint32_t tets[3][4])
+{
+    const uint32_t *tri = m->t + 3 * t;
+    const size_t nv = m->nv;
+    uint8_t o = ord ? ord[t] : sm_shell_default_order(e, tri);
+    uint32_t lab[6], back[6], tt[3][4];
+    for (int k = 0; k < 3; k++) {
+        uint32_t r = (o >> (2 * k)) & 3u;
+        lab[k] = r;
+        lab[k + 3] = 3 + r;
+        back[r] = (uint32_t)(l * nv + tri[k]);
+        back[3 + r] = (uint32_t)((l + 1) * nv + tri[k]);
+    }
+    sm_prism_split(lab, tt);
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 4; k++)
+            tets[i][k] = back[tt[i][k]];
+}
+
 static void sm__point(const sm_mesh *m, const sm_extrusion *e, const double *s, size_t l,
                       size_t v, double out[3])
 {
@@ -112,14 +145,9 @@ sm_status sm_shell_fix_inverted(const sm_mesh *m, const sm_shell_opts *o, sm_ext
         memset(mark, 0, nv);
 #pragma omp parallel for schedule(static) reduction(+ : bad)
         for (size_t t = 0; t < m->nt; t++) {
-            const uint32_t *tri = m->t + 3 * t;
             for (size_t l = 0; l < L; l++) {
-                uint32_t lab[6], tets[3][4];
-                for (int k = 0; k < 3; k++) {
-                    lab[k] = (uint32_t)(l * nv + tri[k]);
-                    lab[k + 3] = (uint32_t)((l + 1) * nv + tri[k]);
-                }
-                sm_prism_split(lab, tets);
+                uint32_t tets[3][4];
+                sm_shell_prism_tets(m, e, NULL, t, l, tets);
                 for (int i = 0; i < 3; i++) {
                     double p[4][3];
                     size_t id[4];
@@ -247,6 +275,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
             const double *x = pos + 3 * i;
             long long c[3];
             size_t found = SIZE_MAX;
+            double di = s[i / nv] * e->len[i % nv];
             if (rep[i] != i)
                 continue;
             for (int k = 0; k < 3; k++)
@@ -263,7 +292,10 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                             double d2 = (x[0] - y[0]) * (x[0] - y[0]) +
                                         (x[1] - y[1]) * (x[1] - y[1]) +
                                         (x[2] - y[2]) * (x[2] - y[2]);
-                            if (d2 <= tol2) {
+                            /* points near the surface never weld: a thin part of the
+                             * shell keeps its own prisms (a weld across it folds them) */
+                            double dj = s[j / nv] * e->len[j % nv];
+                            if (d2 <= tol2 && 4.0 * d2 <= fmin(di * di, dj * dj)) {
                                 found = j;
                                 break;
                             }
@@ -293,14 +325,9 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
         ntet = 0;
         dropped = 0;
         for (size_t t = 0; t < m->nt; t++) {
-            const uint32_t *tv = m->t + 3 * t;
             for (size_t l = 0; l < L; l++) {
-                uint32_t lab[6], tt[3][4];
-                for (int k = 0; k < 3; k++) {
-                    lab[k] = (uint32_t)(l * nv + tv[k]);
-                    lab[k + 3] = (uint32_t)((l + 1) * nv + tv[k]);
-                }
-                sm_prism_split(lab, tt);
+                uint32_t tt[3][4];
+                sm_shell_prism_tets(m, e, o->order, t, l, tt);
                 for (int i = 0; i < 3; i++) {
                     size_t id[4];
                     int repd = 0;

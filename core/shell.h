@@ -12,6 +12,7 @@ typedef struct sm_shell_opts {
     sm_spacing spacing;
     double ratio;          /* geometric: each layer is `ratio` times thicker than the last */
     double weld_tol;       /* absolute weld distance; 0 disables welding */
+    const uint8_t *order;  /* NULL or nt prism orders (sm_shell_prism_tets); not owned */
 } sm_shell_opts;
 
 typedef struct sm_shell_stats {
@@ -31,6 +32,24 @@ void sm_shell_layer_fractions(int layers, sm_spacing spacing, double ratio, doub
  * (Dompierre et al. 1999), so prisms sharing a quad agree. Each tet is ordered to be
  * positive for an undistorted prism. Labels must be distinct. */
 void sm_prism_split(const uint32_t lab[6], uint32_t tets[3][4]);
+
+/* Prism orders. The split of prism (t, l) follows an order of triangle t's three corners:
+ * each side quad is cut along the diagonal from the bottom of its earlier corner to the top
+ * of its later one, so the earliest corner's bottom is the smallest label of
+ * sm_prism_split. An order is a byte: bits 2k, 2k + 1 hold the rank (0, 1, 2) of corner k.
+ * Orders must agree on every shared edge (the two prisms then cut their common quad alike:
+ * a conforming mesh); an order is total, so its three diagonals never form a cycle and
+ * every prism splits into 3 tets. The default order puts corners whose extrusion has zero
+ * length first, then follows the vertex index: the tet on the input triangle then has a
+ * moved apex (a pyramid where a corner stays on the surface), so no input triangle loses
+ * its tet while one of its corners moves. */
+uint8_t sm_shell_default_order(const sm_extrusion *e, const uint32_t tri[3]);
+
+/* The 3 tets of layer l of triangle t's prism as labels (layer * nv + vertex), positive for
+ * an undistorted prism, in the order of sm_prism_split. ord: per-triangle orders, or NULL
+ * for the default order. */
+void sm_shell_prism_tets(const sm_mesh *m, const sm_extrusion *e, const uint8_t *ord,
+                         size_t t, size_t l, uint32_t tets[3][4]);
 
 /* Shortens extrusion lengths (in place) until every tet of every prism layer is positively
  * oriented; vertices whose tets cannot be made positive end with length 0. */

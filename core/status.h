@@ -21,6 +21,7 @@
     X(SM_ENONORIENTABLE, "mesh is not orientable")                            \
     X(SM_EEMBREE, "ray engine error")                                         \
     X(SM_ECANCELED, "canceled")                                               \
+    X(SM_EINVALIDSHELL, "no valid shell could be built")                      \
     X(SM_EINTERNAL, "internal error")
 
 typedef enum sm_status {

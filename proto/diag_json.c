@@ -195,6 +195,12 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "crossings_final", (double)d->crossings_final);
     ok = ok && add_num(sub, "surface_crossings", (double)d->surface_crossings);
     ok = ok && add_num(sub, "shortened_vertices", (double)d->repair_shortened);
+    ok = ok && cJSON_AddBoolToObject(sub, "valid", d->valid != 0) != NULL;
+    if (!d->valid)
+        ok = ok && add_obj(sub, "invalid_at", vec3(d->invalid_at));
+    ok = ok && add_num(sub, "redirected_vertices", (double)d->redirected);
+    ok = ok && add_num(sub, "pinned_vertices", (double)d->pinned);
+    ok = ok && add_num(sub, "lifted_vertices", (double)d->lifted);
     ok = ok && add_num(sub, "raw_tet_volume", d->raw_tet_volume);
     {
         cJSON *arr = cJSON_CreateArray();

@@ -38,6 +38,7 @@ static const pdef defs[] = {
     {"slope", K_NUM, 0, 100, 0, 0, OFF(slope), 0},
     {"repair", K_BOOL, 0, 1, 0, 0, OFF(fix_overlaps), 0},
     {"allow_open", K_BOOL, 0, 1, 0, 0, OFF(repair.allow_open), 0},
+    {"allow_invalid", K_BOOL, 0, 1, 0, 0, OFF(allow_invalid), 0},
     {"delta", K_NUM, 0, 1, 1, 1, OFF(delta), 0},
     {"jump", K_NUM, 0, 100, 1, 0, OFF(jump), 0},
     {"gap", K_NUM, 0, 4, 0, 0, OFF(gap), 0},
@@ -423,6 +424,7 @@ const char *sm_params_help(void)
            "                [0, 100], 0 = unlimited (2)\n"
            "  repair        shorten extrusions until the shell validates, boolean (true)\n"
            "  allow_open    accept meshes with holes, boolean (false)\n"
+           "  allow_invalid keep a shell that fails the exact checks (warning), boolean (false)\n"
            "  delta         aof: medial threshold on the flux, (0, 1) (0.1)\n"
            "  jump          aof: stop a medial trace where the flux changes by more than\n"
            "                jump times its start value, (0, 100] (1)\n"
@@ -501,6 +503,7 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && add_number(o, "slope", p->slope);
     ok = ok && cJSON_AddBoolToObject(o, "repair", p->fix_overlaps != 0);
     ok = ok && cJSON_AddBoolToObject(o, "allow_open", p->repair.allow_open != 0);
+    ok = ok && cJSON_AddBoolToObject(o, "allow_invalid", p->allow_invalid != 0);
     ok = ok && add_number(o, "delta", p->delta);
     ok = ok && add_number(o, "jump", p->jump);
     ok = ok && add_number(o, "gap", p->gap);

@@ -1,6 +1,7 @@
 #!/bin/sh
 # Regenerates the measurement table of docs/RESULTS.md: every method on every test mesh,
-# measured by the project's own diagnostics, once raw (--no-repair) and once repaired.
+# measured by the project's own diagnostics, once raw (--no-repair --allow-invalid: the raw
+# extrusion is usually invalid) and once repaired.
 # usage: scripts/results.sh [BUILD] > table.md
 #   env: METHODS (sdf aof junctions force), RESOLUTIONS (128), LAYERS (1), ARGS (extra
 #        shellmesh options), MESHES (the test meshes plus lbox and dumbbell, meshed by gmsh
@@ -37,7 +38,7 @@ for m in $meshes; do
             raw="$tmp/raw.json"; fix="$tmp/fix.json"
             # shellcheck disable=SC2086
             if ! "$BUILD/shellmesh" "$f" -o "$tmp/out.vtu" --method "$method" \
-                    --resolution "$res" --layers "$layers" --diagnostics "$raw" --quiet --no-repair \
+                    --resolution "$res" --layers "$layers" --diagnostics "$raw" --quiet --no-repair --allow-invalid \
                     $open ${ARGS:-} ||
                ! "$BUILD/shellmesh" "$f" -o "$tmp/out.vtu" --method "$method" \
                     --resolution "$res" --layers "$layers" --diagnostics "$fix" --quiet \

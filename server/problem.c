@@ -3,6 +3,7 @@
 #include <cJSON.h>
 #include <string.h>
 #include "../core/alloc.h"
+#include "../core/status.h"
 
 static const struct {
     int status;
@@ -16,6 +17,23 @@ static const struct {
 int sm_problem_status(sm_problem p)
 {
     return (unsigned)p < SM_PB_COUNT ? table[p].status : 500;
+}
+
+sm_problem sm_problem_for_status(int st)
+{
+    switch ((sm_status)st) {
+    case SM_ENOMEM:
+    case SM_EEMBREE:
+    case SM_EINTERNAL:
+    case SM_EIO:
+        return SM_PB_INTERNAL;
+    case SM_EINVAL:
+        return SM_PB_PARAMS;
+    case SM_EINVALIDSHELL:
+        return SM_PB_INVALID_SHELL;
+    default:
+        return SM_PB_MESH;
+    }
 }
 
 const char *sm_problem_slug(sm_problem p)

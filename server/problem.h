@@ -19,6 +19,7 @@
     X(SM_PB_MEDIA, 415, "unsupported-media-type", "Unsupported media type")               \
     X(SM_PB_PARAMS, 422, "invalid-parameters", "Invalid parameters")                      \
     X(SM_PB_MESH, 422, "invalid-mesh", "Mesh refused")                                    \
+    X(SM_PB_INVALID_SHELL, 422, "invalid-shell", "No valid shell could be built")         \
     X(SM_PB_TIME_LIMIT, 422, "time-limit", "Job exceeded its time limit")                 \
     X(SM_PB_RESULT_LIMIT, 422, "result-limit", "Result larger than the result store")     \
     X(SM_PB_TOO_MANY, 429, "too-many-streams", "Too many concurrent result downloads")    \
@@ -38,6 +39,10 @@ typedef enum sm_problem {
 #define SM_PROBLEM_TYPE_PREFIX "urn:shellmesh:problem:"
 
 int sm_problem_status(sm_problem p);
+/* The kind of a job that failed with core status st (a meshing failure; never SM_OK):
+ * invalid-parameters, invalid-shell, internal, or invalid-mesh for the rest. Both stores'
+ * runners use it, so a status maps to one problem type everywhere. */
+sm_problem sm_problem_for_status(int st);
 const char *sm_problem_slug(sm_problem p);
 const char *sm_problem_title(sm_problem p);
 /* Compact JSON object {"type","title","status","detail"[,"instance"][,"job"]} in a malloc'ed

@@ -1584,26 +1584,13 @@ static void tick(sm_redis *b, redisContext **c, const char *keep, int sweep)
 }
 
 /* Statuses caused by the input (422) versus the server (500), as worker.c. */
-static sm_problem fault_kind(sm_status st)
-{
-    switch (st) {
-    case SM_ENOMEM:
-    case SM_EEMBREE:
-    case SM_EINTERNAL:
-    case SM_EIO:
-        return SM_PB_INTERNAL;
-    default:
-        return st == SM_EINVAL ? SM_PB_PARAMS : SM_PB_MESH;
-    }
-}
-
 static void run_fail(run *rn, const char *what, sm_status st, const sm_report *rep)
 {
     char detail[700];
     snprintf(detail, sizeof detail, "%s: %s (%s)", what,
              rep->error[0] ? rep->error : sm_status_str(st), sm_status_name(st));
     SM_LOGW(rn->s->id, "failed: %s", detail);
-    if (run_finish(rn, rn->s->attempt, "failed", fault_kind(st), detail, NULL, 0, 0) == 1)
+    if (run_finish(rn, rn->s->attempt, "failed", sm_problem_for_status(st), detail, NULL, 0, 0) == 1)
         count_outcome(rn, SM_OUT_FAILED);
 }
 
@@ -1723,7 +1710,7 @@ static void run_body(run *rn)
         goto done;
     }
     if (st != SM_OK) {
-        run_fail(rn, fault_kind(st) == SM_PB_INTERNAL ? "meshing failed" : "the mesh was refused",
+        run_fail(rn, sm_problem_for_status(st) == SM_PB_MESH ? "the mesh was refused" : "meshing failed",
                  st, &rep);
         goto done;
     }

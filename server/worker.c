@@ -27,19 +27,6 @@ void sm_worker_limits(const sm_config *cfg, sm_read_limits *lim)
 }
 
 /* Statuses caused by the input (422) versus the server (500). */
-static int input_fault(sm_status st)
-{
-    switch (st) {
-    case SM_ENOMEM:
-    case SM_EEMBREE:
-    case SM_EINTERNAL:
-    case SM_EIO:
-        return 0;
-    default:
-        return 1;
-    }
-}
-
 static void fail_status(sm_store *s, sm_job *job, const char *what, sm_status st,
                         const sm_report *rep)
 {
@@ -47,8 +34,7 @@ static void fail_status(sm_store *s, sm_job *job, const char *what, sm_status st
     snprintf(detail, sizeof detail, "%s: %s (%s)", what,
              rep->error[0] ? rep->error : sm_status_str(st), sm_status_name(st));
     SM_LOGW(job->id, "failed: %s", detail);
-    sm_job_fail(s, job, input_fault(st) ? (st == SM_EINVAL ? SM_PB_PARAMS : SM_PB_MESH)
-                                        : SM_PB_INTERNAL, detail);
+    sm_job_fail(s, job, sm_problem_for_status(st), detail);
 }
 
 void sm_worker_run(void *ud, void *item, int worker)
@@ -114,8 +100,8 @@ void sm_worker_run(void *ud, void *item, int worker)
         goto done;
     }
     if (st != SM_OK) {
-        fail_status(s, job, input_fault(st) ? "the mesh was refused" : "meshing failed", st,
-                    &rep);
+        fail_status(s, job, sm_problem_for_status(st) == SM_PB_MESH ? "the mesh was refused"
+                                                                     : "meshing failed", st, &rep);
         goto done;
     }
     sm_diag_add_time(&res->diag, "decode", t1 - t0);

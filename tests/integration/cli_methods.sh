@@ -69,7 +69,7 @@ done
 # 0, so the 12 corner triangles (three medial vertices each) get no prism at all; the
 # diagnostics say so
 "$BUILD/shellmesh" tests/data/box.obj -o "$tmp/ign.vtu" --diagnostics "$tmp/ign.json" \
-    --quiet --method aof --medial ignore --no-repair
+    --quiet --method aof --medial ignore --no-repair --allow-invalid
 jq -e '.method_stats.ignored == .method_stats.medial_vertices and .method_stats.ignored == 92
        and .extrusion.zero == 92 and .boundary_faces_missing == 12' "$tmp/ign.json" \
     >/dev/null || { echo "ERROR: box: ignore mode"; jq -c '[.method_stats, .extrusion, .boundary_faces_missing]' "$tmp/ign.json"; fail=1; }
