@@ -359,7 +359,11 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             }
         sm_free(at);
     }
-    st = sm__prepare(m, e, voff, vadj, thin, pinned, vst);
+    /* the raw shell (repair off) keeps the method's own directions and lengths */
+    if (repair)
+        st = sm__prepare(m, e, voff, vadj, thin, pinned, vst);
+    else
+        memset(pinned, 0, nv);
     if (st != SM_OK)
         goto done;
     memcpy(len0, e->len, nv * sizeof(double));

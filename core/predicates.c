@@ -228,6 +228,21 @@ int sm_orient3d(const double a[3], const double b[3], const double c[3], const d
     return sm__orient3d_exact(a, b, c, d);
 }
 
+int sm_segment_meets_triangle(const double p[3], const double q[3], const double a[3],
+                              const double b[3], const double c[3])
+{
+    int sp = sm_orient3d(a, b, c, p), sq = sm_orient3d(a, b, c, q);
+    int s1, s2, s3;
+    if ((sp == sq && sp != 0) || (sp == 0 && sq == 0))
+        return 0;
+    s1 = sm_orient3d(p, q, a, b);
+    s2 = sm_orient3d(p, q, b, c);
+    s3 = sm_orient3d(p, q, c, a);
+    if (s1 == 0 && s2 == 0 && s3 == 0)
+        return 0;
+    return (s1 >= 0 && s2 >= 0 && s3 >= 0) || (s1 <= 0 && s2 <= 0 && s3 <= 0);
+}
+
 int sm_segment_crosses_triangle(const double p[3], const double q[3], const double a[3],
                                 const double b[3], const double c[3])
 {

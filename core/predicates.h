@@ -15,6 +15,11 @@ int sm_orient3d(const double a[3], const double b[3], const double c[3], const d
 int sm_segment_crosses_triangle(const double p[3], const double q[3], const double a[3],
                                 const double b[3], const double c[3]);
 
+/* 1 if the closed segment [p, q], not lying in the plane of triangle (a, b, c), meets the
+ * closed triangle (its edges and corners included). Exact. A triangle without area: 0. */
+int sm_segment_meets_triangle(const double p[3], const double q[3], const double a[3],
+                              const double b[3], const double c[3]);
+
 /* The two exact stages on their own (for tests): expansion arithmetic (only exact for
  * coordinates in the range above) and GMP (any finite input). */
 int sm_orient3d_expansion(const double a[3], const double b[3], const double c[3],

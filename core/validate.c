@@ -86,8 +86,36 @@ static int sm__coplanar_overlap(const double *a[3], const double *b[3])
     return 0;
 }
 
-/* Do boundary faces A and B cross? Faces sharing an edge cross only when they fold onto
- * each other (coplanar, on the same side of the edge). */
+/* Do faces a and b, which share no point, meet at all (closed: touching at an edge or a
+ * corner counts)? Boundary faces without a common point may not touch: a contact through
+ * an edge or a corner of one of them is a piercing that the open tests miss (it happens
+ * exactly on symmetric input, e.g. mirrored sheets, where crossings fall on edges). Two
+ * faces in different planes meet iff an edge of one meets the other. */
+static int sm__faces_touch(const double *a[3], const double *b[3])
+{
+    for (int pass = 0; pass < 2; pass++) {
+        const double **x = pass ? b : a, **y = pass ? a : b;
+        int pos = 0, neg = 0;
+        for (int k = 0; k < 3; k++) {
+            int sg = sm_orient3d(x[0], x[1], x[2], y[k]);
+            pos += sg > 0;
+            neg += sg < 0;
+        }
+        if (pos == 3 || neg == 3)
+            return 0; /* y strictly on one side of x's plane */
+        if (pos == 0 && neg == 0)
+            return pass == 0 ? sm__coplanar_overlap(a, b) : 0;
+    }
+    for (int k = 0; k < 3; k++)
+        if (sm_segment_meets_triangle(a[k], a[(k + 1) % 3], b[0], b[1], b[2]) ||
+            sm_segment_meets_triangle(b[k], b[(k + 1) % 3], a[0], a[1], a[2]))
+            return 1;
+    return 0;
+}
+
+/* Do boundary faces A and B cross? Faces without a common point may not touch at all
+ * (sm__faces_touch); faces sharing a point must not cross elsewhere; faces sharing an edge
+ * cross only when they fold onto each other (coplanar, on the same side of the edge). */
 static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_t *B)
 {
     const double *a[3], *b[3];
@@ -103,6 +131,17 @@ static int sm__faces_cross(const sm_tetmesh *m, const uint32_t *A, const uint32_
     if (shared >= 3 || A[0] == A[1] || A[1] == A[2] || A[0] == A[2] || B[0] == B[1] ||
         B[1] == B[2] || B[0] == B[2])
         return 0;
+    if (shared == 0) {
+        /* faces that meet at a point both have (distinct indices at one position: inner
+         * points that several traces ended at and no weld merged) are pinched there, not
+         * crossing: the open tests below decide, as for a shared point */
+        int coincide = 0;
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+                coincide |= a[i][0] == b[j][0] && a[i][1] == b[j][1] && a[i][2] == b[j][2];
+        if (!coincide)
+            return sm__faces_touch(a, b);
+    }
     if (shared == 2) {
         uint32_t x = 0, y = 0, u = 0, w = 0;
         int nu = 0;

@@ -135,6 +135,25 @@ static void test_segment_crossing(void)
 }
 
 /* Two separate positive tets: valid. Move one into the other: crossing faces found. */
+/* Closed contact: through an edge or a corner of the triangle counts, the open test does not
+ * (two mirrored sheets pierce each other exactly through edges; see test_makevalid). */
+static void test_segment_meets_triangle(void)
+{
+    double a[3] = {0, 0, 0}, b[3] = {1, 0, 0}, c[3] = {0, 1, 0};
+    double p[3] = {0.5, 0, -1}, q[3] = {0.5, 0, 1};       /* through edge ab */
+    double r[3] = {0, 0, -1}, s[3] = {0, 0, 1};           /* through corner a */
+    double u[3] = {0.2, 0.2, -1}, w[3] = {0.2, 0.2, 1};   /* through the interior */
+    double x[3] = {0.6, 0.6, -1}, y[3] = {0.6, 0.6, 1};   /* misses */
+    double t0[3] = {0.2, 0.2, 0}, t1[3] = {0.2, 0.2, 1};  /* ends on the face */
+    CHECK_EQ(sm_segment_meets_triangle(p, q, a, b, c), 1);
+    CHECK_EQ(sm_segment_crosses_triangle(p, q, a, b, c), 0);
+    CHECK_EQ(sm_segment_meets_triangle(r, s, a, b, c), 1);
+    CHECK_EQ(sm_segment_meets_triangle(u, w, a, b, c), 1);
+    CHECK_EQ(sm_segment_meets_triangle(x, y, a, b, c), 0);
+    CHECK_EQ(sm_segment_meets_triangle(t0, t1, a, b, c), 1);
+    CHECK_EQ(sm_segment_meets_triangle(a, b, a, b, c), 0); /* in the plane: decided elsewhere */
+}
+
 static void test_validate_two_tets(void)
 {
     sm_tetmesh *m = NULL;
@@ -435,6 +454,6 @@ static void test_validator_oom(void)
 
 TEST_MAIN("validate", T(test_orient3d_signs), T(test_orient3d_exact_fallback),
           T(test_orient3d_expansion_matches_gmp),
-          T(test_segment_crossing), T(test_validate_two_tets),
+          T(test_segment_crossing), T(test_segment_meets_triangle), T(test_validate_two_tets),
           T(test_validate_folded_edge), T(test_makevalid_octahedron),
           T(test_validator_incremental), T(test_validator_oom))

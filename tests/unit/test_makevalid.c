@@ -1,0 +1,366 @@
+/* shellmesh: the shell's validity invariant (core/makevalid.c) on inputs built to break it:
+ * random (even outward) directions and lengths on real meshes, near-touching sheets, a
+ * needle cone, zero-length corners, and a self-intersecting surface (no valid shell: the
+ * run must say so). Every shell is checked from scratch: every tet positive by the exact
+ * predicate, the full validator clean, every input triangle the face of exactly one tet. */
+#include "check.h"
+#include "core/alloc.h"
+#include "core/makevalid.h"
+#include "core/pipeline.h"
+#include "core/predicates.h"
+#include "core/shell.h"
+#include "core/validate.h"
+#include "proto/read.h"
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static uint64_t rng = 0x2545f4914f6cdd1dULL;
+static double rnd(void)
+{
+    rng ^= rng << 13;
+    rng ^= rng >> 7;
+    rng ^= rng << 17;
+    return (double)(rng >> 11) / 9007199254740992.0;
+}
+
+static sm_mesh *load(const char *name)
+{
+    char path[512];
+    sm_mesh *m = NULL;
+    snprintf(path, sizeof path, "%s/%s", sm_test_data_dir(), name);
+    REQUIRE(sm_read_mesh_file(path, NULL, &m, NULL) == SM_OK);
+    return m;
+}
+
+static double diag_of(const sm_mesh *m)
+{
+    double lo[3], hi[3];
+    sm_mesh_bbox(m, lo, hi);
+    return sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+                (hi[2] - lo[2]) * (hi[2] - lo[2]));
+}
+
+/* angle-weighted-free vertex normals: the sum of incident face normals, inward, unit */
+static void inward_normals(const sm_mesh *m, double *n)
+{
+    memset(n, 0, 3 * m->nv * sizeof(double));
+    for (size_t t = 0; t < m->nt; t++) {
+        const uint32_t *tv = m->t + 3 * t;
+        const double *a = m->v + 3 * (size_t)tv[0], *b = m->v + 3 * (size_t)tv[1],
+                     *c = m->v + 3 * (size_t)tv[2];
+        double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+        double w[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+        double x[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
+                       u[0] * w[1] - u[1] * w[0]};
+        for (int k = 0; k < 3; k++)
+            for (int q = 0; q < 3; q++)
+                n[3 * (size_t)tv[k] + (size_t)q] -= x[q];
+    }
+    for (size_t v = 0; v < m->nv; v++) {
+        double *x = n + 3 * v, l = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+        for (int q = 0; q < 3; q++)
+            x[q] = l > 0 ? x[q] / l : 0;
+    }
+}
+
+typedef struct tri_key {
+    uint32_t v[3];
+} tri_key;
+
+static int cmp_key(const void *a, const void *b)
+{
+    return memcmp(a, b, sizeof(tri_key));
+}
+
+static void sort3(uint32_t *v)
+{
+    uint32_t t;
+    if (v[0] > v[1]) { t = v[0]; v[0] = v[1]; v[1] = t; }
+    if (v[1] > v[2]) { t = v[1]; v[1] = v[2]; v[2] = t; }
+    if (v[0] > v[1]) { t = v[0]; v[0] = v[1]; v[1] = t; }
+}
+
+/* The invariant, checked from scratch; returns the number of violations. */
+static size_t check_invariant(const sm_mesh *s, const sm_tetmesh *tm)
+{
+    static const int fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+    sm_validate_result vr;
+    size_t bad = 0, nf = 4 * tm->ntet;
+    tri_key *f = sm_malloc_array(nf ? nf : 1, sizeof *f);
+    REQUIRE(f);
+    for (size_t t = 0; t < tm->ntet; t++) {
+        const uint32_t *q = tm->tet + 4 * t;
+        if (sm_orient3d(tm->p + 3 * (size_t)q[0], tm->p + 3 * (size_t)q[1],
+                        tm->p + 3 * (size_t)q[2], tm->p + 3 * (size_t)q[3]) <= 0)
+            bad++;
+        for (int k = 0; k < 4; k++) {
+            for (int c = 0; c < 3; c++)
+                f[4 * t + (size_t)k].v[c] = q[fv[k][c]];
+            sort3(f[4 * t + (size_t)k].v);
+        }
+    }
+    qsort(f, nf, sizeof *f, cmp_key);
+    for (size_t t = 0; t < s->nt; t++) {
+        tri_key key;
+        size_t uses = 0;
+        tri_key *hit;
+        memcpy(key.v, s->t + 3 * t, sizeof key.v);
+        sort3(key.v);
+        hit = bsearch(&key, f, nf, sizeof *f, cmp_key);
+        if (hit) {
+            size_t lo = (size_t)(hit - f), hi = lo;
+            while (lo > 0 && cmp_key(&f[lo - 1], &key) == 0)
+                lo--;
+            while (hi + 1 < nf && cmp_key(&f[hi + 1], &key) == 0)
+                hi++;
+            uses = hi - lo + 1;
+        }
+        bad += uses != 1;
+    }
+    sm_free(f);
+    {
+        /* no point is covered twice: random points of the bounding box against every tet */
+        double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        size_t twice = 0;
+        for (size_t i = 0; i < tm->np; i++)
+            for (int k = 0; k < 3; k++) {
+                lo[k] = fmin(lo[k], tm->p[3 * i + (size_t)k]);
+                hi[k] = fmax(hi[k], tm->p[3 * i + (size_t)k]);
+            }
+        for (int sidx = 0; sidx < 400; sidx++) {
+            double x[3];
+            int cover = 0;
+            for (int k = 0; k < 3; k++)
+                x[k] = lo[k] + (hi[k] - lo[k]) * rnd();
+            for (size_t t = 0; t < tm->ntet && cover < 2; t++) {
+                const double *q[4];
+                for (int k = 0; k < 4; k++)
+                    q[k] = tm->p + 3 * (size_t)tm->tet[4 * t + (size_t)k];
+                cover += sm_orient3d(x, q[1], q[2], q[3]) > 0 && sm_orient3d(q[0], x, q[2], q[3]) > 0 &&
+                         sm_orient3d(q[0], q[1], x, q[3]) > 0 && sm_orient3d(q[0], q[1], q[2], x) > 0;
+            }
+            twice += cover >= 2;
+        }
+        if (twice)
+            fprintf(stderr, "  invariant: %zu of 400 sample points covered twice\n", twice);
+        bad += twice;
+    }
+    REQUIRE(sm_validate_shell(tm, NULL, &vr, NULL, 0) == SM_OK);
+    bad += vr.inverted_tets + vr.flat_tets + vr.crossing_pairs + vr.wrapped_components +
+           vr.folded_edges + vr.folded_points;
+    if (bad)
+        fprintf(stderr, "  invariant: %zu violations (inverted %zu flat %zu crossing %zu "
+                "wrapped %zu folded %zu/%zu)\n", bad, vr.inverted_tets, vr.flat_tets,
+                vr.crossing_pairs, vr.wrapped_components, vr.folded_edges, vr.folded_points);
+    return bad;
+}
+
+/* Random extrusions: directions anywhere from the inward normal to fully random (some
+ * outward), lengths up to half the diagonal, a few zero; layers 1 and 3; welding on. */
+static void random_extrusions(const char *name, int trials)
+{
+    sm_mesh *s = load(name);
+    double dg = diag_of(s), *n = sm_malloc_array(s->nv, 3 * sizeof(double));
+    REQUIRE(n);
+    inward_normals(s, n);
+    for (int trial = 0; trial < trials; trial++) {
+        sm_extrusion *e = NULL;
+        sm_tetmesh *tm = NULL;
+        sm_makevalid_stats vs;
+        sm_shell_opts o = {trial % 2 ? 3 : 1, SM_SPACING_UNIFORM, 1.0, 0.01 * dg, NULL};
+        double wild = (double)trial / (trials > 1 ? trials - 1 : 1); /* 0 .. 1 */
+        REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
+        for (size_t v = 0; v < s->nv; v++) {
+            double d[3], l;
+            for (int k = 0; k < 3; k++)
+                d[k] = n[3 * v + (size_t)k] + 2.0 * wild * (rnd() - 0.5);
+            l = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+            for (int k = 0; k < 3; k++)
+                e->dir[3 * v + (size_t)k] = l > 0 ? d[k] / l : 0;
+            e->len[v] = rnd() < 0.05 ? 0.0 : 0.5 * dg * rnd();
+        }
+        REQUIRE(sm_shell_build_valid(s, e, &o, 1, NULL, &tm, NULL, &vs, NULL) == SM_OK);
+        CHECK_EQ(vs.valid, 1);
+        CHECK_EQ(vs.stuck_triangles, 0);
+        CHECK(tm->ntet > 0);
+        CHECK_EQ(check_invariant(s, tm), 0);
+        sm_tetmesh_destroy(tm);
+        sm_extrusion_destroy(e);
+    }
+    sm_free(n);
+    sm_mesh_destroy(s);
+}
+
+static void test_random_sphere(void) { random_extrusions("sphere.obj", 4); }
+static void test_random_torus(void) { random_extrusions("torus.obj", 3); }
+static void test_random_pointy(void) { random_extrusions("pointy.obj", 3); }
+static void test_random_bunny(void) { random_extrusions("bunny.obj", 2); }
+
+/* Near-touching sheets: the box squashed to 1 % of its height; every extrusion along the
+ * inward normal is 50 times longer than the gap, so it pierces the opposite sheet. */
+static void test_near_touching_sheets(void)
+{
+    sm_mesh *s = load("box.obj");
+    sm_extrusion *e = NULL;
+    sm_tetmesh *tm = NULL;
+    sm_makevalid_stats vs;
+    double *n;
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL};
+    for (size_t v = 0; v < s->nv; v++)
+        s->v[3 * v + 2] *= 0.01;
+    n = sm_malloc_array(s->nv, 3 * sizeof(double));
+    REQUIRE(n);
+    inward_normals(s, n);
+    REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
+    memcpy(e->dir, n, 3 * s->nv * sizeof(double));
+    for (size_t v = 0; v < s->nv; v++)
+        e->len[v] = 0.5;
+    REQUIRE(sm_shell_build_valid(s, e, &o, 1, NULL, &tm, NULL, &vs, NULL) == SM_OK);
+    CHECK_EQ(vs.valid, 1);
+    CHECK(vs.initial_crossings > 0);
+    CHECK_EQ(check_invariant(s, tm), 0);
+    for (size_t v = 0; v < s->nv; v++)
+        if (fabs(s->v[3 * v]) < 0.8 && fabs(s->v[3 * v + 1]) < 0.6) /* inside the sheets */
+            CHECK(e->len[v] < 0.011);
+    sm_tetmesh_destroy(tm);
+    sm_extrusion_destroy(e);
+    sm_free(n);
+    sm_mesh_destroy(s);
+}
+
+/* A needle: a cone of half-angle about 0.6 degrees, the apex's inward cone that narrow;
+ * the directions are the worst case (all along the axis, even at the apex's neighbours). */
+static void test_needle_cone(void)
+{
+    const int nseg = 24;
+    sm_mesh *s = NULL;
+    sm_extrusion *e = NULL;
+    sm_tetmesh *tm = NULL;
+    sm_makevalid_stats vs;
+    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL};
+    size_t nv = (size_t)nseg + 2, nt = 2 * (size_t)nseg;
+    REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
+    s->v[0] = 0; s->v[1] = 0; s->v[2] = 1;      /* apex */
+    s->v[3] = 0; s->v[4] = 0; s->v[5] = 0;      /* base centre */
+    for (int i = 0; i < nseg; i++) {
+        double a = 2 * M_PI * i / nseg;
+        s->v[3 * (size_t)(i + 2)] = 0.01 * cos(a);
+        s->v[3 * (size_t)(i + 2) + 1] = 0.01 * sin(a);
+        s->v[3 * (size_t)(i + 2) + 2] = 0;
+    }
+    for (int i = 0; i < nseg; i++) {
+        uint32_t a = (uint32_t)(i + 2), b = (uint32_t)((i + 1) % nseg + 2);
+        uint32_t *f = s->t + 6 * (size_t)i;
+        f[0] = 0; f[1] = a; f[2] = b;           /* side, outward */
+        f[3] = 1; f[4] = b; f[5] = a;           /* base, facing -z */
+    }
+    REQUIRE(sm_mesh_volume(s) > 0);
+    REQUIRE(sm_extrusion_create(nv, &e) == SM_OK);
+    for (size_t v = 0; v < nv; v++) {
+        e->dir[3 * v + 2] = v == 1 ? 1.0 : -1.0;
+        e->len[v] = 0.5;
+    }
+    REQUIRE(sm_shell_build_valid(s, e, &o, 1, NULL, &tm, NULL, &vs, NULL) == SM_OK);
+    CHECK_EQ(vs.valid, 1);
+    CHECK(vs.redirected > 0);   /* the rim's straight-down directions leave their cones */
+    CHECK_EQ(check_invariant(s, tm), 0);
+    sm_tetmesh_destroy(tm);
+    sm_extrusion_destroy(e);
+    sm_mesh_destroy(s);
+}
+
+/* Every vertex of zero length: each is lifted (given its neighbours' or a thin length), so
+ * every triangle keeps its tet. */
+static void test_zero_lengths_lifted(void)
+{
+    sm_mesh *s = load("sphere.obj");
+    sm_extrusion *e = NULL;
+    sm_tetmesh *tm = NULL;
+    sm_makevalid_stats vs;
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL};
+    REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
+    for (size_t v = 0; v < s->nv; v++) {
+        for (int k = 0; k < 3; k++)
+            e->dir[3 * v + (size_t)k] = -s->v[3 * v + (size_t)k];
+        e->len[v] = v % 3 ? 0.0 : 0.5; /* two thirds on the surface */
+    }
+    REQUIRE(sm_shell_build_valid(s, e, &o, 1, NULL, &tm, NULL, &vs, NULL) == SM_OK);
+    CHECK_EQ(vs.valid, 1);
+    CHECK(vs.lifted > 0);
+    CHECK_EQ(check_invariant(s, tm), 0);
+    sm_tetmesh_destroy(tm);
+    sm_extrusion_destroy(e);
+    sm_mesh_destroy(s);
+}
+
+/* A vertex of zero length keeps its triangles' tets through the prism order: the tet on
+ * each input triangle takes a moved corner as its apex (a pyramid around the still vertex). */
+static void test_prism_order_keeps_triangle(void)
+{
+    sm_mesh *s = load("sphere.obj");
+    sm_extrusion *e = NULL;
+    sm_tetmesh *tm = NULL;
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL};
+    REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
+    for (size_t v = 0; v < s->nv; v++) {
+        for (int k = 0; k < 3; k++)
+            e->dir[3 * v + (size_t)k] = -s->v[3 * v + (size_t)k];
+        e->len[v] = 0.05;
+    }
+    e->len[0] = 0; /* vertex 0 has the smallest index: the old rule made it the apex */
+    REQUIRE(sm_shell_build(s, e, &o, &tm, NULL, NULL, NULL) == SM_OK);
+    CHECK_EQ(check_invariant(s, tm), 0);
+    sm_tetmesh_destroy(tm);
+    sm_extrusion_destroy(e);
+    sm_mesh_destroy(s);
+}
+
+/* A surface that crosses itself (the sphere's north pole pushed through the south side): no
+ * valid shell exists. The run fails with SM_EINVALIDSHELL and a message saying so, or with
+ * allow_invalid returns the shell with the warning invalid_shell. */
+static void test_self_intersecting_fails(void)
+{
+    sm_mesh *s = load("sphere.obj");
+    sm_params p;
+    sm_result *res = NULL;
+    sm_report r;
+    size_t top = 0;
+    for (size_t v = 1; v < s->nv; v++)
+        if (s->v[3 * v + 2] > s->v[3 * top + 2])
+            top = v;
+    s->v[3 * top + 2] = -1.6;
+    sm_params_default(&p);
+    p.method = SM_METHOD_POTENTIAL;
+    p.resolution = 32;
+    p.threads = 1;
+    p.diag_samples = 32;
+    sm_report_init(&r);
+    CHECK_EQ(sm_pipeline_run(s, &p, NULL, &res, &r), SM_EINVALIDSHELL);
+    CHECK(res == NULL);
+    CHECK(strstr(r.error, "no valid shell") != NULL);
+    if (!strstr(r.error, "no valid shell"))
+        fprintf(stderr, "  error: %s\n", r.error);
+    sm_report_init(&r);
+    p.allow_invalid = 1;
+    CHECK_EQ(sm_pipeline_run(s, &p, NULL, &res, &r), SM_OK);
+    REQUIRE(res != NULL);
+    {
+        int found = 0;
+        for (size_t i = 0; i < r.nwarnings; i++)
+            found |= strcmp(r.warnings[i].code, "invalid_shell") == 0;
+        CHECK(found);
+    }
+    CHECK_EQ(res->diag.valid, 0);
+    sm_result_destroy(res);
+    sm_mesh_destroy(s);
+}
+
+TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
+          {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
+          {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
+          {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
+          {"prism_order_keeps_triangle", test_prism_order_keeps_triangle},
+          {"self_intersecting_fails", test_self_intersecting_fails})
