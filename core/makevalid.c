@@ -302,7 +302,8 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
 {
     const size_t nv = m->nv, nl = ((size_t)o->layers + 1) * nv;
     sm_status st = SM_OK;
-    uint32_t *label_point = NULL;
+    uint32_t *label_point = NULL, *best_lp = NULL;
+    uint8_t *ord = NULL;
     unsigned char *bad = NULL, *vbad = NULL, *ever = NULL, *tried = NULL, *scratch = NULL;
     size_t *voff = NULL;
     uint32_t *vadj = NULL;
@@ -319,6 +320,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     memset(vst, 0, sizeof *vst);
     memset(&S, 0, sizeof S);
     label_point = sm_malloc_array(nl, sizeof(uint32_t));
+    best_lp = sm_malloc_array(nl, sizeof(uint32_t));
     S.p = sm_malloc_array(nl, 3 * sizeof(double));
     S.lab_of = sm_malloc_array(nl, sizeof(uint32_t));
     bad = sm_malloc_array(nl, 1);
@@ -333,7 +335,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     scratch = sm_malloc_array(nv, 1);
     voff = sm_calloc_array(nv + 1, sizeof(size_t));
     vadj = sm_malloc_array(m->nt, 6 * sizeof(uint32_t));
-    if (!label_point || !vbad || !ever || !tried || !len0 || !good || !fail || !S.p || !thin ||
+    if (!label_point || !best_lp || !vbad || !ever || !tried || !len0 || !good || !fail || !S.p || !thin ||
         !pinned ||
         !S.lab_of || !bad || !scratch || !voff || !vadj || sm_validator_create(&val) != SM_OK) {
         st = SM_ENOMEM;
@@ -447,6 +449,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             sm_tetmesh_destroy(best);
             best = tm;
             tm = NULL;
+            memcpy(best_lp, label_point, nl * sizeof(uint32_t));
             if (grow_steps >= SM__MV_GROW)
                 break;
             grow_steps++;
@@ -531,6 +534,53 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         vst->final_inverted = 0;
         vst->valid = 1;
     }
+    if (repair && vst->valid && m->nt) {
+        /* quality: free side diagonals (sm_shell_improve_order), then the exact checks once
+         * more (incremental: only the re-split prisms changed); kept only if still valid */
+        size_t flips = 0;
+        sm_shell_opts o2 = *o;
+        ord = sm_malloc_array(m->nt, 1);
+        if (!ord) {
+            st = SM_ENOMEM;
+            goto done;
+        }
+        for (size_t t = 0; t < m->nt; t++)
+            ord[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
+        st = sm_shell_improve_order(m, o, tm, best_lp, ord, &flips);
+        if (st != SM_OK)
+            goto done;
+        o2.order = ord;
+        if (flips) {
+            sm_tetmesh *t2 = NULL;
+            sm_shell_stats tmp;
+            int ok;
+            memset(&tmp, 0, sizeof tmp);
+            (void)tmp;
+            memcpy(label_point, best_lp, nl * sizeof(uint32_t));
+            st = sm_shell_resplit(m, &o2, tm, label_point, &t2);
+            if (st == SM_OK)
+                st = sm__slots_build(m, e, &o2, t2, label_point, &S);
+            if (st == SM_OK) {
+                memset(bad, 0, nl);
+                st = sm_validator_check(val, &S.view, bad, &vr, NULL, 0);
+            }
+            if (st != SM_OK) {
+                sm_tetmesh_destroy(t2);
+                goto done;
+            }
+            ok = vr.crossing_pairs == 0 && vr.inverted_tets == 0 && vr.flat_tets == 0 &&
+                 vr.wrapped_components == 0 && vr.folded_edges == 0 && vr.folded_points == 0;
+            vst->rounds++;
+            if (ok) {
+                sm_tetmesh_destroy(tm);
+                tm = t2;
+                vst->diagonal_flips = flips;
+            } else {
+                sm_tetmesh_destroy(t2);
+                vst->diagonal_flips_rejected = flips;
+            }
+        }
+    }
     vst->final_volume = sm__tet_volume(tm);
     {
         size_t shorter = 0;
@@ -564,6 +614,8 @@ done:
     sm_tetmesh_destroy(tm);
     sm_tetmesh_destroy(best);
     sm_free(label_point);
+    sm_free(best_lp);
+    sm_free(ord);
     sm_free(bad);
     sm_free(vbad);
     sm_free(ever);

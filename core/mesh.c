@@ -205,6 +205,36 @@ double sm_det3(const double a[3], const double b[3], const double c[3], const do
            u[2] * (v[0] * w[1] - v[1] * w[0]);
 }
 
+double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[3],
+                           const double d[3])
+{
+    /* face k is opposite vertex k; the dihedral at the edge between faces i and j is
+     * pi minus the angle of their outward normals */
+    const double *p[4] = {a, b, c, d};
+    static const int fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+    double n[4][3], l[4], best = 180.0;
+    for (int f = 0; f < 4; f++) {
+        double u[3], w[3];
+        for (int k = 0; k < 3; k++) {
+            u[k] = p[fv[f][1]][k] - p[fv[f][0]][k];
+            w[k] = p[fv[f][2]][k] - p[fv[f][0]][k];
+        }
+        n[f][0] = u[1] * w[2] - u[2] * w[1];
+        n[f][1] = u[2] * w[0] - u[0] * w[2];
+        n[f][2] = u[0] * w[1] - u[1] * w[0];
+        l[f] = sqrt(n[f][0] * n[f][0] + n[f][1] * n[f][1] + n[f][2] * n[f][2]);
+        if (!(l[f] > 0))
+            return 0.0;
+    }
+    for (int i = 0; i < 4; i++)
+        for (int j = i + 1; j < 4; j++) {
+            double cs = -(n[i][0] * n[j][0] + n[i][1] * n[j][1] + n[i][2] * n[j][2]) / (l[i] * l[j]);
+            cs = cs > 1 ? 1 : cs < -1 ? -1 : cs;
+            best = fmin(best, acos(cs) * (180.0 / M_PI));
+        }
+    return best;
+}
+
 int sm_tet_flat_or_inverted(const double a[3], const double b[3], const double c[3],
                             const double d[3])
 {

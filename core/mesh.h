@@ -55,6 +55,10 @@ void sm_tetmesh_destroy(sm_tetmesh *m);
 int sm_tet_flat_or_inverted(const double a[3], const double b[3], const double c[3],
                             const double d[3]);
 
+/* The smallest of the 6 dihedral angles of tet (a, b, c, d), degrees; 0 for a flat one. */
+double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[3],
+                           const double d[3]);
+
 /* 6 * signed volume of tet (a, b, c, d): det(b - a, c - a, d - a). */
 double sm_det3(const double a[3], const double b[3], const double c[3], const double d[3]);
 

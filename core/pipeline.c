@@ -498,6 +498,8 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     res->diag.redirected = mv.redirected;
     res->diag.pinned = mv.pinned;
     res->diag.lifted = mv.lifted;
+    res->diag.diagonal_flips = mv.diagonal_flips;
+    res->diag.diagonal_flips_rejected = mv.diagonal_flips_rejected;
     res->diag.raw_tet_volume = mv.raw_volume;
     res->diag.noverlap_sites = mv.nsites;
     memcpy(res->diag.overlap_sites, mv.sites, sizeof mv.sites);

@@ -95,9 +95,15 @@ uint8_t sm_shell_default_order(const sm_extrusion *e, const uint32_t tri[3])
 void sm_shell_prism_tets(const sm_mesh *m, const sm_extrusion *e, const uint8_t *ord,
                          size_t t, size_t l, uint32_t tets[3][4])
 {
+    sm_shell_prism_tets_order(m, ord ? ord[t] : sm_shell_default_order(e, m->t + 3 * t), t, l,
+                              tets);
+}
+
+void sm_shell_prism_tets_order(const sm_mesh *m, uint8_t o, size_t t, size_t l,
+                               uint32_t tets[3][4])
+{
     const uint32_t *tri = m->t + 3 * t;
     const size_t nv = m->nv;
-    uint8_t o = ord ? ord[t] : sm_shell_default_order(e, tri);
     uint32_t lab[6], back[6], tt[3][4];
     for (int k = 0; k < 3; k++) {
         uint32_t r = (o >> (2 * k)) & 3u;
@@ -215,6 +221,66 @@ static size_t sm__hash_slot(const sm__hash *h, uint64_t key)
     while (h->key[i] && h->key[i] != key + 1)
         i = (i + 1) & (h->cap - 1);
     return i;
+}
+
+sm_status sm_shell_resplit(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+                           uint32_t *label_point, sm_tetmesh **out)
+{
+    const size_t nv = m->nv, L = (size_t)o->layers, nl = (L + 1) * nv;
+    size_t ntet = 0, npts = nv;
+    uint32_t *newid = NULL;
+    sm_tetmesh *r = NULL;
+    sm_status st;
+    *out = NULL;
+    if (!o->order)
+        return SM_EINVAL;
+    st = sm_tetmesh_create(tm->np, 3 * L * m->nt, &r);
+    if (st != SM_OK)
+        return st;
+    newid = sm_malloc_array(tm->np ? tm->np : 1, sizeof(uint32_t));
+    if (!newid) {
+        sm_tetmesh_destroy(r);
+        return SM_ENOMEM;
+    }
+    for (size_t i = 0; i < tm->np; i++)
+        newid[i] = i < nv ? (uint32_t)i : UINT32_MAX;
+    for (size_t t = 0; t < m->nt; t++)
+        for (size_t l = 0; l < L; l++) {
+            uint32_t tt[3][4];
+            sm_shell_prism_tets(m, NULL, o->order, t, l, tt);
+            for (int i = 0; i < 3; i++) {
+                uint32_t p[4];
+                int rep = 0;
+                for (int k = 0; k < 4; k++)
+                    p[k] = label_point[tt[i][k]];
+                for (int a = 0; a < 4; a++)
+                    for (int b = a + 1; b < 4; b++)
+                        rep |= p[a] == p[b] || p[a] == UINT32_MAX;
+                if (rep || p[3] == UINT32_MAX)
+                    continue;
+                for (int k = 0; k < 4; k++) {
+                    if (newid[p[k]] == UINT32_MAX)
+                        newid[p[k]] = (uint32_t)npts++;
+                    r->tet[4 * ntet + (size_t)k] = newid[p[k]];
+                }
+                r->layer[ntet] = (int32_t)l;
+                r->tri[ntet] = (int32_t)t;
+                ntet++;
+            }
+        }
+    for (size_t i = 0; i < tm->np; i++)
+        if (newid[i] != UINT32_MAX)
+            memcpy(r->p + 3 * (size_t)newid[i], tm->p + 3 * i, 3 * sizeof(double));
+    for (size_t i = 0; i < nl; i++)
+        if (label_point[i] != UINT32_MAX)
+            label_point[i] = newid[label_point[i]];
+    r->np = npts;
+    r->ntet = ntet;
+    r->nsurf = nv;
+    r->nlayers = o->layers;
+    sm_free(newid);
+    *out = r;
+    return SM_OK;
 }
 
 sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,

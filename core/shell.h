@@ -51,6 +51,30 @@ uint8_t sm_shell_default_order(const sm_extrusion *e, const uint32_t tri[3]);
 void sm_shell_prism_tets(const sm_mesh *m, const sm_extrusion *e, const uint8_t *ord,
                          size_t t, size_t l, uint32_t tets[3][4]);
 
+/* The same for an explicit order byte. */
+void sm_shell_prism_tets_order(const sm_mesh *m, uint8_t order, size_t t, size_t l,
+                               uint32_t tets[3][4]);
+
+/* Raises element quality by the free choice of side diagonals: greedy passes over the
+ * surface edges flip an edge's diagonal (swap its two corners in both triangles' orders,
+ * allowed only where they are adjacent in both, so that every order stays total: no cycle)
+ * when that raises the smaller of the two prisms' smallest dihedral angles and every tet of
+ * both prisms stays positive by the exact predicate (each input triangle keeping its tet).
+ * Positions come from the built shell: label l is at tm->p[label_point[l]] (as returned by
+ * sm_shell_build); tets whose labels map to a repeated point are welded away. ord (nt bytes)
+ * holds the current orders and receives the new ones. Returns the number of flips in
+ * *flips. The result must be validated again (crossings do not depend on the diagonals,
+ * but the validator's fold checks do). */
+sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+                                 const uint32_t *label_point, uint8_t *ord, size_t *flips);
+
+/* The shell tm (built by sm_shell_build with the same mesh and layers; label_point its
+ * label map) split again with the orders o->order (not NULL, else SM_EINVAL): the same points and welds, each prism's
+ * tets from its new order, tets with a repeated point dropped. label_point is updated for
+ * the result (points no tet uses any more are removed). Sets *out = NULL first. */
+sm_status sm_shell_resplit(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+                           uint32_t *label_point, sm_tetmesh **out);
+
 /* Shortens extrusion lengths (in place) until every tet of every prism layer is positively
  * oriented; vertices whose tets cannot be made positive end with length 0. */
 sm_status sm_shell_fix_inverted(const sm_mesh *m, const sm_shell_opts *o, sm_extrusion *e,

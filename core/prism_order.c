@@ -1,0 +1,135 @@
+/* shellmesh: quality-driven choice of the prisms' side diagonals (sm_shell_improve_order).
+ * An order per triangle fixes its prism's split; neighbouring orders agree on the shared
+ * edge, so the mesh stays conforming; a flip of one edge's diagonal swaps two corners that
+ * are adjacent in both orders, so both stay total orders and can always be split. */
+#include "shell.h"
+#include "alloc.h"
+#include "edges.h"
+#include "predicates.h"
+#include <math.h>
+#include <string.h>
+
+#define SM__ORDER_PASSES 4
+
+static int sm__rank(uint8_t o, int k) { return (o >> (2 * k)) & 3; }
+
+/* Smallest dihedral angle over the prism's tets in every layer (degrees), -1 if a tet is not
+ * positive or the input triangle loses its tet. */
+static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+                                const uint32_t *label_point, size_t t, uint8_t ord)
+{
+    double q = 180.0;
+    for (size_t l = 0; l < (size_t)o->layers; l++) {
+        uint32_t tt[3][4];
+        sm_shell_prism_tets_order(m, ord, t, l, tt);
+        for (int i = 0; i < 3; i++) {
+            uint32_t p[4];
+            int rep = 0, unused = 0;
+            for (int k = 0; k < 4; k++) {
+                p[k] = label_point[tt[i][k]];
+                unused |= p[k] == UINT32_MAX;
+            }
+            for (int a = 0; a < 4; a++)
+                for (int b = a + 1; b < 4; b++)
+                    rep |= p[a] == p[b];
+            if (unused)
+                return -1;
+            if (rep) {
+                if (l == 0 && i == 0)
+                    return -1; /* the tet on the input triangle is split tet 0 of layer 0 */
+                continue;
+            }
+            {
+                const double *x[4];
+                for (int k = 0; k < 4; k++)
+                    x[k] = tm->p + 3 * (size_t)p[k];
+                if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
+                    sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
+                    return -1;
+                q = fmin(q, sm_tet_min_dihedral(x[0], x[1], x[2], x[3]));
+            }
+        }
+    }
+    return q;
+}
+
+/* ord with the ranks of global vertices a and b swapped, if they are adjacent ranks in
+ * triangle t; returns 0 otherwise. */
+static int sm__swapped(const sm_mesh *m, size_t t, uint8_t ord, uint32_t a, uint32_t b,
+                       uint8_t *out)
+{
+    const uint32_t *tv = m->t + 3 * t;
+    int ka = -1, kb = -1, ra, rb;
+    for (int k = 0; k < 3; k++) {
+        if (tv[k] == a) ka = k;
+        if (tv[k] == b) kb = k;
+    }
+    if (ka < 0 || kb < 0)
+        return 0;
+    ra = sm__rank(ord, ka);
+    rb = sm__rank(ord, kb);
+    if (ra - rb != 1 && rb - ra != 1)
+        return 0;
+    ord = (uint8_t)(ord & ~(3u << (2 * ka)) & ~(3u << (2 * kb)));
+    *out = (uint8_t)(ord | (unsigned)rb << (2 * ka) | (unsigned)ra << (2 * kb));
+    return 1;
+}
+
+sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+                                 const uint32_t *label_point, uint8_t *ord, size_t *flips)
+{
+    sm__edges E;
+    double *q = NULL;
+    size_t nflip = 0;
+    sm_status st;
+    *flips = 0;
+    st = sm__edges_build(m->t, m->nt, m->nv, &E);
+    if (st != SM_OK)
+        return st;
+    q = sm_malloc_array(m->nt ? m->nt : 1, sizeof(double));
+    if (!q) {
+        sm__edges_free(&E);
+        return SM_ENOMEM;
+    }
+#pragma omp parallel for schedule(dynamic, 256)
+    for (size_t t = 0; t < m->nt; t++)
+        q[t] = sm__prism_quality(m, o, tm, label_point, t, ord[t]);
+    for (int pass = 0; pass < SM__ORDER_PASSES; pass++) {
+        size_t before = nflip;
+        for (size_t e = 0; e < E.ne; e++) {
+            uint32_t h1, h2;
+            size_t t1, t2;
+            uint32_t a, b;
+            uint8_t o1, o2;
+            double n1, n2;
+            if (sm__edges_uses(&E, e) != 2)
+                continue;
+            h1 = E.he[E.off[e]];
+            h2 = E.he[E.off[e] + 1];
+            t1 = h1 / 3;
+            t2 = h2 / 3;
+            a = m->t[h1];
+            b = m->t[3 * t1 + (h1 % 3 + 1) % 3];
+            if (t1 == t2 || !sm__swapped(m, t1, ord[t1], a, b, &o1) ||
+                !sm__swapped(m, t2, ord[t2], a, b, &o2))
+                continue;
+            n1 = sm__prism_quality(m, o, tm, label_point, t1, o1);
+            if (!(n1 > fmin(q[t1], q[t2])))
+                continue;
+            n2 = sm__prism_quality(m, o, tm, label_point, t2, o2);
+            if (!(fmin(n1, n2) > fmin(q[t1], q[t2]) + 1e-9))
+                continue;
+            ord[t1] = o1;
+            ord[t2] = o2;
+            q[t1] = n1;
+            q[t2] = n2;
+            nflip++;
+        }
+        if (nflip == before)
+            break;
+    }
+    *flips = nflip;
+    sm_free(q);
+    sm__edges_free(&E);
+    return SM_OK;
+}
