@@ -728,11 +728,15 @@ components:
           default: 0.9
           description: Normal test threshold (cosine of the accepted angle).
         layers:
-          type: integer
-          minimum: 1
-          maximum: 64
+          oneOf:
+            - {type: integer, minimum: 1, maximum: 64}
+            - {type: string, enum: [auto]}
           default: 1
-          description: Prism layers.
+          description: |
+            Prism layers, or `auto`: each vertex gets as many layers as make each about as
+            high as its mean incident edge (1 to 16, neighbours differing by at most one; the
+            layers a vertex has fewer than its neighbours have no height there, so those
+            prisms become pyramids and tets). More tets, far better elements.
         spacing:
           type: string
           enum: [uniform, geometric]

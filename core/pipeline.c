@@ -160,8 +160,8 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
               "resolution: %d is out of range (allowed: 8 to 512)", p->resolution);
     SM__RANGE(p->rho > -1.0 && p->rho < 1.0, "rho: %g is out of range (allowed: -1 < rho < 1)",
               p->rho);
-    SM__RANGE(p->layers >= 1 && p->layers <= 64, "layers: %d is out of range (allowed: 1 to 64)",
-              p->layers);
+    SM__RANGE(p->layers >= 0 && p->layers <= 64,
+              "layers: %d is out of range (allowed: 1 to 64, or 0 = auto)", p->layers);
     SM__RANGE(p->spacing == SM_SPACING_UNIFORM || p->spacing == SM_SPACING_GEOMETRIC,
               "spacing: unknown (allowed: uniform, geometric)");
     SM__RANGE(p->ratio > 0.01 && p->ratio < 100.0,
@@ -247,6 +247,104 @@ static sm_status sm__inner_surface(const sm_mesh *m, const sm_extrusion *e, sm_m
     return SM_OK;
 }
 
+#define SM__AUTO_MAX_LAYERS 16
+
+/* layers auto: from the valid one-layer shell's lengths, each vertex takes as many layers as
+ * make each about as high as its mean incident edge (a right prism's best 3-tet split is best
+ * near height = edge: notes), 1..SM__AUTO_MAX_LAYERS, and neighbours differ by at most one
+ * layer (relaxed downward, so transitions are single collapsed layers). The shell is then
+ * built again with those counts (sm_shell_opts.vlayers) and validated; it replaces the
+ * one-layer shell only if valid (repair normally has nothing left to do: the inner surface is
+ * the same one). */
+static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts *sho,
+                                 int repair, const sm_progress *pr, uint8_t **vl_out,
+                                 sm_shell_stats *sst, sm_makevalid_stats *mv, sm_report *r)
+{
+    const sm_mesh *m = res->surface;
+    const size_t nv = m->nv;
+    double *esum = sm_calloc_array(nv ? nv : 1, sizeof(double));
+    uint32_t *ecnt = sm_calloc_array(nv ? nv : 1, sizeof(uint32_t));
+    uint8_t *vl = sm_malloc_array(nv ? nv : 1, 1);
+    int lmax = 1, changed = 1;
+    sm_status st = SM_OK;
+    if (!esum || !ecnt || !vl) {
+        st = SM_ENOMEM;
+        goto out;
+    }
+    for (size_t t = 0; t < m->nt; t++)
+        for (int k = 0; k < 3; k++) {
+            uint32_t a = m->t[3 * t + (size_t)k], b = m->t[3 * t + (size_t)(k + 1) % 3];
+            double d = 0;
+            for (int c = 0; c < 3; c++)
+                d += (m->v[3 * (size_t)a + (size_t)c] - m->v[3 * (size_t)b + (size_t)c]) *
+                     (m->v[3 * (size_t)a + (size_t)c] - m->v[3 * (size_t)b + (size_t)c]);
+            d = sqrt(d);
+            esum[a] += d;
+            esum[b] += d;
+            ecnt[a]++;
+            ecnt[b]++;
+        }
+    for (size_t v = 0; v < nv; v++) {
+        double e = ecnt[v] ? esum[v] / ecnt[v] : 0, n = e > 0 ? floor(ex->len[v] / e + 0.5) : 1;
+        vl[v] = (uint8_t)(n < 1 ? 1 : n > SM__AUTO_MAX_LAYERS ? SM__AUTO_MAX_LAYERS : n);
+    }
+    for (int it = 0; it < 64 && changed; it++) {
+        changed = 0;
+        for (size_t t = 0; t < m->nt; t++)
+            for (int k = 0; k < 3; k++) {
+                uint32_t a = m->t[3 * t + (size_t)k], b = m->t[3 * t + (size_t)(k + 1) % 3];
+                if (vl[a] > vl[b] + 1) { vl[a] = (uint8_t)(vl[b] + 1); changed = 1; }
+                if (vl[b] > vl[a] + 1) { vl[b] = (uint8_t)(vl[a] + 1); changed = 1; }
+            }
+    }
+    for (size_t v = 0; v < nv; v++)
+        lmax = vl[v] > lmax ? vl[v] : lmax;
+    if (lmax > 1) {
+        sm_shell_opts o2 = *sho;
+        sm_shell_stats s2;
+        sm_makevalid_stats m2;
+        sm_tetmesh *t2 = NULL;
+        memset(&s2, 0, sizeof s2);
+        o2.layers = lmax;
+        o2.vlayers = vl;
+        st = sm_shell_build_valid(m, ex, &o2, repair, pr, &t2, &s2, &m2, r);
+        if (st != SM_OK)
+            goto out;
+        if (m2.valid) {
+            sm_tetmesh_destroy(res->tets);
+            res->tets = t2;
+            *sho = o2;
+            /* the raw figures stay those of the method's extrusion (the first pass) */
+            m2.initial_crossings = mv->initial_crossings;
+            m2.initial_inverted = mv->initial_inverted;
+            m2.raw_volume = mv->raw_volume;
+            m2.nsites = mv->nsites;
+            memcpy(m2.sites, mv->sites, sizeof m2.sites);
+            m2.rounds += mv->rounds;
+            m2.shortened_vertices += mv->shortened_vertices;
+            m2.redirected += mv->redirected;
+            m2.pinned += mv->pinned;
+            m2.lifted += mv->lifted;
+            *mv = m2;
+            *sst = s2;
+        } else {
+            sm_tetmesh_destroy(t2);
+            sm_report_warn(r, "auto_layers_dropped", 1, -1,
+                           "layers auto: the %d-layer shell did not validate; the one-layer "
+                           "shell is kept", lmax);
+        }
+    }
+    *vl_out = sho->vlayers ? vl : NULL;
+    if (!sho->vlayers)
+        sm_free(vl);
+    vl = NULL;
+out:
+    sm_free(vl);
+    sm_free(esum);
+    sm_free(ecnt);
+    return st;
+}
+
 /* The invariant of every shell handed out: every tet positive by the exact predicate, no
  * crossing boundary faces (the validator's checks), every input triangle the face of exactly
  * one tet, and at least one tet. Otherwise SM_EINVALIDSHELL naming what failed and where,
@@ -310,6 +408,7 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     sm_shell_stats sst;
     sm_makevalid_stats mv;
     double *len_method = NULL; /* the method's own lengths, before the slope limit */
+    uint8_t *vlayers = NULL;   /* layers auto: per-vertex layer counts */
     double t0, lo[3], hi[3], diag, h;
 
     *out = NULL;
@@ -456,11 +555,12 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
 
     t0 = sm__now();
     sm_progress_update(pr, "shell", 0.0);
-    sho.layers = p->layers;
+    sho.layers = p->layers > 0 ? p->layers : 1;
     sho.spacing = p->spacing;
     sho.ratio = p->ratio;
     sho.weld_tol = p->weld_tol * h;
     sho.order = NULL;
+    sho.vlayers = NULL;
     len_method = sm_malloc_array(ex->nv, sizeof(double));
     if (!len_method) {
         st = SM_ENOMEM;
@@ -482,6 +582,11 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     st = sm_shell_build_valid(res->surface, ex, &sho, p->fix_overlaps, pr, &res->tets, &sst, &mv, r);
     if (st != SM_OK)
         goto done;
+    if (p->layers == 0 && mv.valid) {
+        st = sm__auto_layers(res, ex, &sho, p->fix_overlaps, pr, &vlayers, &sst, &mv, r);
+        if (st != SM_OK)
+            goto done;
+    }
     if (sst.shortened_vertices)
         sm_report_warn(r, "shortened_extrusions", sst.shortened_vertices, -1,
                        "%zu extrusions were shortened so that no tet is inverted (%zu to zero "
@@ -507,14 +612,16 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
         /* thickness per layer, and the share of the method's own length that was kept */
         double s[SM_DIAG_MAX_LAYERS + 1], kmin = 1e300, ksum = 0;
         size_t kn = 0;
-        sm_shell_layer_fractions(p->layers, p->spacing, p->ratio, s);
-        for (int l = 0; l < p->layers && l < SM_DIAG_MAX_LAYERS; l++) {
+        sm_shell_layer_fractions(sho.layers, p->spacing, p->ratio, s);
+        for (int l = 0; l < sho.layers && l < SM_DIAG_MAX_LAYERS; l++) {
             sm_layer_thickness *lt = &res->diag.layer_thickness[l];
             double f = s[l + 1] - s[l], sum = 0;
             lt->min = 1e300;
             lt->max = 0;
             for (size_t i = 0; i < ex->nv; i++) {
-                double th = f * ex->len[i];
+                /* layers auto: vertex i's own layers, none past its count */
+                double th = (sho.vlayers ? (l < vlayers[i] ? 1.0 / vlayers[i] : 0.0) : f) *
+                            ex->len[i];
                 sum += th;
                 lt->min = fmin(lt->min, th);
                 lt->max = fmax(lt->max, th);
@@ -576,6 +683,7 @@ done:
         sm_report_error(r, "%s", sm_status_str(st));
     sm_grid_destroy(grid);
     sm_free(len_method);
+    sm_free(vlayers);
     sm_grid_destroy(flux);
     sm_extrusion_destroy(ex);
     sm_result_destroy(res);

@@ -118,19 +118,34 @@ void sm_shell_prism_tets_order(const sm_mesh *m, uint8_t o, size_t t, size_t l,
             tets[i][k] = back[tt[i][k]];
 }
 
-static void sm__point(const sm_mesh *m, const sm_extrusion *e, const double *s, size_t l,
-                      size_t v, double out[3])
+/* Fraction of vertex v's extrusion at the end of layer l. */
+static double sm__frac(const sm_shell_opts *o, const double *s, size_t l, size_t v)
 {
-    double f = s[l] * e->len[v];
+    if (o->vlayers) {
+        size_t lv = o->vlayers[v];
+        return l >= lv ? 1.0 : (double)l / (double)lv;
+    }
+    return s[l];
+}
+
+static void sm__point(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
+                      const double *s, size_t l, size_t v, double out[3])
+{
+    double f = sm__frac(o, s, l, v) * e->len[v];
     for (int k = 0; k < 3; k++)
         out[k] = m->v[3 * v + (size_t)k] + f * e->dir[3 * v + (size_t)k];
 }
 
 /* Point identity of layer point (l, v): layer 0 and zero-length extrusions are the surface
- * vertex itself. */
-static size_t sm__ident(const sm_extrusion *e, size_t nv, size_t l, size_t v)
+ * vertex itself; past its own layer count a vertex's points are its innermost one. */
+static size_t sm__ident(const sm_extrusion *e, const sm_shell_opts *o, size_t nv, size_t l,
+                        size_t v)
 {
-    return (l == 0 || e->len[v] <= 0.0) ? v : l * nv + v;
+    if (l == 0 || e->len[v] <= 0.0)
+        return v;
+    if (o->vlayers && l > o->vlayers[v])
+        l = o->vlayers[v];
+    return l * nv + v;
 }
 
 sm_status sm_shell_fix_inverted(const sm_mesh *m, const sm_shell_opts *o, sm_extrusion *e,
@@ -160,8 +175,8 @@ sm_status sm_shell_fix_inverted(const sm_mesh *m, const sm_shell_opts *o, sm_ext
                     int rep = 0;
                     for (int k = 0; k < 4; k++) {
                         size_t ll = tets[i][k] / nv, v = tets[i][k] % nv;
-                        id[k] = sm__ident(e, nv, ll, v);
-                        sm__point(m, e, s, ll, v, p[k]);
+                        id[k] = sm__ident(e, o, nv, ll, v);
+                        sm__point(m, e, o, s, ll, v, p[k]);
                     }
                     for (int a = 0; a < 4; a++)
                         for (int b = a + 1; b < 4; b++)
@@ -318,8 +333,8 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
     for (size_t l = 0; l <= L; l++)
         for (size_t v = 0; v < nv; v++) {
             size_t i = l * nv + v;
-            sm__point(m, e, s, l, v, pos + 3 * i);
-            rep[i] = sm__ident(e, nv, l, v);
+            sm__point(m, e, o, s, l, v, pos + 3 * i);
+            rep[i] = sm__ident(e, o, nv, l, v);
         }
 
     /* Weld: an inner point joins the first earlier inner point within tol (report 2.2: the
@@ -341,7 +356,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
             const double *x = pos + 3 * i;
             long long c[3];
             size_t found = SIZE_MAX;
-            double di = s[i / nv] * e->len[i % nv];
+            double di = sm__frac(o, s, i / nv, i % nv) * e->len[i % nv];
             if (rep[i] != i)
                 continue;
             for (int k = 0; k < 3; k++)
@@ -360,7 +375,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                                         (x[2] - y[2]) * (x[2] - y[2]);
                             /* points near the surface never weld: a thin part of the
                              * shell keeps its own prisms (a weld across it folds them) */
-                            double dj = s[j / nv] * e->len[j % nv];
+                            double dj = sm__frac(o, s, j / nv, j % nv) * e->len[j % nv];
                             if (d2 <= tol2 && 4.0 * d2 <= fmin(di * di, dj * dj)) {
                                 found = j;
                                 break;
@@ -411,8 +426,8 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                         /* undo welds of this tet's points if that restores it */
                         int any = 0;
                         for (int k = 0; k < 4; k++)
-                            if (rep[tt[i][k]] != sm__ident(e, nv, tt[i][k] / nv, tt[i][k] % nv)) {
-                                rep[tt[i][k]] = sm__ident(e, nv, tt[i][k] / nv, tt[i][k] % nv);
+                            if (rep[tt[i][k]] != sm__ident(e, o, nv, tt[i][k] / nv, tt[i][k] % nv)) {
+                                rep[tt[i][k]] = sm__ident(e, o, nv, tt[i][k] / nv, tt[i][k] % nv);
                                 any = 1;
                             }
                         if (any) {

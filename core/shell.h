@@ -13,6 +13,10 @@ typedef struct sm_shell_opts {
     double ratio;          /* geometric: each layer is `ratio` times thicker than the last */
     double weld_tol;       /* absolute weld distance; 0 disables welding */
     const uint8_t *order;  /* NULL or nt prism orders (sm_shell_prism_tets); not owned */
+    const uint8_t *vlayers; /* NULL, or per vertex its own layer count L_v in 1..layers:
+                               layer l ends at min(l, L_v) / L_v of the extrusion (uniform;
+                               the layers past L_v have no height: those points are one,
+                               their prisms pyramids and tets), not owned */
 } sm_shell_opts;
 
 typedef struct sm_shell_stats {

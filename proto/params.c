@@ -12,7 +12,7 @@
 #include "../core/alloc.h"
 
 typedef enum { K_INT, K_NUM, K_BOOL, K_METHOD, K_SPACING, K_MEDIAL, K_CORRECTION, K_TRACE_END,
-               K_FORMAT } kind;
+               K_FORMAT, K_LAYERS /* K_INT, or the word "auto" stored as 0 */ } kind;
 
 typedef struct pdef {
     const char *name;
@@ -29,7 +29,7 @@ static const pdef defs[] = {
     {"method", K_METHOD, 0, 0, 0, 0, 0, 0},
     {"resolution", K_INT, 8, 512, 0, 0, OFF(resolution), 0},
     {"rho", K_NUM, -1, 1, 1, 1, OFF(rho), 0},
-    {"layers", K_INT, 1, SM_DIAG_MAX_LAYERS, 0, 0, OFF(layers), 0},
+    {"layers", K_LAYERS, 1, SM_DIAG_MAX_LAYERS, 0, 0, OFF(layers), 0},
     {"spacing", K_SPACING, 0, 0, 0, 0, 0, 0},
     {"ratio", K_NUM, 0.01, 100, 1, 1, OFF(ratio), 0},
     {"max_length", K_NUM, 0, 1, 1, 0, OFF(max_length), 0},
@@ -122,6 +122,9 @@ static void range_text(const pdef *d, char *buf, size_t n)
     switch (d->k) {
     case K_INT:
         snprintf(buf, n, "an integer in %g..%g", d->lo, d->hi);
+        break;
+    case K_LAYERS:
+        snprintf(buf, n, "an integer in %g..%g or \"auto\"", d->lo, d->hi);
         break;
     case K_NUM:
         snprintf(buf, n, "a number in %s%g, %g%s", d->lo_open ? "(" : "[", d->lo, d->hi,
@@ -292,7 +295,11 @@ sm_status sm_params_set(sm_params *p, sm_tet_format *fmt, const char *name, cons
     double v;
     if (!d)
         return SM_EINVAL;
-    if (d->k != K_INT && d->k != K_NUM)
+    if (d->k == K_LAYERS && strcmp(value, "auto") == 0) {
+        *int_field(p, d) = 0;
+        return SM_OK;
+    }
+    if (d->k != K_INT && d->k != K_NUM && d->k != K_LAYERS)
         return set_word(d, value, p, fmt, r);
     errno = 0;
     v = strtod(value, &end);
@@ -317,6 +324,9 @@ static sm_status set_json(const pdef *d, const cJSON *it, sm_params *p, sm_tet_f
                d->k == K_CORRECTION || d->k == K_TRACE_END || d->k == K_FORMAT) {
         if (cJSON_IsString(it))
             return set_word(d, it->valuestring, p, fmt, r);
+    } else if (d->k == K_LAYERS && cJSON_IsString(it) && strcmp(it->valuestring, "auto") == 0) {
+        *int_field(p, d) = 0;
+        return SM_OK;
     } else if (cJSON_IsNumber(it)) {
         snprintf(got, sizeof got, "%.17g", it->valuedouble);
         return set_number(d, it->valuedouble, got, p, r);
@@ -395,10 +405,10 @@ sm_status sm_params_check(const sm_params *p, sm_report *r)
     for (size_t i = 0; i < NDEFS; i++) {
         const pdef *d = &defs[i];
         double v;
-        if (d->k != K_INT && d->k != K_BOOL && d->k != K_NUM)
+        if (d->k != K_INT && d->k != K_BOOL && d->k != K_NUM && d->k != K_LAYERS)
             continue;
         v = field_value(p, d);
-        if (!in_range(d, v)) {
+        if (!in_range(d, v) && !(d->k == K_LAYERS && v == 0)) {
             snprintf(got, sizeof got, "%.17g", v);
             return bad(d, got, r);
         }
@@ -414,7 +424,8 @@ const char *sm_params_help(void)
            "                (potential field traced with rays, report 5.1-5.2) (force)\n"
            "  resolution    SDF cells along the longest side, integer 8..512 (128)\n"
            "  rho           normal test threshold, cosine of the accepted angle, (-1, 1) (0.9)\n"
-           "  layers        prism layers, integer 1..64 (1)\n"
+           "  layers        prism layers, integer 1..64, or \"auto\": per vertex, so that each\n"
+           "                layer is about as high as the local edge length (1)\n"
            "  spacing       \"uniform\" or \"geometric\" (uniform)\n"
            "  ratio         geometric spacing ratio, (0.01, 100) (1.5)\n"
            "  max_length    longest extrusion relative to the bbox diagonal, (0, 1] (0.5)\n"
@@ -493,7 +504,8 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && cJSON_AddStringToObject(o, "method", m ? m : "unknown");
     ok = ok && cJSON_AddNumberToObject(o, "resolution", p->resolution);
     ok = ok && add_number(o, "rho", p->rho);
-    ok = ok && cJSON_AddNumberToObject(o, "layers", p->layers);
+    ok = ok && (p->layers == 0 ? cJSON_AddStringToObject(o, "layers", "auto") != NULL
+                               : cJSON_AddNumberToObject(o, "layers", p->layers) != NULL);
     ok = ok && cJSON_AddStringToObject(o, "spacing", p->spacing == SM_SPACING_GEOMETRIC
                                                          ? "geometric" : "uniform");
     ok = ok && add_number(o, "ratio", p->ratio);

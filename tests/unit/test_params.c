@@ -84,7 +84,7 @@ static void wrong_types_and_words(void)
     sm_tet_format f;
     sm_report r;
     CHECK_EQ(from_json("{\"layers\":\"3\"}", &p, &f, &r), SM_EINVAL);
-    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got a string)");
+    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 or \"auto\" (got a string)");
     CHECK_EQ(from_json("{\"method\":\"voronoi\"}", &p, &f, &r), SM_EINVAL);
     CHECK_STR(r.error, "parameter 'method' must be one of \"sdf\", \"aof\", \"junctions\", "
                        "\"force\", \"potential\" (got \"voronoi\")");
@@ -155,7 +155,16 @@ static void text_form(void)
     CHECK_EQ(sm_params_set(&p, &f, "format", "msh-ascii", &r), SM_OK);
     CHECK_EQ(f, SM_TET_MSH_ASCII);
     CHECK_EQ(sm_params_set(&p, &f, "layers", "12abc", &r), SM_EINVAL);
-    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got \"12abc\")");
+    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 or \"auto\" (got \"12abc\")");
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, &f, "layers", "auto", &r), SM_OK);
+    CHECK_EQ(p.layers, 0);
+    CHECK_EQ(sm_params_check(&p, &r), SM_OK);
+    CHECK_EQ(sm_params_from_json("{\"layers\":\"auto\"}", 17, &p, &f, &r), SM_OK);
+    CHECK_EQ(p.layers, 0);
+    CHECK_EQ(sm_params_from_json("{\"layers\":\"many\"}", 17, &p, &f, &r), SM_EINVAL);
+    sm_report_init(&r);
+    CHECK_EQ(sm_params_set(&p, &f, "layers", "0", &r), SM_EINVAL);
     sm_report_init(&r);
     CHECK_EQ(sm_params_set(&p, &f, "layers", "", &r), SM_EINVAL);
     sm_report_init(&r);
@@ -204,9 +213,11 @@ static void check_catches_bad_structs(void)
     sm_params_default(&p);
     sm_report_init(&r);
     CHECK_EQ(sm_params_check(&p, &r), SM_OK);
-    p.layers = 0;
+    p.layers = 0; /* auto */
+    CHECK_EQ(sm_params_check(&p, &r), SM_OK);
+    p.layers = -1;
     CHECK_EQ(sm_params_check(&p, &r), SM_EINVAL);
-    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 (got 0)");
+    CHECK_STR(r.error, "parameter 'layers' must be an integer in 1..64 or \"auto\" (got -1)");
     sm_params_default(&p);
     sm_report_init(&r);
     p.spacing = (sm_spacing)7;
