@@ -714,7 +714,8 @@ components:
             every vertex in the curvature-flow-smoothed distance field, each vertex ending
             at the first junction its own trace meets (section 5), `potential` tracing of
             the generalized potential field estimated with rays (sections 5.1, 5.2; no
-            distance field, so open input is accepted with `allow_open`).
+            distance field, so open input is accepted, with the warning `boundary_edges`; a surface
+            that encloses nothing, e.g. an open sheet, is refused with `invalid-mesh`).
         resolution:
           type: integer
           minimum: 8

@@ -205,6 +205,34 @@ double sm_det3(const double a[3], const double b[3], const double c[3], const do
            u[2] * (v[0] * w[1] - v[1] * w[0]);
 }
 
+static double sm__d3(const double a[3], const double b[3])
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static double sm__n3(const double a[3]) { return sqrt(sm__d3(a, a)); }
+
+/* Generalized winding number of q (Jacobson et al. 2013): the solid angles of every
+ * triangle over 4 pi (Van Oosterom and Strackee 1983). >= 0.5 is inside an open surface. */
+double sm_mesh_winding_number(const sm_mesh *m, const double q[3])
+{
+    double w = 0;
+    for (size_t t = 0; t < m->nt; t++) {
+        double a[3], b[3], c[3], la, lb, lc, det, den;
+        for (int k = 0; k < 3; k++) {
+            a[k] = m->v[3 * (size_t)m->t[3 * t] + (size_t)k] - q[k];
+            b[k] = m->v[3 * (size_t)m->t[3 * t + 1] + (size_t)k] - q[k];
+            c[k] = m->v[3 * (size_t)m->t[3 * t + 2] + (size_t)k] - q[k];
+        }
+        la = sm__n3(a), lb = sm__n3(b), lc = sm__n3(c);
+        det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
+              a[2] * (b[0] * c[1] - b[1] * c[0]);
+        den = la * lb * lc + sm__d3(a, b) * lc + sm__d3(a, c) * lb + sm__d3(b, c) * la;
+        w += 2.0 * atan2(det, den);
+    }
+    return w / (4.0 * M_PI);
+}
+
 double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[3],
                            const double d[3])
 {

@@ -59,6 +59,11 @@ int sm_tet_flat_or_inverted(const double a[3], const double b[3], const double c
 double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[3],
                            const double d[3]);
 
+/* Generalized winding number of q (Jacobson et al. 2013): the solid angles of every
+ * triangle over 4 pi (Van Oosterom and Strackee 1983). >= 0.5 is inside an open surface;
+ * 1 inside, 0 outside a closed outward one. O(nt). */
+double sm_mesh_winding_number(const sm_mesh *m, const double q[3]);
+
 /* 6 * signed volume of tet (a, b, c, d): det(b - a, c - a, d - a). */
 double sm_det3(const double a[3], const double b[3], const double c[3], const double d[3]);
 

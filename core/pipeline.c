@@ -10,6 +10,7 @@
 #include "potential.h"
 #include "preprocess.h"
 #include "shell.h"
+#include "validate.h"
 #include <stdio.h>
 #include <math.h>
 #include <omp.h>
@@ -247,6 +248,45 @@ static sm_status sm__inner_surface(const sm_mesh *m, const sm_extrusion *e, sm_m
     return SM_OK;
 }
 
+/* An open surface must enclose something: some point just behind it (off a triangle, against
+ * its outward normal) with a generalized winding number of at least 0.5. Checks points off
+ * up to 64 triangles spread over the surface, at 1e-3 of their size, and 0.1 of it. */
+static sm_status sm__check_inside(const sm_mesh *m, sm_report *r)
+{
+    size_t step = m->nt > 64 ? m->nt / 64 : 1;
+    double best = -1;
+    for (size_t t = 0; t < m->nt; t += step) {
+        const uint32_t *tv = m->t + 3 * t;
+        const double *a = m->v + 3 * (size_t)tv[0], *b = m->v + 3 * (size_t)tv[1],
+                     *c = m->v + 3 * (size_t)tv[2];
+        double u[3], w[3], n[3], len, ctr[3];
+        for (int k = 0; k < 3; k++) {
+            u[k] = b[k] - a[k];
+            w[k] = c[k] - a[k];
+            ctr[k] = (a[k] + b[k] + c[k]) / 3.0;
+        }
+        n[0] = u[1] * w[2] - u[2] * w[1];
+        n[1] = u[2] * w[0] - u[0] * w[2];
+        n[2] = u[0] * w[1] - u[1] * w[0];
+        len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        if (!(len > 0))
+            continue;
+        for (int s = 0; s < 2; s++) {
+            double off = (s ? 0.1 : 1e-3) * sqrt(len), q[3], wn;
+            for (int k = 0; k < 3; k++)
+                q[k] = ctr[k] - off * n[k] / len;
+            wn = sm_mesh_winding_number(m, q);
+            best = fmax(best, wn);
+            if (wn >= 0.5)
+                return SM_OK;
+        }
+    }
+    sm_report_error(r, "the surface encloses no inside: it is open and no point behind it has a "
+                       "generalized winding number of at least 0.5 (largest found %.3f); an open "
+                       "skin or sheet has no solid to fill: close it or give it thickness", best);
+    return SM_EOPEN;
+}
+
 #define SM__AUTO_MAX_LAYERS 16
 
 /* layers auto: from the valid one-layer shell's lengths, each vertex takes as many layers as
@@ -353,7 +393,7 @@ static sm_status sm__check_valid(sm_result *res, const sm_makevalid_stats *mv,
                                  int allow_invalid, sm_report *r)
 {
     const sm_diag *d = &res->diag;
-    char where[160] = "";
+    char where[160] = "", why[200] = "";
     if (res->tets->ntet == 0) {
         sm_report_error(r, "no valid shell: no tet could be built (every vertex has an empty "
                            "inward cone)");
@@ -361,6 +401,20 @@ static sm_status sm__check_valid(sm_result *res, const sm_makevalid_stats *mv,
     }
     if (mv->valid && d->inverted_tets == 0 && d->boundary_faces_missing == 0)
         return SM_OK;
+    {
+        /* why: most often the input surface crosses itself (no thickness can fix that) */
+        size_t pairs = 0;
+        double at[3] = {0, 0, 0};
+        sm_status st = sm_mesh_self_crossings(res->surface, 1000000, &pairs, at);
+        if (st != SM_OK)
+            return st;
+        if (pairs) {
+            res->diag.surface_crossings = pairs;
+            snprintf(why, sizeof why, "; the input surface crosses or touches itself at %zu%s "
+                     "triangle pairs, the first near (%.9g, %.9g, %.9g)", pairs,
+                     pairs >= 1000000 ? " or more" : "", at[0], at[1], at[2]);
+        }
+    }
     if (!mv->valid)
         snprintf(where, sizeof where, "; a failing element is at (%.9g, %.9g, %.9g)",
                  mv->fail_at[0], mv->fail_at[1], mv->fail_at[2]);
@@ -380,8 +434,7 @@ static sm_status sm__check_valid(sm_result *res, const sm_makevalid_stats *mv,
                        "the shell is NOT valid (kept because allow_invalid is set): %zu crossing "
                        "boundary-face pairs or folds, %zu inverted tets, %zu input triangles "
                        "without exactly one tet%s%s", mv->final_crossings, d->inverted_tets,
-                       d->boundary_faces_missing, where,
-                       mv->surface_crossings ? "; the input surface crosses itself" : "");
+                       d->boundary_faces_missing, where, why);
         return SM_OK;
     }
     sm_report_error(r, "no valid shell: %zu crossing boundary-face pairs or folds, %zu inverted "
@@ -389,9 +442,7 @@ static sm_status sm__check_valid(sm_result *res, const sm_makevalid_stats *mv,
                        "(allow_invalid keeps such a shell)",
                     mv->final_crossings, mv->final_inverted > d->inverted_tets
                                              ? mv->final_inverted : d->inverted_tets,
-                    d->boundary_faces_missing, where,
-                    mv->surface_crossings ? "; the input surface crosses itself at "
-                                            "face pairs that no extrusion can fix" : "");
+                    d->boundary_faces_missing, where, why);
     return SM_EINVALIDSHELL;
 }
 
@@ -436,9 +487,21 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     st = sm_mesh_clone(input, &res->surface);
     if (st != SM_OK)
         goto done;
-    st = sm_repair(res->surface, &p->repair, &res->repair, r);
+    {
+        /* the potential method needs no inside/outside field: holes are accepted (with the
+         * warning boundary_edges); the other methods refuse open input unless allow_open */
+        sm_repair_opts ro = p->repair;
+        if (p->method == SM_METHOD_POTENTIAL)
+            ro.allow_open = 1;
+        st = sm_repair(res->surface, &ro, &res->repair, r);
+    }
     if (st != SM_OK)
         goto done;
+    if (!res->repair.closed) {
+        st = sm__check_inside(res->surface, r);
+        if (st != SM_OK)
+            goto done;
+    }
     sm_progress_update(pr, "repair", 1.0);
     sm_diag_add_time(&res->diag, "repair", sm__now() - t0);
     SM__CHECK_CANCEL();

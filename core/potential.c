@@ -790,27 +790,6 @@ static double cone_margin(const double d[3], const double *fn, const size_t *vt_
     return worst;
 }
 
-/* Generalized winding number of q (Jacobson et al. 2013): the solid angles of every
- * triangle over 4 pi (Van Oosterom and Strackee 1983). >= 0.5 is inside an open surface. */
-static double winding_number(const sm_mesh *m, const double q[3])
-{
-    double w = 0;
-    for (size_t t = 0; t < m->nt; t++) {
-        double a[3], b[3], c[3], la, lb, lc, det, den;
-        for (int k = 0; k < 3; k++) {
-            a[k] = m->v[3 * (size_t)m->t[3 * t] + (size_t)k] - q[k];
-            b[k] = m->v[3 * (size_t)m->t[3 * t + 1] + (size_t)k] - q[k];
-            c[k] = m->v[3 * (size_t)m->t[3 * t + 2] + (size_t)k] - q[k];
-        }
-        la = sm_norm3(a), lb = sm_norm3(b), lc = sm_norm3(c);
-        det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
-              a[2] * (b[0] * c[1] - b[1] * c[0]);
-        den = la * lb * lc + sm_dot3(a, b) * lc + sm_dot3(a, c) * lb + sm_dot3(b, c) * la;
-        w += 2.0 * atan2(det, den);
-    }
-    return w / (4.0 * M_PI);
-}
-
 /* 1 if some edge of m is used by one triangle only (the surface has holes). */
 static int has_boundary(const sm_mesh *m, int *out)
 {
@@ -1013,7 +992,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
         for (size_t i = 0; i < nv; i++) {
             trace_buf *b = &tb[i];
             size_t n0 = b->n;
-            while (b->n > 1 && winding_number(m, b->p + 4 * (b->n - 1)) < 0.5)
+            while (b->n > 1 && sm_mesh_winding_number(m, b->p + 4 * (b->n - 1)) < 0.5)
                 b->n--;
             cut_back += b->n < n0;
         }
@@ -1087,7 +1066,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                         d[a] /= l;
                     if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
                         first_hit(P, v, d, P->tmin, l) >= l &&
-                        (!open || winding_number(m, cand[c]) >= 0.5))
+                        (!open || sm_mesh_winding_number(m, cand[c]) >= 0.5))
                         found = 1, best_l = l, memcpy(best_d, d, sizeof d);
                 }
             }
@@ -1100,7 +1079,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                         d[a] /= l;
                     if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
                         first_hit(P, v, d, P->tmin, l) >= l &&
-                        (!open || winding_number(m, b->p + 4 * k) >= 0.5))
+                        (!open || sm_mesh_winding_number(m, b->p + 4 * k) >= 0.5))
                         found = 1, best_l = l, memcpy(best_d, d, sizeof d);
                 }
             }

@@ -514,6 +514,102 @@ static sm_status sm__check_links(const sm_tetmesh *m, unsigned char *bad_point,
     return SM_OK;
 }
 
+sm_status sm_mesh_self_crossings(const sm_mesh *s, size_t max_pairs, size_t *pairs,
+                                 double first[3])
+{
+    sm_tetmesh view;
+    sm__cellref *refs = NULL;
+    size_t nref = 0, cap = 0, found = 0;
+    double extent = 0, cell;
+    *pairs = 0;
+    memset(&view, 0, sizeof view);
+    view.p = s->v;
+    view.np = s->nv;
+    if (s->nt < 2)
+        return SM_OK;
+    for (size_t t = 0; t < s->nt; t++)
+        for (int k = 0; k < 3; k++) {
+            double lo = 1e300, hi = -1e300;
+            for (int c = 0; c < 3; c++) {
+                double v = s->v[3 * (size_t)s->t[3 * t + (size_t)c] + (size_t)k];
+                lo = fmin(lo, v);
+                hi = fmax(hi, v);
+            }
+            extent += hi - lo;
+        }
+    cell = 2.0 * extent / (3.0 * (double)s->nt);
+    if (!(cell > 0))
+        cell = 1.0;
+    for (int pass = 0; pass < 2; pass++) {
+        nref = 0;
+        for (size_t t = 0; t < s->nt; t++) {
+            long long lo[3], hi[3];
+            for (int k = 0; k < 3; k++) {
+                double a = 1e300, b = -1e300;
+                for (int c = 0; c < 3; c++) {
+                    double v = s->v[3 * (size_t)s->t[3 * t + (size_t)c] + (size_t)k];
+                    a = fmin(a, v);
+                    b = fmax(b, v);
+                }
+                lo[k] = (long long)floor(a / cell);
+                hi[k] = (long long)floor(b / cell);
+                if (hi[k] - lo[k] > 16)
+                    hi[k] = lo[k] + 16;
+            }
+            for (long long z = lo[2]; z <= hi[2]; z++)
+                for (long long y = lo[1]; y <= hi[1]; y++)
+                    for (long long x = lo[0]; x <= hi[0]; x++) {
+                        if (pass == 1) {
+                            refs[nref].cell = ((uint64_t)(x & 0x1fffff) << 42) |
+                                              ((uint64_t)(y & 0x1fffff) << 21) |
+                                              (uint64_t)(z & 0x1fffff);
+                            refs[nref].face = (uint32_t)t;
+                        }
+                        nref++;
+                    }
+        }
+        if (pass == 0) {
+            cap = nref;
+            refs = sm_malloc_array(cap ? cap : 1, sizeof *refs);
+            if (!refs)
+                return SM_ENOMEM;
+        }
+    }
+    qsort(refs, nref, sizeof *refs, sm__cmp_cellref);
+    for (size_t i = 0; i < nref && found < max_pairs;) {
+        size_t j = i + 1;
+        while (j < nref && refs[j].cell == refs[i].cell)
+            j++;
+        for (size_t a = i; a < j && found < max_pairs; a++)
+            for (size_t b = a + 1; b < j && found < max_pairs; b++) {
+                const uint32_t *A = s->t + 3 * (size_t)refs[a].face, *B = s->t + 3 * (size_t)refs[b].face;
+                long long cc[3];
+                uint64_t c0;
+                for (int k = 0; k < 3; k++) {
+                    double la = 1e300, lb = 1e300;
+                    for (int c = 0; c < 3; c++) {
+                        la = fmin(la, s->v[3 * (size_t)A[c] + (size_t)k]);
+                        lb = fmin(lb, s->v[3 * (size_t)B[c] + (size_t)k]);
+                    }
+                    cc[k] = (long long)floor(fmax(la, lb) / cell);
+                }
+                c0 = ((uint64_t)(cc[0] & 0x1fffff) << 42) | ((uint64_t)(cc[1] & 0x1fffff) << 21) |
+                     (uint64_t)(cc[2] & 0x1fffff);
+                if (c0 != refs[i].cell || !sm__faces_cross(&view, A, B))
+                    continue;
+                if (found == 0)
+                    for (int k = 0; k < 3; k++)
+                        first[k] = 0.5 * (s->v[3 * (size_t)A[0] + (size_t)k] +
+                                          s->v[3 * (size_t)B[0] + (size_t)k]);
+                found++;
+            }
+        i = j;
+    }
+    sm_free(refs);
+    *pairs = found;
+    return SM_OK;
+}
+
 sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
                             sm_validate_result *res, size_t *pairs_out, size_t max_pairs)
 {

@@ -26,6 +26,13 @@ typedef struct sm_validate_result {
  * crossing face, a wrapped boundary component, or an inverted or flat tet (points of the input surface are never flagged since
  * they cannot move). pairs_out (may be NULL): up to max_pairs (face, face) crossing pairs as
  * indices of tets (tet of face A, tet of face B). */
+/* Pairs of triangles of the surface s that cross or touch away from their common points (the
+ * exact tests of the shell's boundary faces), found through a uniform grid of their boxes.
+ * *pairs receives the count (stopping at max_pairs), first a point near the first pair. For
+ * the diagnosis of a failed shell: a surface that crosses itself has no valid shell. */
+sm_status sm_mesh_self_crossings(const sm_mesh *s, size_t max_pairs, size_t *pairs,
+                                 double first[3]);
+
 sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
                             sm_validate_result *res, size_t *pairs_out, size_t max_pairs);
 

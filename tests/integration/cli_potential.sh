@@ -2,8 +2,9 @@
 # The potential field method (report 5.1, 5.2) through the CLI: a valid shell on every test
 # mesh (checked independently by check_shell.py), its statistics in the diagnostics, the
 # report's own variants (first junction, fixed step, no post-processing), traces, open input
-# (a bunny with holes: refused without --allow-open, then a valid shell measured against the
-# generalized winding number) and bad parameter values.
+# (a bunny with holes: accepted without a flag, with a warning, a valid shell measured against
+# the generalized winding number; an open disc that encloses nothing: refused, exit 4, with
+# the reason; a method other than potential still refuses holes) and bad parameter values.
 set -eu
 BUILD=${BUILD:-build}
 tmp=$(mktemp -d)
@@ -47,13 +48,21 @@ jq -e '.params.adaptive == false and .params.sphere_level == 2 and .params.step 
 nl=$(grep -c '^l ' "$tmp/t.obj")
 nv=$(grep -c '^v ' tests/data/pointy.obj)
 [ "$nl" -eq "$nv" ] || { echo "ERROR: $nl trace polylines for $nv vertices"; fail=1; }
-# open input: refused without --allow-open (exit 4), then accepted with a warning
+# open input: potential accepts it without a flag (warning); other methods refuse it (exit 4)
 rc=0
-"$BUILD/shellmesh" tests/data/bunny_holes.obj -o "$tmp/h.vtu" --method potential --quiet \
+"$BUILD/shellmesh" tests/data/bunny_holes.obj -o "$tmp/h.vtu" --method sdf --quiet \
     2>"$tmp/h.err" || rc=$?
 [ "$rc" -eq 4 ] && grep -q "open" "$tmp/h.err" ||
-    { echo "ERROR: open mesh without --allow-open: exit $rc"; fail=1; }
-run bunny_holes "" holes --allow-open
+    { echo "ERROR: open mesh with sdf: exit $rc"; fail=1; }
+# an open skin (a flat disc) encloses nothing: refused with the reason
+awk 'BEGIN { n = 16; print "v 0 0 0";
+             for (i = 0; i < n; i++) printf "v %f %f 0\n", cos(6.2831853 * i / n), sin(6.2831853 * i / n);
+             for (i = 0; i < n; i++) printf "f 1 %d %d\n", 2 + i, 2 + (i + 1) % n }' > "$tmp/disc.obj"
+rc=0
+"$BUILD/shellmesh" "$tmp/disc.obj" -o "$tmp/d.vtu" --method potential --quiet 2>"$tmp/d.err" || rc=$?
+[ "$rc" -eq 4 ] && grep -q "encloses no inside" "$tmp/d.err" && [ ! -e "$tmp/d.vtu" ] ||
+    { echo "ERROR: open disc: exit $rc: $(cat "$tmp/d.err")"; fail=1; }
+run bunny_holes "" holes
 jq -e '.sampling.inside == "winding_number" and .sampling.boundary_edges == 32
        and .method_stats.missed_rays > 0 and .fill > 0.6
        and ([.warnings[].code] | index("open_input") != null)' "$tmp/holes.json" >/dev/null ||
