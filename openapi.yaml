@@ -109,6 +109,7 @@ paths:
         - {$ref: "#/components/parameters/ratio"}
         - {$ref: "#/components/parameters/max_length"}
         - {$ref: "#/components/parameters/weld_tol"}
+        - {$ref: "#/components/parameters/weld_converge"}
         - {$ref: "#/components/parameters/diag_samples"}
         - {$ref: "#/components/parameters/slope"}
         - {$ref: "#/components/parameters/repair"}
@@ -555,6 +556,10 @@ components:
       name: weld_tol
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/weld_tol"}
+    weld_converge:
+      name: weld_converge
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/weld_converge"}
     diag_samples:
       name: diag_samples
       in: query
@@ -760,6 +765,15 @@ components:
           maximum: 4
           default: 1
           description: Weld inner points closer than this many grid cells; 0 disables.
+        weld_converge:
+          type: number
+          minimum: 0
+          maximum: 0.5
+          default: 0
+          description: |
+            Also weld inner points closer than this share of their depth (distance from the
+            surface): where traces converge, prisms with tiny tops become pyramids and tets
+            instead of slivers, at some cost in fill; 0 disables.
         diag_samples:
           type: integer
           minimum: 16

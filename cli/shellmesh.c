@@ -109,6 +109,8 @@ static void usage(FILE *f)
         "      --ratio R          geometric spacing ratio (1.5)\n"
         "      --max-length F     longest extrusion, fraction of the bbox diagonal (0.5)\n"
         "      --weld-tol C       weld distance in grid cells, 0 = off (1.0)\n"
+        "      --weld-converge K  also weld inner points closer than K times their depth,\n"
+        "                         [0, 0.5]: fewer slivers, a little less fill (0 = off)\n"
         "      --slope S          max extrusion length change per unit of surface distance,\n"
         "                         0 = unlimited (2)\n"
         "      --diag-samples N   fill/overlap sampling cells along the longest side (128)\n"
@@ -238,6 +240,7 @@ int main(int argc, char **argv)
         {"step", required_argument, 0, 33},      {"fixed-step", no_argument, 0, 34},
         {"junction-tol", required_argument, 0, 35}, {"no-postprocess", no_argument, 0, 36},
         {"trace-end", required_argument, 0, 37}, {"allow-invalid", no_argument, 0, 38},
+        {"weld-converge", required_argument, 0, 39},
         {0, 0, 0, 0}};
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     const char *preview_path = NULL, *surface_path = NULL;
@@ -268,6 +271,7 @@ int main(int argc, char **argv)
         case 3: name = "ratio"; break;
         case 4: name = "max_length"; break;
         case 5: name = "weld_tol"; break;
+        case 39: name = "weld_converge"; break;
         case 6: name = "diag_samples"; break;
         case 7: params.repair.allow_open = 1; break;
         case 38: params.allow_invalid = 1; break;

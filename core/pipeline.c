@@ -12,6 +12,7 @@
 #include "shell.h"
 #include "validate.h"
 #include <stdio.h>
+#include <stdlib.h>
 #include <math.h>
 #include <omp.h>
 #include <string.h>
@@ -35,6 +36,7 @@ void sm_params_default(sm_params *p)
     p->ratio = 1.5;
     p->max_length = 0.5;
     p->weld_tol = 1.0;
+    p->weld_converge = 0.0;
     p->threads = 0;
     p->diag_samples = 128;
     p->keep_traces = 0;
@@ -170,6 +172,8 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
     SM__RANGE(p->max_length > 0.0 && p->max_length <= 1.0,
               "max_length: %g is out of range (allowed: 0 < max_length <= 1, relative to the "
               "bounding-box diagonal)", p->max_length);
+    SM__RANGE(p->weld_converge >= 0.0 && p->weld_converge <= 0.5,
+              "weld_converge: %g is out of range (allowed: 0 to 0.5)", p->weld_converge);
     SM__RANGE(p->weld_tol >= 0.0 && p->weld_tol <= 4.0,
               "weld_tol: %g is out of range (allowed: 0 to 4 grid cells)", p->weld_tol);
     SM__RANGE(p->threads >= 0 && p->threads <= 256,
@@ -624,6 +628,8 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     sho.weld_tol = p->weld_tol * h;
     sho.order = NULL;
     sho.vlayers = NULL;
+    sho.weld_converge = p->weld_converge;
+    sho.weld_block = NULL;
     len_method = sm_malloc_array(ex->nv, sizeof(double));
     if (!len_method) {
         st = SM_ENOMEM;

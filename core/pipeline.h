@@ -48,6 +48,9 @@ typedef struct sm_params {
     double ratio;        /* geometric spacing ratio, > 0 (1.5) */
     double max_length;   /* longest extrusion, relative to the bbox diagonal (0.5) */
     double weld_tol;     /* weld tolerance in grid cells (1.0); 0 disables welding */
+    double weld_converge; /* also weld inner points closer than this share of their depth,
+                             [0, 0.5] (0: off): converging traces make pyramids and tets
+                             instead of slivers, at some cost in fill */
     int threads;         /* 0 = OpenMP default */
     int diag_samples;    /* fill/overlap sampling cells along the longest side (128) */
     int keep_traces;     /* 1: keep every vertex's line-stepping trace in the result */

@@ -340,8 +340,12 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
     /* Weld: an inner point joins the first earlier inner point within tol (report 2.2: the
      * first point inserted represents its neighbourhood). Surface points never move. */
     if (o->weld_tol > 0 && L > 0) {
-        const double tol = o->weld_tol, tol2 = tol * tol;
+        const double kappa = o->weld_converge;
+        double tol = o->weld_tol, tol2;
         size_t cap = 16;
+        for (size_t i = nv; i < np; i++)
+            tol = fmax(tol, kappa * sm__frac(o, s, i / nv, i % nv) * e->len[i % nv]);
+        tol2 = tol * tol;
         while (cap < 2 * np)
             cap *= 2;
         h.cap = cap;
@@ -376,7 +380,10 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                             /* points near the surface never weld: a thin part of the
                              * shell keeps its own prisms (a weld across it folds them) */
                             double dj = sm__frac(o, s, j / nv, j % nv) * e->len[j % nv];
-                            if (d2 <= tol2 && 4.0 * d2 <= fmin(di * di, dj * dj)) {
+                            double lim = (o->weld_block && (o->weld_block[i] || o->weld_block[j]))
+                                             ? o->weld_tol
+                                             : fmax(o->weld_tol, kappa * fmin(di, dj));
+                            if (d2 <= tol2 && d2 <= lim * lim && 4.0 * d2 <= fmin(di * di, dj * dj)) {
                                 found = j;
                                 break;
                             }

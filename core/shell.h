@@ -17,6 +17,11 @@ typedef struct sm_shell_opts {
                                layer l ends at min(l, L_v) / L_v of the extrusion (uniform;
                                the layers past L_v have no height: those points are one,
                                their prisms pyramids and tets), not owned */
+    double weld_converge;  /* > 0: also weld inner points closer than this times their depth
+                              (distance from the surface along the extrusion): converging
+                              traces, whose prisms would be slivers with tiny tops, become
+                              pyramids and tets; 0 = only weld_tol */
+    const unsigned char *weld_block; /* NULL, or per label: 1 = only weld_tol welds it */
 } sm_shell_opts;
 
 typedef struct sm_shell_stats {

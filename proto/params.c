@@ -34,6 +34,7 @@ static const pdef defs[] = {
     {"ratio", K_NUM, 0.01, 100, 1, 1, OFF(ratio), 0},
     {"max_length", K_NUM, 0, 1, 1, 0, OFF(max_length), 0},
     {"weld_tol", K_NUM, 0, 4, 0, 0, OFF(weld_tol), 0},
+    {"weld_converge", K_NUM, 0, 0.5, 0, 0, OFF(weld_converge), 0},
     {"diag_samples", K_INT, 16, 1024, 0, 0, OFF(diag_samples), 0},
     {"slope", K_NUM, 0, 100, 0, 0, OFF(slope), 0},
     {"repair", K_BOOL, 0, 1, 0, 0, OFF(fix_overlaps), 0},
@@ -430,6 +431,8 @@ const char *sm_params_help(void)
            "  ratio         geometric spacing ratio, (0.01, 100) (1.5)\n"
            "  max_length    longest extrusion relative to the bbox diagonal, (0, 1] (0.5)\n"
            "  weld_tol      weld tolerance in grid cells, [0, 4], 0 = off (1)\n"
+           "  weld_converge also weld inner points closer than this share of their depth,\n"
+           "                [0, 0.5], 0 = off: fewer slivers, a little less fill (0)\n"
            "  diag_samples  fill/overlap sampling cells, integer 16..1024 (128)\n"
            "  slope         max extrusion length change per unit of surface distance,\n"
            "                [0, 100], 0 = unlimited (2)\n"
@@ -511,6 +514,7 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && add_number(o, "ratio", p->ratio);
     ok = ok && add_number(o, "max_length", p->max_length);
     ok = ok && add_number(o, "weld_tol", p->weld_tol);
+    ok = ok && add_number(o, "weld_converge", p->weld_converge);
     ok = ok && cJSON_AddNumberToObject(o, "diag_samples", p->diag_samples);
     ok = ok && add_number(o, "slope", p->slope);
     ok = ok && cJSON_AddBoolToObject(o, "repair", p->fix_overlaps != 0);

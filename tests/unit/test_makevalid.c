@@ -170,7 +170,7 @@ static void random_extrusions(const char *name, int trials)
         sm_extrusion *e = NULL;
         sm_tetmesh *tm = NULL;
         sm_makevalid_stats vs;
-        sm_shell_opts o = {trial % 2 ? 3 : 1, SM_SPACING_UNIFORM, 1.0, 0.01 * dg, NULL, NULL};
+        sm_shell_opts o = {trial % 2 ? 3 : 1, SM_SPACING_UNIFORM, 1.0, 0.01 * dg, NULL, NULL, 0.0, NULL};
         double wild = (double)trial / (trials > 1 ? trials - 1 : 1); /* 0 .. 1 */
         REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
         for (size_t v = 0; v < s->nv; v++) {
@@ -208,7 +208,7 @@ static void test_near_touching_sheets(void)
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
     double *n;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL};
     for (size_t v = 0; v < s->nv; v++)
         s->v[3 * v + 2] *= 0.01;
     n = sm_malloc_array(s->nv, 3 * sizeof(double));
@@ -240,7 +240,7 @@ static void test_needle_cone(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL};
+    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL};
     size_t nv = (size_t)nseg + 2, nt = 2 * (size_t)nseg;
     REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
     s->v[0] = 0; s->v[1] = 0; s->v[2] = 1;      /* apex */
@@ -280,7 +280,7 @@ static void test_zero_lengths_lifted(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t v = 0; v < s->nv; v++) {
         for (int k = 0; k < 3; k++)
@@ -303,7 +303,7 @@ static void test_prism_order_keeps_triangle(void)
     sm_mesh *s = load("sphere.obj");
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t v = 0; v < s->nv; v++) {
         for (int k = 0; k < 3; k++)
@@ -358,9 +358,65 @@ static void test_self_intersecting_fails(void)
     sm_mesh_destroy(s);
 }
 
+static sm_result *run_pipeline(const char *name, int layers, double converge)
+{
+    sm_mesh *s = load(name);
+    sm_params p;
+    sm_result *res = NULL;
+    sm_report r;
+    sm_params_default(&p);
+    p.resolution = 64;
+    p.layers = layers;
+    p.weld_converge = converge;
+    p.diag_samples = 48;
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    sm_mesh_destroy(s);
+    REQUIRE(res && res->tets);
+    return res;
+}
+
+/* Converging traces (a sphere: every trace runs to the centre) make prisms with tiny tops;
+ * the converging welds turn them into tets: no slivers, the shell still valid. */
+static void test_converging_welds(void)
+{
+    sm_result *a = run_pipeline("sphere.obj", 1, 0.0), *b = run_pipeline("sphere.obj", 1, 0.2);
+    CHECK_EQ(a->diag.valid, 1);
+    CHECK_EQ(b->diag.valid, 1);
+    CHECK(a->diag.below_1_deg > 0.05);
+    CHECK(b->diag.below_1_deg < 0.01);
+    CHECK(b->diag.median_min_dihedral_deg > a->diag.median_min_dihedral_deg);
+    CHECK(b->tets->ntet < a->tets->ntet);
+    CHECK(b->diag.fill > 0.98);
+    CHECK_EQ(check_invariant(b->surface, b->tets), 0);
+    if (!(b->diag.below_1_deg < 0.01))
+        fprintf(stderr, "  below 1 deg: %g -> %g\n", a->diag.below_1_deg, b->diag.below_1_deg);
+    sm_result_destroy(a);
+    sm_result_destroy(b);
+}
+
+/* layers auto: several layers where the extrusion is long against the edges, valid, far
+ * fewer slivers than one layer. */
+static void test_layers_auto(void)
+{
+    sm_result *a = run_pipeline("pointy.obj", 1, 0.0), *b = run_pipeline("pointy.obj", 0, 0.0);
+    CHECK_EQ(b->diag.valid, 1);
+    CHECK(b->tets->nlayers > 1);
+    CHECK(b->diag.below_5_deg < 0.5 * a->diag.below_5_deg);
+    CHECK(b->diag.median_min_dihedral_deg > a->diag.median_min_dihedral_deg + 5);
+    CHECK(b->diag.fill > a->diag.fill - 0.01);
+    CHECK_EQ(check_invariant(b->surface, b->tets), 0);
+    fprintf(stderr, "  pointy: 1 layer below 5 deg %.4f median %.1f; auto (%d layers) %.4f, %.1f\n",
+            a->diag.below_5_deg, a->diag.median_min_dihedral_deg, b->tets->nlayers,
+            b->diag.below_5_deg, b->diag.median_min_dihedral_deg);
+    sm_result_destroy(a);
+    sm_result_destroy(b);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
           {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
           {"prism_order_keeps_triangle", test_prism_order_keeps_triangle},
-          {"self_intersecting_fails", test_self_intersecting_fails})
+          {"self_intersecting_fails", test_self_intersecting_fails},
+          {"converging_welds", test_converging_welds}, {"layers_auto", test_layers_auto})

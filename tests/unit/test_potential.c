@@ -256,10 +256,12 @@ static void test_open_mesh_accepted(void)
     p.keep_traces = 1;
     p.resolution = 64;
     p.diag_samples = 64;
+    /* the other methods refuse holes unless allow_open; potential accepts them (warning) */
+    p.method = SM_METHOD_SDF;
     sm_report_init(&r);
-    CHECK_EQ(sm_pipeline_run(m, &p, NULL, &res, &r), SM_EOPEN);   /* refused by default */
+    CHECK_EQ(sm_pipeline_run(m, &p, NULL, &res, &r), SM_EOPEN);
     CHECK(res == NULL);
-    p.repair.allow_open = 1;
+    p.method = SM_METHOD_POTENTIAL;
     sm_report_init(&r);
     REQUIRE(sm_pipeline_run(m, &p, NULL, &res, &r) == SM_OK);
     for (size_t i = 0; i < r.nwarnings; i++)
