@@ -145,6 +145,7 @@ bench: all
 # $(B)/results.md.
 results: all
 	@RESOLUTIONS="$${RESOLUTIONS:-64 128 256}" ./scripts/results.sh $(B) | tee $(B)/results.md
+	@./scripts/quality.sh $(B) | tee $(B)/quality.md
 
 clean:
 	rm -rf build
