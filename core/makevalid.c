@@ -27,6 +27,8 @@
 #ifndef SM__MV_GROW
 #define SM__MV_GROW 12         /* bisection steps of the growth phase */
 #endif
+#define SM__MV_PRECISION 2e-2 /* growth stops within 2 % of the shortest failing length:
+                                  a third fewer rounds than at 0.1 %, 0.2 points of fill */
 #define SM__MV_RINGS 2         /* rings searched for a tried vertex behind a failure */
 #define SM__MV_MAX_ROUNDS 160 /* hard bound on build/validate rounds */
 
@@ -192,7 +194,7 @@ static int sm__grow_step(size_t nv, double *len, const double *fail, const doubl
     memset(tried, 0, nv);
     for (size_t v = 0; v < nv; v++) {
         double hi = fmin(fail[v], len0[v]);
-        if (hi > len[v] * (1.0 + 1e-3) && hi - len[v] > 1e-12) {
+        if (hi > len[v] * (1.0 + SM__MV_PRECISION) && hi - len[v] > 1e-12) {
             len[v] = 0.5 * (len[v] + hi);
             tried[v] = 1;
             grew = 1;

@@ -62,6 +62,20 @@ $PY -c "import meshio,sys; meshio.read(sys.argv[1], file_format='vtu')" "$TMP/w.
     failn "vtu result from C differs from the wait=true answer"
 note "wait=true on B answered with the VTU; the same bytes from C"
 
+# a surface that crosses itself has no valid shell: the job fails with invalid-shell on the
+# shared store too (one status -> problem mapping for both stores), unless allow_invalid
+$PY "$ROOT/tests/api/lib/bad_inputs.py" "$TMP/in" >/dev/null || failn "inputs"
+code=$(req "$TMP/x" -F "mesh=@$TMP/in/self_intersecting.drc" "$A_URL/shell?wait=true&resolution=16")
+expect_problem "$TMP/x" 422 "$code"
+jq -e '.type == "urn:shellmesh:problem:invalid-shell" and (.detail | test("no valid shell"))' \
+    "$TMP/x.body" >/dev/null || failn "self-intersecting on redis: $(cat "$TMP/x.body")"
+X=$(header X-Job-Id "$TMP/x.headers")
+[ -z "$X" ] || [ "$(jstate "$C_URL" "$X")" = failed ] || failn "invalid-shell job not failed on C"
+code=$(req "$TMP/xk" -F "mesh=@$TMP/in/self_intersecting.drc" \
+    "$B_URL/shell?wait=true&resolution=16&allow_invalid=true")
+[ "$code" = 200 ] || failn "allow_invalid on redis: $code $(cat "$TMP/xk.body")"
+note "self-intersecting input: 422 invalid-shell through the shared store; 200 with allow_invalid"
+
 # what the shared store does not keep, unknown jobs
 code=$(req "$TMP/f" "$A_URL/jobs/$ID/result?format=vtu")
 expect_problem "$TMP/f" 409 "$code"
