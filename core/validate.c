@@ -514,20 +514,34 @@ static sm_status sm__check_links(const sm_tetmesh *m, unsigned char *bad_point,
     return SM_OK;
 }
 
+#define SM__SELF_TESTS 200000000u /* pair tests of sm_mesh_self_crossings, at most */
+
+static int sm__cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
 sm_status sm_mesh_self_crossings(const sm_mesh *s, size_t max_pairs, size_t *pairs,
                                  double first[3])
 {
     sm_tetmesh view;
     sm__cellref *refs = NULL;
-    size_t nref = 0, cap = 0, found = 0;
-    double extent = 0, cell;
+    size_t nref = 0, cap = 0, found = 0, tests = 0;
+    double *ext = NULL, cell;
     *pairs = 0;
     memset(&view, 0, sizeof view);
     view.p = s->v;
     view.np = s->nv;
     if (s->nt < 2)
         return SM_OK;
-    for (size_t t = 0; t < s->nt; t++)
+    /* cell: twice the median box extent (a few huge triangles must not put all the small
+     * ones into one cell); the pair tests are bounded (SM__SELF_TESTS) */
+    ext = sm_malloc_array(s->nt, sizeof(double));
+    if (!ext)
+        return SM_ENOMEM;
+    for (size_t t = 0; t < s->nt; t++) {
+        double e = 0;
         for (int k = 0; k < 3; k++) {
             double lo = 1e300, hi = -1e300;
             for (int c = 0; c < 3; c++) {
@@ -535,9 +549,13 @@ sm_status sm_mesh_self_crossings(const sm_mesh *s, size_t max_pairs, size_t *pai
                 lo = fmin(lo, v);
                 hi = fmax(hi, v);
             }
-            extent += hi - lo;
+            e = fmax(e, hi - lo);
         }
-    cell = 2.0 * extent / (3.0 * (double)s->nt);
+        ext[t] = e;
+    }
+    qsort(ext, s->nt, sizeof(double), sm__cmp_double);
+    cell = 2.0 * ext[s->nt / 2];
+    sm_free(ext);
     if (!(cell > 0))
         cell = 1.0;
     for (int pass = 0; pass < 2; pass++) {
@@ -554,7 +572,7 @@ sm_status sm_mesh_self_crossings(const sm_mesh *s, size_t max_pairs, size_t *pai
                 lo[k] = (long long)floor(a / cell);
                 hi[k] = (long long)floor(b / cell);
                 if (hi[k] - lo[k] > 16)
-                    hi[k] = lo[k] + 16;
+                    hi[k] = lo[k] + 16; /* a huge triangle: its first cells only */
             }
             for (long long z = lo[2]; z <= hi[2]; z++)
                 for (long long y = lo[1]; y <= hi[1]; y++)
@@ -576,7 +594,7 @@ sm_status sm_mesh_self_crossings(const sm_mesh *s, size_t max_pairs, size_t *pai
         }
     }
     qsort(refs, nref, sizeof *refs, sm__cmp_cellref);
-    for (size_t i = 0; i < nref && found < max_pairs;) {
+    for (size_t i = 0; i < nref && found < max_pairs && tests < SM__SELF_TESTS;) {
         size_t j = i + 1;
         while (j < nref && refs[j].cell == refs[i].cell)
             j++;
@@ -595,7 +613,10 @@ sm_status sm_mesh_self_crossings(const sm_mesh *s, size_t max_pairs, size_t *pai
                 }
                 c0 = ((uint64_t)(cc[0] & 0x1fffff) << 42) | ((uint64_t)(cc[1] & 0x1fffff) << 21) |
                      (uint64_t)(cc[2] & 0x1fffff);
-                if (c0 != refs[i].cell || !sm__faces_cross(&view, A, B))
+                if (c0 != refs[i].cell)
+                    continue;
+                tests++;
+                if (!sm__faces_cross(&view, A, B))
                     continue;
                 if (found == 0)
                     for (int k = 0; k < 3; k++)
@@ -1290,12 +1311,6 @@ static void sm__edges_remove(sm_validator *V, uint32_t r)
 typedef struct sm__k3 {
     uint32_t s[3];
 } sm__k3;
-
-static int sm__cmp_double(const void *x, const void *y)
-{
-    double a = *(const double *)x, b = *(const double *)y;
-    return (a > b) - (a < b);
-}
 
 /* removes repeated entries of w 32-bit words each (w = 2 or 3) from keys[0..n), keeping
  * first occurrences in order; returns the new count, SIZE_MAX when out of memory */

@@ -154,6 +154,26 @@ static void test_segment_meets_triangle(void)
     CHECK_EQ(sm_segment_meets_triangle(a, b, a, b, c), 0); /* in the plane: decided elsewhere */
 }
 
+static sm_mesh *uv_sphere(int nlat, int nlon);
+
+/* Surface self-crossings: none on a closed sphere, some once a pole is pushed through the
+ * opposite side, and none between triangles that only share points. */
+static void test_mesh_self_crossings(void)
+{
+    sm_mesh *m = uv_sphere(8, 12);
+    size_t pairs = 99;
+    double at[3];
+    REQUIRE(sm_mesh_self_crossings(m, 1000, &pairs, at) == SM_OK);
+    CHECK_EQ(pairs, 0);
+    m->v[2] = -1.5; /* the north pole (vertex 0) through the south side */
+    REQUIRE(sm_mesh_self_crossings(m, 1000, &pairs, at) == SM_OK);
+    CHECK(pairs > 0);
+    CHECK(at[2] < 0);
+    REQUIRE(sm_mesh_self_crossings(m, 1, &pairs, at) == SM_OK);
+    CHECK_EQ(pairs, 1);
+    sm_mesh_destroy(m);
+}
+
 static void test_validate_two_tets(void)
 {
     sm_tetmesh *m = NULL;
@@ -455,5 +475,6 @@ static void test_validator_oom(void)
 TEST_MAIN("validate", T(test_orient3d_signs), T(test_orient3d_exact_fallback),
           T(test_orient3d_expansion_matches_gmp),
           T(test_segment_crossing), T(test_segment_meets_triangle), T(test_validate_two_tets),
+          T(test_mesh_self_crossings),
           T(test_validate_folded_edge), T(test_makevalid_octahedron),
           T(test_validator_incremental), T(test_validator_oom))
