@@ -15,8 +15,10 @@
 #include "makevalid.h"
 #include "alloc.h"
 #include "cone.h"
+#include "predicates.h"
 #include "vec3.h"
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define SM__MV_SHRINK 16      /* shrink rounds (x 0.9) before the thin fallback */
@@ -298,6 +300,234 @@ static sm_status sm__slots_build(const sm_mesh *m, const sm_extrusion *e,
     return SM_OK;
 }
 
+/* Smallest dihedral angle of the tets around points pts[0..n) of tm (CSR ptoff/ptet), or -1
+ * if one of them is not positive (exact) or flat. */
+static double sm__local_quality(const sm_tetmesh *tm, const size_t *ptoff, const uint32_t *ptet,
+                                const uint32_t *pts, int n)
+{
+    double q = 180.0;
+    for (int i = 0; i < n; i++)
+        for (size_t j = ptoff[pts[i]]; j < ptoff[pts[i] + 1]; j++) {
+            const uint32_t *tv = tm->tet + 4 * (size_t)ptet[j];
+            const double *x[4];
+            for (int k = 0; k < 4; k++)
+                x[k] = tm->p + 3 * (size_t)tv[k];
+            if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
+                sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
+                return -1;
+            q = fmin(q, sm_tet_min_dihedral(x[0], x[1], x[2], x[3]));
+        }
+    return q;
+}
+
+/* Quality by moving inner points (after the shell is valid): a vertex whose tets have a
+ * dihedral angle below SM__RELOC_BELOW degrees, whose layer points are its own (not welded),
+ * tries its end point pulled half way toward the mean end point of its neighbours (an inner
+ * surface with fewer needles and twists), turned toward it at the same length (and half of
+ * that turn), and shortened along its own direction (x 0.85); it takes the candidate that
+ * raises the smallest angle of its points' tets most, by at least SM__RELOC_GAIN degrees
+ * (SM__RELOC_SHORTEN_GAIN for the shortened one), every one of them positive. Measured: the
+ * bunny's tets below 1 degree 3.0 -> 2.5 %, fill -0.1 points; letting it shorten freely
+ * (x 0.85, x 0.7 at the same gain) gives 1.2 % for 2 points of fill, which is not the
+ * trade this shell is for. No two neighbours move in one
+ * pass; the moved shell is validated (incremental), the moves at failing elements revert.
+ * Positions change in tm (connectivity stays) and in e (lengths and directions). */
+#define SM__RELOC_BELOW 10.0
+#define SM__RELOC_GAIN 1.0
+#define SM__RELOC_SHORTEN_GAIN 3.0 /* the shortened candidate costs fill: a larger gain */
+#define SM__RELOC_PASSES 3
+static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
+                              sm_tetmesh *tm, const uint32_t *lp, const size_t *voff,
+                              const uint32_t *vadj, sm__slots *S, sm_validator *val,
+                              unsigned char *bad, size_t *moved_out)
+{
+    const size_t nv = m->nv, L = (size_t)o->layers, nl = (L + 1) * nv;
+    size_t *ptoff = sm_calloc_array(tm->np + 1, sizeof(size_t)), moved_total = 0;
+    uint32_t *ptet = sm_malloc_array(tm->ntet ? 4 * tm->ntet : 1, sizeof(uint32_t));
+    uint32_t *owners = sm_calloc_array(tm->np ? tm->np : 1, sizeof(uint32_t));
+    unsigned char *mark = sm_malloc_array(nv ? nv : 1, 1), *moved = sm_malloc_array(nv ? nv : 1, 1);
+    double *old = sm_malloc_array(nv ? nv : 1, 4 * sizeof(double)); /* len, dir */
+    double s[65];
+    sm_status st = SM_OK;
+    if (!ptoff || !ptet || !owners || !mark || !moved || !old) {
+        st = SM_ENOMEM;
+        goto out;
+    }
+    sm_shell_layer_fractions(o->layers, o->spacing, o->ratio, s);
+    for (size_t t = 0; t < tm->ntet; t++)
+        for (int k = 0; k < 4; k++)
+            ptoff[tm->tet[4 * t + (size_t)k] + 1]++;
+    for (size_t q = 0; q < tm->np; q++)
+        ptoff[q + 1] += ptoff[q];
+    {
+        size_t *at = sm_malloc_array(tm->np ? tm->np : 1, sizeof(size_t));
+        if (!at) {
+            st = SM_ENOMEM;
+            goto out;
+        }
+        memcpy(at, ptoff, tm->np * sizeof(size_t));
+        for (size_t t = 0; t < tm->ntet; t++)
+            for (int k = 0; k < 4; k++)
+                ptet[at[tm->tet[4 * t + (size_t)k]]++] = (uint32_t)t;
+        sm_free(at);
+    }
+    for (size_t l = nv; l < nl; l++)
+        if (lp[l] != UINT32_MAX)
+            owners[lp[l]]++;
+    for (int pass = 0; pass < SM__RELOC_PASSES; pass++) {
+        size_t nmoved = 0;
+        memset(mark, 0, nv);
+        memset(moved, 0, nv);
+        for (size_t v = 0; v < nv; v++) {
+            uint32_t pts[64];
+            size_t lv = o->vlayers ? o->vlayers[v] : L;
+            int np = 0, own = 1;
+            double q0, best, cand[4][3], qend[3], mean[3] = {0, 0, 0}, bestp[3];
+            size_t nn = 0;
+            if (mark[v] || !(e->len[v] > 0) || lv > 64)
+                continue;
+            for (size_t l = 1; l <= lv; l++) {
+                uint32_t pt = lp[l * nv + v];
+                if (pt == UINT32_MAX || pt < nv || owners[pt] != (o->vlayers && l == lv ? 1 + L - lv : 1))
+                    own = 0;
+                else
+                    pts[np++] = pt;
+            }
+            if (!own || np == 0)
+                continue;
+            q0 = sm__local_quality(tm, ptoff, ptet, pts, np);
+            if (!(q0 >= 0 && q0 < SM__RELOC_BELOW))
+                continue;
+            for (int k = 0; k < 3; k++)
+                qend[k] = m->v[3 * v + (size_t)k] + e->len[v] * e->dir[3 * v + (size_t)k];
+            for (size_t j = voff[v]; j < voff[v + 1]; j++) {
+                uint32_t u = vadj[j];
+                for (int k = 0; k < 3; k++)
+                    mean[k] += m->v[3 * (size_t)u + (size_t)k] + e->len[u] * e->dir[3 * (size_t)u + (size_t)k];
+                nn++;
+            }
+            {
+                /* candidates: the end half way to the neighbours' mean end, the end turned
+                 * toward that (same length), half of that turn, and the end shortened
+                 * (x 0.85: thinner, so it needs a larger gain) */
+                double d[3], l2, x[3];
+                memcpy(x, m->v + 3 * v, sizeof x);
+                for (int k = 0; k < 3; k++) {
+                    mean[k] = nn ? mean[k] / (double)nn : qend[k];
+                    cand[0][k] = 0.5 * (qend[k] + mean[k]);
+                    d[k] = cand[0][k] - x[k];
+                    cand[3][k] = x[k] + 0.85 * (qend[k] - x[k]);
+                }
+                l2 = sm_norm3(d);
+                for (int k = 0; k < 3; k++) {
+                    cand[1][k] = l2 > 0 ? x[k] + e->len[v] * d[k] / l2 : qend[k];
+                    cand[2][k] = 0.5 * (cand[1][k] + qend[k]);
+                }
+            }
+            best = q0;
+            for (int c = 0; c < 4; c++) {
+                double q;
+                for (int i = 0; i < np; i++) {
+                    size_t l = (size_t)i + 1;
+                    double f = o->vlayers ? (l >= lv ? 1.0 : (double)l / (double)lv) : s[l];
+                    for (int k = 0; k < 3; k++)
+                        tm->p[3 * (size_t)pts[i] + (size_t)k] =
+                            m->v[3 * v + (size_t)k] + f * (cand[c][k] - m->v[3 * v + (size_t)k]);
+                }
+                q = sm__local_quality(tm, ptoff, ptet, pts, np);
+                if (q > best + (c == 3 ? SM__RELOC_SHORTEN_GAIN : SM__RELOC_GAIN)) {
+                    best = q;
+                    memcpy(bestp, cand[c], sizeof bestp);
+                }
+            }
+            if (best > q0) {
+                double d[3], len;
+                for (int k = 0; k < 3; k++)
+                    d[k] = bestp[k] - m->v[3 * v + (size_t)k];
+                len = sm_norm3(d);
+                old[4 * v] = e->len[v];
+                memcpy(old + 4 * v + 1, e->dir + 3 * v, 3 * sizeof(double));
+                e->len[v] = len;
+                for (int k = 0; k < 3; k++)
+                    e->dir[3 * v + (size_t)k] = d[k] / len;
+                moved[v] = 1;
+                nmoved++;
+                mark[v] = 1;
+                for (size_t j = voff[v]; j < voff[v + 1]; j++)
+                    mark[vadj[j]] = 1;
+            }
+            /* the points at the chosen (or the old) end */
+            for (int i = 0; i < np; i++) {
+                size_t l = (size_t)i + 1;
+                double f = o->vlayers ? (l >= lv ? 1.0 : (double)l / (double)lv) : s[l];
+                for (int k = 0; k < 3; k++)
+                    tm->p[3 * (size_t)pts[i] + (size_t)k] =
+                        m->v[3 * v + (size_t)k] + f * e->len[v] * e->dir[3 * v + (size_t)k];
+            }
+        }
+        if (!nmoved)
+            break;
+        /* validate the moved shell; moves at failing elements revert, then check again */
+        for (int tries = 0; tries < 4; tries++) {
+            sm_validate_result vr;
+            size_t reverted = 0;
+            for (size_t q = 0; q < tm->np; q++)
+                if (S->lab_of[q] != UINT32_MAX)
+                    memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
+            memset(bad, 0, nl);
+            st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+            if (st != SM_OK)
+                goto out;
+            if (vr.crossing_pairs == 0 && vr.inverted_tets == 0 && vr.flat_tets == 0 &&
+                vr.wrapped_components == 0 && vr.folded_edges == 0 && vr.folded_points == 0)
+                break;
+            for (size_t v = 0; v < nv; v++) {
+                int hit = tries == 3; /* the last try reverts every move */
+                size_t lv = o->vlayers ? o->vlayers[v] : L;
+                if (!moved[v])
+                    continue;
+                for (size_t l = 1; l <= lv && !hit; l++) {
+                    uint32_t pt = lp[l * nv + v];
+                    hit = pt != UINT32_MAX && S->lab_of[pt] != UINT32_MAX && bad[S->lab_of[pt]];
+                }
+                for (size_t j = voff[v]; j < voff[v + 1] && !hit; j++) {
+                    uint32_t pt = lp[nv + vadj[j]];
+                    hit = pt != UINT32_MAX && pt >= nv && S->lab_of[pt] != UINT32_MAX &&
+                          bad[S->lab_of[pt]];
+                }
+                if (!hit)
+                    continue;
+                e->len[v] = old[4 * v];
+                memcpy(e->dir + 3 * v, old + 4 * v + 1, 3 * sizeof(double));
+                for (size_t l = 1; l <= lv; l++) {
+                    uint32_t pt = lp[l * nv + v];
+                    double f = o->vlayers ? (l >= lv ? 1.0 : (double)l / (double)lv) : s[l];
+                    for (int k = 0; k < 3; k++)
+                        tm->p[3 * (size_t)pt + (size_t)k] =
+                            m->v[3 * v + (size_t)k] + f * e->len[v] * e->dir[3 * v + (size_t)k];
+                }
+                moved[v] = 0;
+                reverted++;
+                nmoved--;
+            }
+            if (!reverted && tries < 3) {
+                /* nothing moved is near the failure (not expected): revert all next */
+                continue;
+            }
+        }
+        moved_total += nmoved;
+    }
+    *moved_out = moved_total;
+out:
+    sm_free(ptoff);
+    sm_free(ptet);
+    sm_free(owners);
+    sm_free(mark);
+    sm_free(moved);
+    sm_free(old);
+    return st;
+}
+
 sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
                                int repair, const sm_progress *p, sm_tetmesh **out,
                                sm_shell_stats *sst, sm_makevalid_stats *vst, sm_report *r)
@@ -535,6 +765,16 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         vst->final_crossings = 0;
         vst->final_inverted = 0;
         vst->valid = 1;
+    }
+    if (repair && vst->valid && m->nt) {
+        /* quality: inner points moved where their tets are poor (sm__relocate) */
+        size_t moved = 0;
+        st = sm__slots_build(m, e, o, tm, best_lp, &S);
+        if (st == SM_OK)
+            st = sm__relocate(m, e, o, tm, best_lp, voff, vadj, &S, val, bad, &moved);
+        if (st != SM_OK)
+            goto done;
+        vst->relocated = moved;
     }
     if (repair && vst->valid && m->nt) {
         /* quality: free side diagonals (sm_shell_improve_order), then the exact checks once

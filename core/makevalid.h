@@ -26,6 +26,7 @@ typedef struct sm_makevalid_stats {
     size_t lifted;              /* zero-length vertices given a length (so triangles keep tets) */
     size_t stuck_triangles;     /* triangles none of whose corners can move (no tet possible) */
     size_t first_stuck;
+    size_t relocated;               /* vertices whose end point moved for quality (kept) */
     size_t converge_welds;          /* inner points welded in all (kept shell, converging) */
     size_t diagonal_flips;          /* side diagonals changed for quality (kept) */
     size_t diagonal_flips_rejected; /* flips found but dropped: the re-split shell failed */
