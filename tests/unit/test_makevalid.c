@@ -358,6 +358,87 @@ static void test_self_intersecting_fails(void)
     sm_mesh_destroy(s);
 }
 
+/* A lens so thin at its rim (caps z = +-t (1 - r^2), t = 1e-4) that the rim vertices' inward
+ * cones are (nearly) empty: the top and bottom triangles there face almost opposite ways.
+ * They stay on the surface (pinned), their prisms become pyramids and tets, every triangle
+ * keeps its tet and the shell is valid. */
+static void test_empty_cone_rim(void)
+{
+    const int nr = 6, ns = 24; /* rings per cap (excluding the pole), segments */
+    const double t = 1e-4;
+    size_t nv = 2 + (size_t)(2 * (nr - 1) + 1) * (size_t)ns, nt = 4 * (size_t)ns * (size_t)nr - 2 * (size_t)ns, k = 0;
+    sm_mesh *s = NULL;
+    sm_extrusion *e = NULL;
+    sm_tetmesh *tm = NULL;
+    sm_makevalid_stats vs;
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL};
+    double *n;
+    REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
+    /* vertex 0: top pole, 1: bottom pole; ring i (1..nr-1) of the top, then the rim (shared),
+     * then ring i of the bottom */
+#define TOP(i, j) ((uint32_t)(2 + (size_t)((i) - 1) * (size_t)ns + (size_t)(((j) + ns) % ns)))
+#define RIM(j) ((uint32_t)(2 + (size_t)(nr - 1) * (size_t)ns + (size_t)(((j) + ns) % ns)))
+#define BOT(i, j) ((uint32_t)(2 + (size_t)nr * (size_t)ns + (size_t)((i) - 1) * (size_t)ns + (size_t)(((j) + ns) % ns)))
+    s->v[2] = t;
+    s->v[5] = -t;
+    for (int i = 1; i <= nr; i++)
+        for (int j = 0; j < ns; j++) {
+            double r = (double)i / nr, a = 2 * M_PI * j / ns;
+            double *x = s->v + 3 * (size_t)(i < nr ? TOP(i, j) : RIM(j));
+            x[0] = r * cos(a);
+            x[1] = r * sin(a);
+            x[2] = t * (1 - r * r);
+            if (i < nr) {
+                double *y = s->v + 3 * (size_t)BOT(i, j);
+                y[0] = x[0];
+                y[1] = x[1];
+                y[2] = -x[2];
+            }
+        }
+    for (int j = 0; j < ns; j++) {
+        uint32_t *f = s->t + 3 * k++;
+        f[0] = 0; f[1] = TOP(1, j); f[2] = TOP(1, j + 1);
+        f = s->t + 3 * k++;
+        f[0] = 1; f[1] = BOT(1, j + 1); f[2] = BOT(1, j);
+    }
+    for (int i = 1; i < nr; i++)
+        for (int j = 0; j < ns; j++) {
+            uint32_t a0 = TOP(i, j), a1 = TOP(i, j + 1);
+            uint32_t b0 = i + 1 < nr ? TOP(i + 1, j) : RIM(j), b1 = i + 1 < nr ? TOP(i + 1, j + 1) : RIM(j + 1);
+            uint32_t c0 = BOT(i, j), c1 = BOT(i, j + 1);
+            uint32_t d0 = i + 1 < nr ? BOT(i + 1, j) : RIM(j), d1 = i + 1 < nr ? BOT(i + 1, j + 1) : RIM(j + 1);
+            uint32_t *f = s->t + 3 * k++;
+            f[0] = a0; f[1] = b0; f[2] = b1;
+            f = s->t + 3 * k++;
+            f[0] = a0; f[1] = b1; f[2] = a1;
+            f = s->t + 3 * k++;
+            f[0] = c0; f[1] = d1; f[2] = d0;
+            f = s->t + 3 * k++;
+            f[0] = c0; f[1] = c1; f[2] = d1;
+        }
+#undef TOP
+#undef RIM
+#undef BOT
+    REQUIRE(k == nt);
+    REQUIRE(sm_mesh_volume(s) > 0);
+    n = sm_malloc_array(nv, 3 * sizeof(double));
+    REQUIRE(n);
+    inward_normals(s, n);
+    REQUIRE(sm_extrusion_create(nv, &e) == SM_OK);
+    memcpy(e->dir, n, 3 * nv * sizeof(double));
+    for (size_t v = 0; v < nv; v++)
+        e->len[v] = 0.3; /* far through the lens */
+    REQUIRE(sm_shell_build_valid(s, e, &o, 1, NULL, &tm, NULL, &vs, NULL) == SM_OK);
+    CHECK_EQ(vs.valid, 1);
+    CHECK(vs.pinned >= (size_t)ns); /* the rim */
+    CHECK_EQ(vs.stuck_triangles, 0);
+    CHECK_EQ(check_invariant(s, tm), 0);
+    sm_tetmesh_destroy(tm);
+    sm_extrusion_destroy(e);
+    sm_free(n);
+    sm_mesh_destroy(s);
+}
+
 static sm_result *run_pipeline(const char *name, int layers, double converge)
 {
     sm_mesh *s = load(name);
@@ -419,4 +500,5 @@ TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
           {"prism_order_keeps_triangle", test_prism_order_keeps_triangle},
           {"self_intersecting_fails", test_self_intersecting_fails},
-          {"converging_welds", test_converging_welds}, {"layers_auto", test_layers_auto})
+          {"converging_welds", test_converging_welds}, {"layers_auto", test_layers_auto},
+          {"empty_cone_rim", test_empty_cone_rim})
