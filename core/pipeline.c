@@ -369,6 +369,7 @@ static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts
             m2.redirected += mv->redirected;
             m2.pinned += mv->pinned;
             m2.lifted += mv->lifted;
+            m2.relocated += mv->relocated;
             *mv = m2;
             *sst = s2;
         } else {
@@ -673,6 +674,7 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     res->diag.pinned = mv.pinned;
     res->diag.lifted = mv.lifted;
     res->diag.diagonal_flips = mv.diagonal_flips;
+    res->diag.relocated = mv.relocated;
     res->diag.diagonal_flips_rejected = mv.diagonal_flips_rejected;
     res->diag.raw_tet_volume = mv.raw_volume;
     res->diag.noverlap_sites = mv.nsites;
