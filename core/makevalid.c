@@ -327,9 +327,9 @@ static double sm__local_quality(const sm_tetmesh *tm, const size_t *ptoff, const
  * that turn), and shortened along its own direction (x 0.85); it takes the candidate that
  * raises the smallest angle of its points' tets most, by at least SM__RELOC_GAIN degrees
  * (SM__RELOC_SHORTEN_GAIN for the shortened one), every one of them positive. Measured: the
- * bunny's tets below 1 degree 3.0 -> 2.5 %, fill -0.1 points; letting it shorten freely
- * (x 0.85, x 0.7 at the same gain) gives 1.2 % for 2 points of fill, which is not the
- * trade this shell is for. No two neighbours move in one
+ * bunny's tets below 1 degree (force, one layer) 3.0 -> 2.5 % for 0.1 points of fill, but
+ * sdf 90.0 -> 88.7 % and aof 95.0 -> 94.0 % of fill: so it runs only when asked (opts
+ * relocate: layers auto, where it takes the bunny from 0.46 to 0.1 % below 1 degree). No two neighbours move in one
  * pass; the moved shell is validated (incremental), the moves at failing elements revert.
  * Positions change in tm (connectivity stays) and in e (lengths and directions). */
 #define SM__RELOC_BELOW 10.0
@@ -766,7 +766,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         vst->final_inverted = 0;
         vst->valid = 1;
     }
-    if (repair && vst->valid && m->nt) {
+    if (repair && vst->valid && m->nt && o->relocate) {
         /* quality: inner points moved where their tets are poor (sm__relocate) */
         size_t moved = 0;
         st = sm__slots_build(m, e, o, tm, best_lp, &S);

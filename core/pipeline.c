@@ -351,6 +351,7 @@ static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts
         memset(&s2, 0, sizeof s2);
         o2.layers = lmax;
         o2.vlayers = vl;
+        o2.relocate = 1; /* the quality mode: poor tets' inner points move too */
         st = sm_shell_build_valid(m, ex, &o2, repair, pr, &t2, &s2, &m2, r);
         if (st != SM_OK)
             goto out;
@@ -631,6 +632,7 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     sho.vlayers = NULL;
     sho.weld_converge = p->weld_converge;
     sho.weld_block = NULL;
+    sho.relocate = 0;
     len_method = sm_malloc_array(ex->nv, sizeof(double));
     if (!len_method) {
         st = SM_ENOMEM;

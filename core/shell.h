@@ -22,6 +22,8 @@ typedef struct sm_shell_opts {
                               traces, whose prisms would be slivers with tiny tops, become
                               pyramids and tets; 0 = only weld_tol */
     const unsigned char *weld_block; /* NULL, or per label: 1 = only weld_tol welds it */
+    int relocate;          /* 1: sm_shell_build_valid moves inner points for quality (a
+                              little fill for fewer slivers; used by layers auto) */
 } sm_shell_opts;
 
 typedef struct sm_shell_stats {
