@@ -29,8 +29,9 @@
 #ifndef SM__MV_GROW
 #define SM__MV_GROW 12         /* bisection steps of the growth phase */
 #endif
-#define SM__MV_PRECISION 2e-2 /* growth stops within 2 % of the shortest failing length:
-                                  a third fewer rounds than at 0.1 %, 0.2 points of fill */
+#define SM__MV_PRECISION 1e-2 /* growth stops within 1 % of the shortest failing length:
+                                  a quarter fewer rounds than at 0.1 % for at most 0.5
+                                  points of fill (2 % cost the tube 1.2 points) */
 #define SM__MV_RINGS 2         /* rings searched for a tried vertex behind a failure */
 #define SM__MV_MAX_ROUNDS 160 /* hard bound on build/validate rounds */
 
