@@ -97,30 +97,8 @@ sm_status sm_extrude_sdf(const sm_mesh *m, const sm_grid *g, const sm_extrude_op
     }
     sm_mesh_vertex_normals(m, vn);
     /* unit outward face normals and the vertex -> triangle incidence lists */
-    for (size_t t = 0; t < m->nt; t++) {
-        const double *a = m->v + 3 * (size_t)m->t[3 * t], *b = m->v + 3 * (size_t)m->t[3 * t + 1],
-                     *c = m->v + 3 * (size_t)m->t[3 * t + 2];
-        double u[3], w[3], *n = fn + 3 * t, len;
-        for (int k = 0; k < 3; k++) {
-            u[k] = b[k] - a[k];
-            w[k] = c[k] - a[k];
-        }
-        n[0] = u[1] * w[2] - u[2] * w[1];
-        n[1] = u[2] * w[0] - u[0] * w[2];
-        n[2] = u[0] * w[1] - u[1] * w[0];
-        len = sm__norm(n);
-        for (int k = 0; k < 3; k++)
-            n[k] = len > 0 ? n[k] / len : 0.0;
-        for (int k = 0; k < 3; k++)
-            vt_off[m->t[3 * t + (size_t)k] + 1]++;
-    }
-    for (size_t i = 0; i < m->nv; i++)
-        vt_off[i + 1] += vt_off[i];
-    for (size_t t = 0; t < m->nt; t++)
-        for (int k = 0; k < 3; k++) {
-            uint32_t v = m->t[3 * t + (size_t)k];
-            vt[vt_off[v] + cnt[v]++] = (uint32_t)t;
-        }
+    sm_mesh_face_normals(m, fn);
+    sm_mesh_vertex_triangles(m, vt_off, vt);
 
     sm_progress_update(p, "extrude", 0.0);
 #pragma omp parallel for schedule(dynamic, 64) reduction(+ : replaced)

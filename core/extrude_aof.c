@@ -44,7 +44,6 @@ static double dist3(const double a[3], const double b[3])
 sm_status sm__aof_ctx_init(sm__aof_ctx *c, const sm_mesh *m, const sm_grid *g,
                            const sm_grid *f, const sm_aof_opts *o)
 {
-    size_t *cnt = NULL;
     memset(c, 0, sizeof *c);
     c->m = m;
     c->g = g;
@@ -56,39 +55,13 @@ sm_status sm__aof_ctx_init(sm__aof_ctx *c, const sm_mesh *m, const sm_grid *g,
     c->fn = sm_malloc_array(m->nt, 3 * sizeof(double));
     c->vt_off = sm_calloc_array(m->nv + 1, sizeof(size_t));
     c->vt = sm_malloc_array(m->nt, 3 * sizeof(uint32_t));
-    cnt = sm_calloc_array(m->nv, sizeof(size_t));
-    if (!c->vn || !c->fn || !c->vt_off || !c->vt || !cnt) {
-        sm_free(cnt);
+    if (!c->vn || !c->fn || !c->vt_off || !c->vt) {
         sm__aof_ctx_free(c);
         return SM_ENOMEM;
     }
     sm_mesh_vertex_normals(m, c->vn);
-    for (size_t t = 0; t < m->nt; t++) {
-        const uint32_t *ti = m->t + 3 * t;
-        const double *a = m->v + 3 * (size_t)ti[0], *b = m->v + 3 * (size_t)ti[1],
-                     *d = m->v + 3 * (size_t)ti[2];
-        double u[3], w[3], *n = c->fn + 3 * t, len;
-        for (int k = 0; k < 3; k++) {
-            u[k] = b[k] - a[k];
-            w[k] = d[k] - a[k];
-        }
-        n[0] = u[1] * w[2] - u[2] * w[1];
-        n[1] = u[2] * w[0] - u[0] * w[2];
-        n[2] = u[0] * w[1] - u[1] * w[0];
-        len = sm_norm3(n);
-        for (int k = 0; k < 3; k++)
-            n[k] = len > 0 ? n[k] / len : 0.0;
-        for (int k = 0; k < 3; k++)
-            c->vt_off[ti[k] + 1]++;
-    }
-    for (size_t i = 0; i < m->nv; i++)
-        c->vt_off[i + 1] += c->vt_off[i];
-    for (size_t t = 0; t < m->nt; t++)
-        for (int k = 0; k < 3; k++) {
-            uint32_t v = m->t[3 * t + (size_t)k];
-            c->vt[c->vt_off[v] + cnt[v]++] = (uint32_t)t;
-        }
-    sm_free(cnt);
+    sm_mesh_face_normals(m, c->fn);
+    sm_mesh_vertex_triangles(m, c->vt_off, c->vt);
     return SM_OK;
 }
 

@@ -35,6 +35,28 @@
 #define SM__MV_RINGS 2         /* rings searched for a tried vertex behind a failure */
 #define SM__MV_MAX_ROUNDS 160 /* hard bound on build/validate rounds */
 
+/* 1 if the validator found nothing: the shell is valid. */
+static int sm__passed(const sm_validate_result *vr)
+{
+    return vr->crossing_pairs == 0 && vr->inverted_tets == 0 && vr->flat_tets == 0 &&
+           vr->wrapped_components == 0 && vr->folded_edges == 0 && vr->folded_points == 0;
+}
+
+/* normalize(dir + t d) into x and its margin over the k inward normals nb (-1 if zero). */
+static double sm__turned(const double dir[3], const double d[3], double t, const double *nb,
+                         size_t k, double x[3])
+{
+    double n;
+    for (int c = 0; c < 3; c++)
+        x[c] = dir[c] + t * d[c];
+    n = sm_norm3(x);
+    if (!(n > 0))
+        return -1;
+    for (int c = 0; c < 3; c++)
+        x[c] /= n;
+    return sm_cone_margin(nb, k, x);
+}
+
 /* Directions and lengths from which a valid shell exists. Every vertex gets a direction
  * strictly inside its inward cone: the method's own if its margin is at least a quarter of
  * the best one, else the max-margin direction (sm_cone_direction). A vertex whose cone is
@@ -48,7 +70,7 @@ static sm_status sm__prepare(const sm_mesh *m, sm_extrusion *e, const size_t *vo
                              sm_makevalid_stats *vst)
 {
     const size_t nv = m->nv;
-    size_t *toff = sm_calloc_array(nv + 1, sizeof(size_t)), *at = NULL;
+    size_t *toff = sm_malloc_array(nv + 1, sizeof(size_t));
     uint32_t *vt = sm_malloc_array(m->nt ? 3 * m->nt : 1, sizeof(uint32_t));
     double *fn = sm_malloc_array(m->nt ? m->nt : 1, 3 * sizeof(double));
     double *nbuf = NULL;
@@ -58,39 +80,25 @@ static sm_status sm__prepare(const sm_mesh *m, sm_extrusion *e, const size_t *vo
         st = SM_ENOMEM;
         goto done;
     }
-    for (size_t t = 0; t < m->nt; t++) {
-        const uint32_t *tv = m->t + 3 * t;
-        double a[3], b[3], c[3], len;
-        sm_sub3(m->v + 3 * (size_t)tv[1], m->v + 3 * (size_t)tv[0], a);
-        sm_sub3(m->v + 3 * (size_t)tv[2], m->v + 3 * (size_t)tv[0], b);
-        sm_cross3(a, b, c);
-        len = sm_norm3(c);
-        for (int k = 0; k < 3; k++)
-            fn[3 * t + (size_t)k] = len > 0 ? -c[k] / len : 0.0; /* inward unit normal */
-        for (int k = 0; k < 3; k++)
-            toff[tv[k] + 1]++;
-    }
-    for (size_t v = 0; v < nv; v++) {
-        maxdeg = toff[v + 1] > maxdeg ? toff[v + 1] : maxdeg;
-        toff[v + 1] += toff[v];
-    }
-    at = sm_malloc_array(nv ? nv : 1, sizeof(size_t));
+    sm_mesh_face_normals(m, fn);
+    sm_mesh_vertex_triangles(m, toff, vt);
+    for (size_t v = 0; v < nv; v++)
+        maxdeg = toff[v + 1] - toff[v] > maxdeg ? toff[v + 1] - toff[v] : maxdeg;
     nbuf = sm_malloc_array(maxdeg ? maxdeg : 1, 3 * sizeof(double));
-    if (!at || !nbuf) {
+    if (!nbuf) {
         st = SM_ENOMEM;
         goto done;
     }
-    memcpy(at, toff, nv * sizeof(size_t));
-    for (size_t t = 0; t < m->nt; t++)
-        for (int k = 0; k < 3; k++)
-            vt[at[m->t[3 * t + (size_t)k]]++] = (uint32_t)t;
     for (size_t v = 0; v < nv; v++) {
         size_t k = 0;
         double d[3], best, own, emin = INFINITY, *dir = e->dir + 3 * v;
         for (size_t j = toff[v]; j < toff[v + 1]; j++) {
             const double *n = fn + 3 * (size_t)vt[j];
-            if (n[0] != 0 || n[1] != 0 || n[2] != 0)
-                memcpy(nbuf + 3 * k++, n, 3 * sizeof(double));
+            if (n[0] != 0 || n[1] != 0 || n[2] != 0) {
+                for (int c = 0; c < 3; c++)
+                    nbuf[3 * k + (size_t)c] = -n[c]; /* inward */
+                k++;
+            }
         }
         for (size_t j = voff[v]; j < voff[v + 1]; j++) {
             double u[3];
@@ -110,41 +118,20 @@ static sm_status sm__prepare(const sm_mesh *m, sm_extrusion *e, const size_t *vo
                  * dir + t d for the smallest such t (bisection), so that the end point
                  * moves as little as the cone allows */
                 double lo = 0, hi = 1, x[3];
-                while (hi < 1e6) {
-                    for (int c = 0; c < 3; c++)
-                        x[c] = dir[c] + hi * d[c];
-                    if (sm_norm3(x) > 0) {
-                        double n = sm_norm3(x);
-                        for (int c = 0; c < 3; c++)
-                            x[c] /= n;
-                        if (sm_cone_margin(nbuf, k, x) >= 0.25 * best)
-                            break;
-                    }
+                const double want = 0.25 * best;
+                while (hi < 1e6 && sm__turned(dir, d, hi, nbuf, k, x) < want) {
                     lo = hi;
                     hi *= 4;
                 }
                 for (int it = 0; it < 40 && hi < 1e6; it++) {
-                    double mid = 0.5 * (lo + hi), n;
-                    for (int c = 0; c < 3; c++)
-                        x[c] = dir[c] + mid * d[c];
-                    n = sm_norm3(x);
-                    if (n > 0) {
-                        for (int c = 0; c < 3; c++)
-                            x[c] /= n;
-                    }
-                    if (n > 0 && sm_cone_margin(nbuf, k, x) >= 0.25 * best)
+                    double mid = 0.5 * (lo + hi);
+                    if (sm__turned(dir, d, mid, nbuf, k, x) >= want)
                         hi = mid;
                     else
                         lo = mid;
                 }
-                if (hi < 1e6) {
-                    double n;
-                    for (int c = 0; c < 3; c++)
-                        x[c] = dir[c] + hi * d[c];
-                    n = sm_norm3(x);
-                    for (int c = 0; c < 3; c++)
-                        d[c] = x[c] / n;
-                }
+                if (hi < 1e6)
+                    sm__turned(dir, d, hi, nbuf, k, d);
                 own = sm_cone_margin(nbuf, k, d);
                 memcpy(dir, d, sizeof d);
                 vst->redirected++;
@@ -181,7 +168,6 @@ static sm_status sm__prepare(const sm_mesh *m, sm_extrusion *e, const size_t *vo
     }
 done:
     sm_free(toff);
-    sm_free(at);
     sm_free(vt);
     sm_free(fn);
     sm_free(nbuf);
@@ -430,7 +416,7 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
                 double q;
                 for (int i = 0; i < np; i++) {
                     size_t l = (size_t)i + 1;
-                    double f = o->vlayers ? (l >= lv ? 1.0 : (double)l / (double)lv) : s[l];
+                    double f = sm_shell_frac(o, s, l, v);
                     for (int k = 0; k < 3; k++)
                         tm->p[3 * (size_t)pts[i] + (size_t)k] =
                             m->v[3 * v + (size_t)k] + f * (cand[c][k] - m->v[3 * v + (size_t)k]);
@@ -460,7 +446,7 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
             /* the points at the chosen (or the old) end */
             for (int i = 0; i < np; i++) {
                 size_t l = (size_t)i + 1;
-                double f = o->vlayers ? (l >= lv ? 1.0 : (double)l / (double)lv) : s[l];
+                double f = sm_shell_frac(o, s, l, v);
                 for (int k = 0; k < 3; k++)
                     tm->p[3 * (size_t)pts[i] + (size_t)k] =
                         m->v[3 * v + (size_t)k] + f * e->len[v] * e->dir[3 * v + (size_t)k];
@@ -479,8 +465,7 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
             st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
             if (st != SM_OK)
                 goto out;
-            if (vr.crossing_pairs == 0 && vr.inverted_tets == 0 && vr.flat_tets == 0 &&
-                vr.wrapped_components == 0 && vr.folded_edges == 0 && vr.folded_points == 0)
+            if (sm__passed(&vr))
                 break;
             for (size_t v = 0; v < nv; v++) {
                 int hit = tries == 3; /* the last try reverts every move */
@@ -502,7 +487,7 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
                 memcpy(e->dir + 3 * v, old + 4 * v + 1, 3 * sizeof(double));
                 for (size_t l = 1; l <= lv; l++) {
                     uint32_t pt = lp[l * nv + v];
-                    double f = o->vlayers ? (l >= lv ? 1.0 : (double)l / (double)lv) : s[l];
+                    double f = sm_shell_frac(o, s, l, v);
                     for (int k = 0; k < 3; k++)
                         tm->p[3 * (size_t)pt + (size_t)k] =
                             m->v[3 * v + (size_t)k] + f * e->len[v] * e->dir[3 * v + (size_t)k];
@@ -634,8 +619,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 pairs[k] = S.comp_of[pairs[k]];
         }
         vst->rounds = round + 1;
-        valid = vr.crossing_pairs == 0 && vr.inverted_tets == 0 && vr.flat_tets == 0 &&
-                vr.wrapped_components == 0 && vr.folded_edges == 0 && vr.folded_points == 0;
+        valid = sm__passed(&vr);
         if (round == 0) {
             vst->nsites = vr.crossing_pairs < SM_DIAG_MAX_OVERLAPS ? vr.crossing_pairs
                                                                    : SM_DIAG_MAX_OVERLAPS;
@@ -795,10 +779,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         o2.order = ord;
         if (flips) {
             sm_tetmesh *t2 = NULL;
-            sm_shell_stats tmp;
             int ok;
-            memset(&tmp, 0, sizeof tmp);
-            (void)tmp;
             memcpy(label_point, best_lp, nl * sizeof(uint32_t));
             st = sm_shell_resplit(m, &o2, tm, label_point, &t2);
             if (st == SM_OK)
@@ -811,8 +792,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 sm_tetmesh_destroy(t2);
                 goto done;
             }
-            ok = vr.crossing_pairs == 0 && vr.inverted_tets == 0 && vr.flat_tets == 0 &&
-                 vr.wrapped_components == 0 && vr.folded_edges == 0 && vr.folded_points == 0;
+            ok = sm__passed(&vr);
             vst->rounds++;
             if (ok) {
                 sm_tetmesh_destroy(tm);

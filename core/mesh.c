@@ -1,6 +1,7 @@
 /* shellmesh: surface and tet mesh containers and basic measures (see mesh.h). */
 #include "mesh.h"
 #include "alloc.h"
+#include "vec3.h"
 #include <math.h>
 #include <string.h>
 
@@ -205,12 +206,34 @@ double sm_det3(const double a[3], const double b[3], const double c[3], const do
            u[2] * (v[0] * w[1] - v[1] * w[0]);
 }
 
-static double sm__d3(const double a[3], const double b[3])
+void sm_mesh_face_normals(const sm_mesh *m, double *fn)
 {
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    for (size_t t = 0; t < m->nt; t++) {
+        const uint32_t *tv = m->t + 3 * t;
+        double u[3], w[3], *n = fn + 3 * t, len;
+        sm_sub3(m->v + 3 * (size_t)tv[1], m->v + 3 * (size_t)tv[0], u);
+        sm_sub3(m->v + 3 * (size_t)tv[2], m->v + 3 * (size_t)tv[0], w);
+        sm_cross3(u, w, n);
+        len = sm_norm3(n);
+        for (int k = 0; k < 3; k++)
+            n[k] = len > 0 ? n[k] / len : 0.0;
+    }
 }
 
-static double sm__n3(const double a[3]) { return sqrt(sm__d3(a, a)); }
+void sm_mesh_vertex_triangles(const sm_mesh *m, size_t *off, uint32_t *vt)
+{
+    memset(off, 0, (m->nv + 1) * sizeof(size_t));
+    for (size_t k = 0; k < 3 * m->nt; k++)
+        off[m->t[k] + 1]++;
+    for (size_t v = 0; v < m->nv; v++)
+        off[v + 1] += off[v];
+    /* fill through off[v + 1] as a cursor, then shift it back */
+    for (size_t k = 0; k < 3 * m->nt; k++)
+        vt[off[m->t[k]]++] = (uint32_t)(k / 3);
+    for (size_t v = m->nv; v > 0; v--)
+        off[v] = off[v - 1];
+    off[0] = 0;
+}
 
 /* Generalized winding number of q (Jacobson et al. 2013): the solid angles of every
  * triangle over 4 pi (Van Oosterom and Strackee 1983). >= 0.5 is inside an open surface. */
@@ -224,10 +247,10 @@ double sm_mesh_winding_number(const sm_mesh *m, const double q[3])
             b[k] = m->v[3 * (size_t)m->t[3 * t + 1] + (size_t)k] - q[k];
             c[k] = m->v[3 * (size_t)m->t[3 * t + 2] + (size_t)k] - q[k];
         }
-        la = sm__n3(a), lb = sm__n3(b), lc = sm__n3(c);
+        la = sm_norm3(a), lb = sm_norm3(b), lc = sm_norm3(c);
         det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
               a[2] * (b[0] * c[1] - b[1] * c[0]);
-        den = la * lb * lc + sm__d3(a, b) * lc + sm__d3(a, c) * lb + sm__d3(b, c) * la;
+        den = la * lb * lc + sm_dot3(a, b) * lc + sm_dot3(a, c) * lb + sm_dot3(b, c) * la;
         w += 2.0 * atan2(det, den);
     }
     return w / (4.0 * M_PI);

@@ -31,6 +31,12 @@ double sm_mesh_volume(const sm_mesh *m);
 double sm_mesh_area(const sm_mesh *m);
 /* Angle-weighted unit vertex normals (outward for an outward mesh) into n[3 * nv]. */
 void sm_mesh_vertex_normals(const sm_mesh *m, double *n);
+/* Unit face normals (b - a) x (c - a) / |...| into fn[3 * nt] (outward for an outward mesh;
+ * 0 for a triangle without area). */
+void sm_mesh_face_normals(const sm_mesh *m, double *fn);
+/* Vertex -> triangle incidence as CSR: the triangles of vertex v, ascending, are
+ * vt[off[v] .. off[v + 1]). Caller-allocated: off[nv + 1], vt[3 * nt]. */
+void sm_mesh_vertex_triangles(const sm_mesh *m, size_t *off, uint32_t *vt);
 
 /* A tetrahedral mesh. Every tet is positively oriented: det(p1-p0, p2-p0, p3-p0) > 0.
  * The first nsurf points are the input surface vertices, bit-identical to the input. */

@@ -688,13 +688,13 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
         sm_shell_layer_fractions(sho.layers, p->spacing, p->ratio, s);
         for (int l = 0; l < sho.layers && l < SM_DIAG_MAX_LAYERS; l++) {
             sm_layer_thickness *lt = &res->diag.layer_thickness[l];
-            double f = s[l + 1] - s[l], sum = 0;
+            double sum = 0;
             lt->min = 1e300;
             lt->max = 0;
             for (size_t i = 0; i < ex->nv; i++) {
                 /* layers auto: vertex i's own layers, none past its count */
-                double th = (sho.vlayers ? (l < vlayers[i] ? 1.0 / vlayers[i] : 0.0) : f) *
-                            ex->len[i];
+                double th = (sm_shell_frac(&sho, s, (size_t)l + 1, i) -
+                             sm_shell_frac(&sho, s, (size_t)l, i)) * ex->len[i];
                 sum += th;
                 lt->min = fmin(lt->min, th);
                 lt->max = fmax(lt->max, th);

@@ -997,22 +997,8 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
             cut_back += b->n < n0;
         }
     }
-    /* vertex -> triangles, face normals for the inward-cone test */
-    for (size_t k = 0; k < 3 * m->nt; k++)
-        vt_off[m->t[k] + 1]++;
-    for (size_t i = 0; i < nv; i++)
-        vt_off[i + 1] += vt_off[i];
-    {
-        size_t *fill = sm_malloc_array(nv ? nv : 1, sizeof *fill);
-        if (!fill) {
-            st = SM_ENOMEM;
-            goto done;
-        }
-        memcpy(fill, vt_off, nv * sizeof *fill);
-        for (size_t k = 0; k < 3 * m->nt; k++)
-            vt[fill[m->t[k]]++] = (uint32_t)(k / 3);
-        sm_free(fill);
-    }
+    /* vertex -> triangles, for the inward-cone test (face normals: the probe's) */
+    sm_mesh_vertex_triangles(m, vt_off, vt);
     {
         uint64_t *keys = sm_malloc_array(nv ? nv : 1, sizeof *keys);
         size_t nk = 0, *seen = sm_calloc_array(nv ? nv : 1, sizeof *seen);

@@ -118,8 +118,7 @@ void sm_shell_prism_tets_order(const sm_mesh *m, uint8_t o, size_t t, size_t l,
             tets[i][k] = back[tt[i][k]];
 }
 
-/* Fraction of vertex v's extrusion at the end of layer l. */
-static double sm__frac(const sm_shell_opts *o, const double *s, size_t l, size_t v)
+double sm_shell_frac(const sm_shell_opts *o, const double *s, size_t l, size_t v)
 {
     if (o->vlayers) {
         size_t lv = o->vlayers[v];
@@ -131,7 +130,7 @@ static double sm__frac(const sm_shell_opts *o, const double *s, size_t l, size_t
 static void sm__point(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
                       const double *s, size_t l, size_t v, double out[3])
 {
-    double f = sm__frac(o, s, l, v) * e->len[v];
+    double f = sm_shell_frac(o, s, l, v) * e->len[v];
     for (int k = 0; k < 3; k++)
         out[k] = m->v[3 * v + (size_t)k] + f * e->dir[3 * v + (size_t)k];
 }
@@ -344,7 +343,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
         double tol = o->weld_tol, tol2;
         size_t cap = 16;
         for (size_t i = nv; i < np; i++)
-            tol = fmax(tol, kappa * sm__frac(o, s, i / nv, i % nv) * e->len[i % nv]);
+            tol = fmax(tol, kappa * sm_shell_frac(o, s, i / nv, i % nv) * e->len[i % nv]);
         tol2 = tol * tol;
         while (cap < 2 * np)
             cap *= 2;
@@ -360,7 +359,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
             const double *x = pos + 3 * i;
             long long c[3];
             size_t found = SIZE_MAX;
-            double di = sm__frac(o, s, i / nv, i % nv) * e->len[i % nv];
+            double di = sm_shell_frac(o, s, i / nv, i % nv) * e->len[i % nv];
             if (rep[i] != i)
                 continue;
             for (int k = 0; k < 3; k++)
@@ -379,7 +378,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                                         (x[2] - y[2]) * (x[2] - y[2]);
                             /* points near the surface never weld: a thin part of the
                              * shell keeps its own prisms (a weld across it folds them) */
-                            double dj = sm__frac(o, s, j / nv, j % nv) * e->len[j % nv];
+                            double dj = sm_shell_frac(o, s, j / nv, j % nv) * e->len[j % nv];
                             double lim = (o->weld_block && (o->weld_block[i] || o->weld_block[j]))
                                              ? o->weld_tol
                                              : fmax(o->weld_tol, kappa * fmin(di, dj));

@@ -44,6 +44,10 @@ void sm_shell_layer_fractions(int layers, sm_spacing spacing, double ratio, doub
  * positive for an undistorted prism. Labels must be distinct. */
 void sm_prism_split(const uint32_t lab[6], uint32_t tets[3][4]);
 
+/* Fraction of vertex v's extrusion at the end of layer l: s[l] (sm_shell_layer_fractions of
+ * o), or with o->vlayers min(l, L_v) / L_v. */
+double sm_shell_frac(const sm_shell_opts *o, const double *s, size_t l, size_t v);
+
 /* Prism orders. The split of prism (t, l) follows an order of triangle t's three corners:
  * each side quad is cut along the diagonal from the bottom of its earlier corner to the top
  * of its later one, so the earliest corner's bottom is the smallest label of

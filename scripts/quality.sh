@@ -50,7 +50,7 @@ for m in $meshes; do
     if tetgen -pYqQ "$tmp/tg.off" > "$tmp/tg.log" 2>&1 && [ -s "$tmp/tg.1.ele" ]; then
         t1=$(date +%s.%N)
         $PY scripts/tet_quality.py "$tmp/tg.1.node" | jq -r --arg m "$m" \
-            --arg s "$(echo "$t1 - $t0" | bc -l)" '
+            --arg s "$(awk -v a="$t0" -v b="$t1" 'BEGIN { print b - a }')" '
           def r(x; d): (x * pow(10; d) | round) / pow(10; d);
           "| \($m) | TetGen -pYq | yes | \(.tets) | 100 | \(r(.below_1_deg*100;2)) | \(r(.below_5_deg*100;2)) | \(r(.below_10_deg*100;2)) | \(r(.median_min_dihedral_deg;1)) | | | \(r($s | tonumber;2)) |"'
     else
