@@ -30,6 +30,9 @@
                                  share of the best one (any margin > 0 makes a thin shell
                                  valid; at 0.25, 1422 of the rocker-arm's potential
                                  directions turned and its fill fell 80.8 -> 76.7 %) */
+#define SM__MV_TURN 0.25      /* a direction below that turns until it has this share: the
+                                 thin fallback needs a margin well clear of rounding
+                                 (turned to 5 %, cheburashka had no valid shell) */
 #ifndef SM__MV_GROW
 #define SM__MV_GROW 12         /* bisection steps of the growth phase */
 #endif
@@ -64,7 +67,7 @@ static double sm__turned(const double dir[3], const double d[3], double t, const
 /* Directions and lengths from which a valid shell exists. Every vertex gets a direction
  * strictly inside its inward cone: the method's own if its margin is at least SM__MV_KEEP of
  * the best one, else that direction turned toward the max-margin one (sm_cone_direction)
- * just far enough. A vertex whose cone is
+ * until its margin is SM__MV_TURN of the best. A vertex whose cone is
  * empty (a saddle whose triangles face every way) stays on the surface: its prisms become
  * pyramids and tets. A vertex of zero length that can move gets the mean of its moving
  * neighbours' lengths (the repair shortens it as needed), so that every triangle with a
@@ -119,11 +122,11 @@ static sm_status sm__prepare(const sm_mesh *m, sm_extrusion *e, const size_t *vo
             if (best < SM__MV_PIN) {
                 pinned[v] = 1;
             } else if (!(own >= SM__MV_KEEP * best)) {
-                /* the direction nearest the method's with SM__MV_KEEP of the best margin:
+                /* the direction nearest the method's with SM__MV_TURN of the best margin:
                  * dir + t d for the smallest such t (bisection), so that the end point
                  * moves as little as the cone allows */
                 double lo = 0, hi = 1, x[3];
-                const double want = SM__MV_KEEP * best;
+                const double want = SM__MV_TURN * best;
                 while (hi < 1e6 && sm__turned(dir, d, hi, nbuf, k, x) < want) {
                     lo = hi;
                     hi *= 4;
