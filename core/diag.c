@@ -655,6 +655,113 @@ static sm_status sm__quality(const sm_mesh *surface, const sm_tetmesh *m, const 
     return SM_OK;
 }
 
+/* The samples of grid (lo, h, n) strictly inside the positive tet q (the four exact
+ * orientations of the sample against the faces all positive: a sample on a face shared by
+ * two tets is in neither, never in both), each counted once into cover (atomically).
+ * Row by row (y, z): each face's orientation is affine along the row, so floating point
+ * finds the samples that are surely in (counted without exact tests) and surely out
+ * (skipped); only the few within the error bound of a face get the exact test. exact != 0
+ * tests every sample of the bounding box exactly (the reference the row path must match).
+ * Returns the number of samples counted. */
+size_t sm_diag_tet_cover(const double *const q[4], const double lo[3], double h, const int n[3],
+                         uint16_t *cover, int exact)
+{
+    /* g_j(s) = orientation with q_j replaced by s = sg[j] * nrm[j] . (s - q[org[j]]) */
+    static const int fa[4][3] = {{1, 2, 3}, {0, 2, 3}, {0, 1, 3}, {0, 1, 2}};
+    static const double sg[4] = {-1, 1, -1, 1};
+    double nrm[4][3], err[4], blo[3], bhi[3], d1 = 0;
+    int i0[3], i1[3];
+    size_t counted = 0;
+    for (int k = 0; k < 3; k++) {
+        blo[k] = fmin(fmin(q[0][k], q[1][k]), fmin(q[2][k], q[3][k]));
+        bhi[k] = fmax(fmax(q[0][k], q[1][k]), fmax(q[2][k], q[3][k]));
+        i0[k] = (int)ceil((blo[k] - lo[k]) / h - 0.5);
+        i1[k] = (int)floor((bhi[k] - lo[k]) / h - 0.5);
+        if (i0[k] < 0) i0[k] = 0;
+        if (i1[k] > n[k] - 1) i1[k] = n[k] - 1;
+        d1 += bhi[k] - blo[k] + 4.0 * h;
+    }
+    for (int j = 0; j < 4; j++) {
+        const double *a = q[fa[j][0]], *b = q[fa[j][1]], *c = q[fa[j][2]];
+        double u[3], w[3], u1 = 0, w1 = 0;
+        sm_sub3(b, a, u);
+        sm_sub3(c, a, w);
+        sm_cross3(u, w, nrm[j]);
+        for (int k = 0; k < 3; k++) {
+            nrm[j][k] *= sg[j];
+            u1 += fabs(u[k]);
+            w1 += fabs(w[k]);
+        }
+        /* every rounding of the differences, the cross product, the dot product and the
+         * row's affine steps is far below this (about 20 eps of the same magnitude) */
+        err[j] = 1e-12 * u1 * w1 * d1;
+    }
+    for (int z = i0[2]; z <= i1[2]; z++)
+        for (int y = i0[1]; y <= i1[1]; y++) {
+            double s0[3] = {lo[0] + 0.5 * h, lo[1] + (y + 0.5) * h, lo[2] + (z + 0.5) * h};
+            double in_lo = i0[0], in_hi = i1[0], may_lo = i0[0], may_hi = i1[0];
+            int a0, a1, m0, m1;
+            if (!exact) {
+                for (int j = 0; j < 4 && may_lo <= may_hi; j++) {
+                    const double *o = q[fa[j][0]];
+                    double A = nrm[j][0] * (s0[0] - o[0]) + nrm[j][1] * (s0[1] - o[1]) +
+                               nrm[j][2] * (s0[2] - o[2]);
+                    double B = nrm[j][0] * h, E = err[j];
+                    /* A + B x > E: surely positive; A + B x < -E: surely negative */
+                    if (B > 0) {
+                        in_lo = fmax(in_lo, (E - A) / B);
+                        may_lo = fmax(may_lo, (-E - A) / B);
+                    } else if (B < 0) {
+                        in_hi = fmin(in_hi, (E - A) / B);
+                        may_hi = fmin(may_hi, (-E - A) / B);
+                    } else {
+                        if (!(A > E))
+                            in_lo = INFINITY;
+                        if (A < -E)
+                            may_lo = INFINITY;
+                    }
+                }
+                if (!(may_lo <= may_hi))
+                    continue; /* the row misses the tet */
+                /* one sample of slack for the rounding of the divisions */
+                m0 = (int)fmax((double)i0[0], floor(may_lo) - 1.0);
+                m1 = (int)fmin((double)i1[0], ceil(may_hi) + 1.0);
+                if (in_lo <= in_hi) {
+                    a0 = (int)fmax((double)m0, ceil(in_lo) + 1.0);
+                    a1 = (int)fmin((double)m1, floor(in_hi) - 1.0);
+                } else {
+                    a0 = m1 + 1;
+                    a1 = m1;
+                }
+            } else {
+                m0 = i0[0];
+                m1 = i1[0];
+                a0 = m1 + 1;
+                a1 = m1;
+            }
+            for (int x = m0; x <= m1; x++) {
+                size_t idx = (size_t)x + (size_t)n[0] * ((size_t)y + (size_t)n[1] * (size_t)z);
+                if (x >= a0 && x <= a1) {
+                    /* surely inside: the exact test would agree */
+#pragma omp atomic
+                    cover[idx]++;
+                    counted++;
+                    continue;
+                }
+                {
+                    double s[3] = {lo[0] + (x + 0.5) * h, s0[1], s0[2]};
+                    if (sm_orient3d(s, q[1], q[2], q[3]) > 0 && sm_orient3d(q[0], s, q[2], q[3]) > 0 &&
+                        sm_orient3d(q[0], q[1], s, q[3]) > 0 && sm_orient3d(q[0], q[1], q[2], s) > 0) {
+#pragma omp atomic
+                        cover[idx]++;
+                        counted++;
+                    }
+                }
+            }
+        }
+    return counted;
+}
+
 sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int samples,
                           const sm_progress *p, sm_diag *d, sm_report *r)
 {
@@ -711,8 +818,7 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
     reduction(min : dmin, rrmin) reduction(max : dmax)
     for (size_t t = 0; t < m->ntet; t++) {
         const double *q[4];
-        double blo[3], bhi[3], dih[6], rr, det;
-        int i0[3], i1[3];
+        double dih[6], rr, det;
         size_t hloc[SM_DIAG_HIST_BINS] = {0};
         for (int k = 0; k < 4; k++)
             q[k] = m->p + 3 * (size_t)m->tet[4 * t + (size_t)k];
@@ -749,29 +855,7 @@ sm_status sm_diag_compute(const sm_mesh *surface, const sm_tetmesh *m, int sampl
             }
         if (det <= 0)
             continue;
-        /* coverage of the samples in the tet's bounding box */
-        for (int k = 0; k < 3; k++) {
-            blo[k] = fmin(fmin(q[0][k], q[1][k]), fmin(q[2][k], q[3][k]));
-            bhi[k] = fmax(fmax(q[0][k], q[1][k]), fmax(q[2][k], q[3][k]));
-            i0[k] = (int)ceil((blo[k] - g.lo[k]) / g.h - 0.5);
-            i1[k] = (int)floor((bhi[k] - g.lo[k]) / g.h - 0.5);
-            if (i0[k] < 0) i0[k] = 0;
-            if (i1[k] > g.n[k] - 1) i1[k] = g.n[k] - 1;
-        }
-        for (int z = i0[2]; z <= i1[2]; z++)
-            for (int y = i0[1]; y <= i1[1]; y++)
-                for (int x = i0[0]; x <= i1[0]; x++) {
-                    double s[3] = {g.lo[0] + (x + 0.5) * g.h, g.lo[1] + (y + 0.5) * g.h,
-                                   g.lo[2] + (z + 0.5) * g.h};
-                    /* exact signs: a sample on a face shared by two tets is in neither,
-                     * never in both (rounding would otherwise count it twice) */
-                    if (sm_orient3d(s, q[1], q[2], q[3]) > 0 && sm_orient3d(q[0], s, q[2], q[3]) > 0 &&
-                        sm_orient3d(q[0], q[1], s, q[3]) > 0 && sm_orient3d(q[0], q[1], q[2], s) > 0) {
-                        size_t idx = (size_t)x + (size_t)g.n[0] * ((size_t)y + (size_t)g.n[1] * (size_t)z);
-#pragma omp atomic
-                        cover[idx]++;
-                    }
-                }
+        sm_diag_tet_cover(q, g.lo, g.h, g.n, cover, 0);
     }
     if (sm_progress_canceled(p)) {
         st = SM_ECANCELED;

@@ -125,6 +125,13 @@ typedef struct sm_diag {
 /* Adds (or accumulates into) a named stage time. */
 void sm_diag_add_time(sm_diag *d, const char *stage, double seconds);
 
+/* Counts the samples of the grid (first sample at lo + h/2, n[k] per axis) strictly inside
+ * the tet q (exact orientations; shared faces count for neither tet) into cover, row by row
+ * with exact tests only near the faces (exact != 0: every sample of the bounding box tested
+ * exactly). Returns how many it counted. */
+size_t sm_diag_tet_cover(const double *const q[4], const double lo[3], double h, const int n[3],
+                         uint16_t *cover, int exact);
+
 /* Computes counts, volumes, quality and the sampled fill/overlap of tets against surface.
  * samples: cells along the longest bbox side (e.g. 128). Leaves extrusion/weld/stage fields
  * untouched. */

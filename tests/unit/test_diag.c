@@ -1,6 +1,9 @@
 /* shellmesh: tests of the diagnostics: sampled fill and overlap against exact volumes,
  * inverted counts, boundary-face check and quality of a regular tet. */
 #include "check.h"
+#include "core/predicates.h"
+#include <math.h>
+#include <string.h>
 #include "core/alloc.h"
 #include "core/diag.h"
 #include "core/shell.h"
@@ -129,5 +132,87 @@ static void test_regular_tet_quality(void)
     sm_mesh_destroy(s);
 }
 
-TEST_MAIN("diag", T(test_fill_partial_shell), T(test_fill_complete), T(test_overlap_measured),
+static uint64_t cover_rng = 0x9e3779b97f4a7c15ULL;
+static double cover_rnd(void)
+{
+    cover_rng ^= cover_rng << 13;
+    cover_rng ^= cover_rng >> 7;
+    cover_rng ^= cover_rng << 17;
+    return (double)(cover_rng >> 11) * (1.0 / 9007199254740992.0);
+}
+
+/* The row-by-row sample coverage counts exactly the samples the exact test counts, sample
+ * for sample: random tets, tets with their corners and faces on sample points and rows
+ * (axis-aligned, through shared faces), near-flat tets, slivers and needles, large and tiny
+ * coordinates. */
+static void test_tet_cover_exact(void)
+{
+    enum { N = 24 };
+    static uint16_t a[N * N * N], b[N * N * N];
+    const int n[3] = {N, N, N};
+    int kinds[5] = {0, 0, 0, 0, 0};
+    size_t total = 0;
+    for (int it = 0; it < 4000; it++) {
+        double h = (it % 7 == 0) ? 1e-9 : (it % 11 == 0) ? 1e6 : 1.0;
+        double lo[3] = {-0.5 * h, -0.5 * h, -0.5 * h}, p[4][3];
+        const double *q[4] = {p[0], p[1], p[2], p[3]};
+        int kind = it % 5;
+        size_t ca, cb;
+        if (it % 13 == 0)
+            for (int k = 0; k < 3; k++)
+                lo[k] = 1e4 * h + (k + 1) * 1e-7 * h; /* far from the origin */
+        for (int v = 0; v < 4; v++)
+            for (int k = 0; k < 3; k++) {
+                double x = 1 + cover_rnd() * (N - 3);
+                if (kind == 1)
+                    x = floor(x); /* corners on samples: faces through rows of samples */
+                p[v][k] = lo[k] + (x + 0.5) * h;
+            }
+        if (kind == 2) /* near-flat: the fourth corner just off the plane of the others */
+            for (int k = 0; k < 3; k++)
+                p[3][k] = (p[0][k] + p[1][k] + p[2][k]) / 3.0 + 1e-9 * h * (k == 2);
+        if (kind == 3) /* a needle along x */
+            for (int v = 1; v < 4; v++) {
+                p[v][1] = p[0][1] + 0.3 * h * (v == 2);
+                p[v][2] = p[0][2] + 0.3 * h * (v == 3);
+            }
+        if (kind == 4) { /* two tets sharing the face (0 1 2), the face on sample rows */
+            for (int v = 0; v < 3; v++)
+                p[v][2] = lo[2] + (N / 2 + 0.5) * h;
+        }
+        if (sm_orient3d(p[0], p[1], p[2], p[3]) < 0) {
+            double t[3];
+            memcpy(t, p[2], sizeof t);
+            memcpy(p[2], p[3], sizeof t);
+            memcpy(p[3], t, sizeof t);
+        }
+        if (sm_orient3d(p[0], p[1], p[2], p[3]) <= 0)
+            continue;
+        memset(a, 0, sizeof a);
+        memset(b, 0, sizeof b);
+        ca = sm_diag_tet_cover(q, lo, h, n, a, 1);
+        cb = sm_diag_tet_cover(q, lo, h, n, b, 0);
+        CHECK_EQ(ca, cb);
+        CHECK(memcmp(a, b, sizeof a) == 0);
+        if (kind == 4) {
+            /* the mirrored tet across the shared face: no sample is in both */
+            double m3[3] = {p[3][0], p[3][1], 2 * p[0][2] - p[3][2]};
+            const double *r[4] = {p[0], p[2], p[1], m3};
+            size_t cr;
+            memset(b, 0, sizeof b);
+            cr = sm_diag_tet_cover(r, lo, h, n, b, 0);
+            for (size_t i = 0; i < (size_t)N * N * N; i++)
+                CHECK(!(a[i] && b[i]));
+            memset(a, 0, sizeof a);
+            CHECK_EQ(cr, sm_diag_tet_cover(r, lo, h, n, a, 1));
+        }
+        kinds[kind]++;
+        total += ca;
+    }
+    for (int k = 0; k < 5; k++)
+        CHECK(kinds[k] > 100);
+    CHECK(total > 100000); /* the tets do cover samples */
+}
+
+TEST_MAIN("diag", T(test_tet_cover_exact), T(test_fill_partial_shell), T(test_fill_complete), T(test_overlap_measured),
           T(test_regular_tet_quality))
