@@ -112,6 +112,20 @@ void sm_shell_prism_tets_order(const sm_mesh *m, uint8_t o, size_t t, size_t l,
         back[r] = (uint32_t)(l * nv + tri[k]);
         back[3 + r] = (uint32_t)((l + 1) * nv + tri[k]);
     }
+    {
+        /* sm_prism_split of these labels, by table: in rank space its tets depend only on
+         * the order's parity (an odd order mirrors the prism) */
+        static const uint8_t split[2][3][4] = {{{0, 1, 5, 2}, {0, 1, 4, 5}, {0, 4, 3, 5}},
+                                               {{0, 2, 5, 1}, {0, 5, 4, 1}, {0, 5, 3, 4}}};
+        uint32_t r0 = lab[0], r1 = lab[1], r2 = lab[2];
+        if (r0 < 3 && r1 < 3 && r2 < 3 && r0 != r1 && r1 != r2 && r0 != r2) {
+            int odd = (r0 > r1) + (r0 > r2) + (r1 > r2);
+            for (int i = 0; i < 3; i++)
+                for (int k = 0; k < 4; k++)
+                    tets[i][k] = back[split[odd & 1][i][k]];
+            return;
+        }
+    }
     sm_prism_split(lab, tt);
     for (int i = 0; i < 3; i++)
         for (int k = 0; k < 4; k++)
@@ -427,8 +441,13 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                         dropped++;
                         continue;
                     }
-                    if (sm_tet_flat_or_inverted(pos + 3 * id[0], pos + 3 * id[1], pos + 3 * id[2],
-                                             pos + 3 * id[3])) {
+                    int wd = 0;
+                    for (int k = 0; k < 4 && !wd; k++)
+                        wd = rep[tt[i][k]] != sm__ident(e, o, nv, tt[i][k] / nv, tt[i][k] % nv);
+                    /* only a welded point can be given back: unwelded tets are kept as they
+                     * are (the validator judges them) */
+                    if (wd && sm_tet_flat_or_inverted(pos + 3 * id[0], pos + 3 * id[1],
+                                                      pos + 3 * id[2], pos + 3 * id[3])) {
                         /* undo welds of this tet's points if that restores it */
                         int any = 0;
                         for (int k = 0; k < 4; k++)

@@ -180,6 +180,42 @@ static void test_build_octahedron(void)
     sm_mesh_destroy(m);
 }
 
+/* The prism tets of every order byte (the table for the 6 orders, sm_prism_split for any
+ * other byte) are those of sm_prism_split on the order's ranks, mapped to layer points. */
+static void test_order_table(void)
+{
+    sm_mesh *m = octahedron();
+    int checked = 0;
+    for (unsigned o = 0; o < 64; o++) {
+        uint32_t lab[6], tt[3][4], got[3][4], back[6];
+        const uint32_t *tri = m->t + 3 * 5;
+        int ok = 1;
+        for (int k = 0; k < 3; k++) {
+            uint32_t r = (o >> (2 * k)) & 3u;
+            lab[k] = r;
+            lab[k + 3] = 3 + r;
+            ok &= r < 3;
+        }
+        for (int k = 0; k < 3; k++)
+            for (int j = k + 1; j < 3; j++)
+                ok &= lab[k] != lab[j];
+        if (!ok)
+            continue;
+        for (int k = 0; k < 3; k++) {
+            back[lab[k]] = (uint32_t)(1 * m->nv + tri[k]);
+            back[lab[k + 3]] = (uint32_t)(2 * m->nv + tri[k]);
+        }
+        sm_prism_split(lab, tt);
+        sm_shell_prism_tets_order(m, (uint8_t)o, 5, 1, got);
+        for (int i = 0; i < 3; i++)
+            for (int k = 0; k < 4; k++)
+                CHECK_EQ(got[i][k], back[tt[i][k]]);
+        checked++;
+    }
+    CHECK_EQ(checked, 6);
+    sm_mesh_destroy(m);
+}
+
 /* Directions that cross each other invert tets; the repair shortens them until all tets are
  * positive. */
 static void test_fix_inverted(void)
@@ -212,4 +248,4 @@ static void test_fix_inverted(void)
 }
 
 TEST_MAIN("shell", T(test_split_positive_all_labelings), T(test_split_conforming_random),
-          T(test_layer_fractions), T(test_build_octahedron), T(test_fix_inverted))
+          T(test_layer_fractions), T(test_build_octahedron), T(test_fix_inverted), T(test_order_table))
