@@ -340,11 +340,12 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
     size_t *ptoff = sm_calloc_array(tm->np + 1, sizeof(size_t)), moved_total = 0;
     uint32_t *ptet = sm_malloc_array(tm->ntet ? 4 * tm->ntet : 1, sizeof(uint32_t));
     uint32_t *owners = sm_calloc_array(tm->np ? tm->np : 1, sizeof(uint32_t));
+    uint32_t *owner_v = sm_malloc_array(tm->np ? tm->np : 1, sizeof(uint32_t));
     unsigned char *mark = sm_malloc_array(nv ? nv : 1, 1), *moved = sm_malloc_array(nv ? nv : 1, 1);
     double *old = sm_malloc_array(nv ? nv : 1, 4 * sizeof(double)); /* len, dir */
     double s[65];
     sm_status st = SM_OK;
-    if (!ptoff || !ptet || !owners || !mark || !moved || !old) {
+    if (!ptoff || !ptet || !owners || !owner_v || !mark || !moved || !old) {
         st = SM_ENOMEM;
         goto out;
     }
@@ -366,9 +367,17 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
                 ptet[at[tm->tet[4 * t + (size_t)k]]++] = (uint32_t)t;
         sm_free(at);
     }
+    /* labels per point and the vertex they belong to (UINT32_MAX - 1: several vertices,
+     * i.e. a weld across vertices): only a vertex whose points carry its own labels alone
+     * may move them */
+    for (size_t q = 0; q < tm->np; q++)
+        owner_v[q] = UINT32_MAX;
     for (size_t l = nv; l < nl; l++)
-        if (lp[l] != UINT32_MAX)
-            owners[lp[l]]++;
+        if (lp[l] != UINT32_MAX) {
+            uint32_t q = lp[l], v = (uint32_t)(l % nv);
+            owners[q]++;
+            owner_v[q] = owner_v[q] == UINT32_MAX || owner_v[q] == v ? v : UINT32_MAX - 1;
+        }
     for (int pass = 0; pass < SM__RELOC_PASSES; pass++) {
         size_t nmoved = 0;
         memset(mark, 0, nv);
@@ -383,7 +392,8 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
                 continue;
             for (size_t l = 1; l <= lv; l++) {
                 uint32_t pt = lp[l * nv + v];
-                if (pt == UINT32_MAX || pt < nv || owners[pt] != (o->vlayers && l == lv ? 1 + L - lv : 1))
+                if (pt == UINT32_MAX || pt < nv || owner_v[pt] != (uint32_t)v ||
+                    owners[pt] != (o->vlayers && l == lv ? 1 + L - lv : 1))
                     own = 0;
                 else
                     pts[np++] = pt;
@@ -516,6 +526,7 @@ out:
     sm_free(ptoff);
     sm_free(ptet);
     sm_free(owners);
+    sm_free(owner_v);
     sm_free(mark);
     sm_free(moved);
     sm_free(old);

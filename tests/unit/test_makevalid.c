@@ -494,6 +494,20 @@ static void test_layers_auto(void)
     sm_result_destroy(b);
 }
 
+/* layers auto with converging welds: an inner point welded across two vertices (one's
+ * innermost point, another's inner layer) has as many labels as an unwelded innermost point
+ * of a vertex with fewer layers; the quality pass must not move it as that vertex's own
+ * (it did: spot at N = 64, K = 0.2 had no valid shell, exit 7). */
+static void test_layers_auto_welded(void)
+{
+    sm_result *b = run_pipeline("spot.obj", 0, 0.2);
+    CHECK_EQ(b->diag.valid, 1);
+    CHECK(b->tets->nlayers > 1);
+    CHECK_EQ(b->diag.inverted_tets, 0);
+    CHECK_EQ(check_invariant(b->surface, b->tets), 0);
+    sm_result_destroy(b);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
@@ -501,4 +515,5 @@ TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"prism_order_keeps_triangle", test_prism_order_keeps_triangle},
           {"self_intersecting_fails", test_self_intersecting_fails},
           {"converging_welds", test_converging_welds}, {"layers_auto", test_layers_auto},
+          {"layers_auto_welded", test_layers_auto_welded},
           {"empty_cone_rim", test_empty_cone_rim})
