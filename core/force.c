@@ -51,56 +51,103 @@ sm_status sm_force_smooth(const sm_grid *g, int iters, int threads, const sm_pro
         return SM_ENOMEM;
     }
     memcpy(s->phi, g->phi, n * sizeof(float));
+    memcpy(tmp, g->phi, n * sizeof(float));
     if (threads <= 0)
         threads = omp_get_max_threads();
     if (nx < 3 || ny < 3 || nz < 3)
         iters = 0;
-    for (int it = 0; it < iters; it++) {
-        const float *a = s->phi;
+    {
+        /* Only cells below the band move, and a cell at or above it never moves again (its
+         * value is final): the cells to visit are those below it at the start, listed once.
+         * Two buffers take turns (a visited cell that stays writes its value through). */
         const float band = (float)g->h;
-        memcpy(tmp, a, n * sizeof(float));
-#pragma omp parallel for schedule(static) num_threads(threads)
-        for (int k = 1; k < nz - 1; k++)
-            for (int j = 1; j < ny - 1; j++)
-                for (int i = 1; i < nx - 1; i++) {
-                    size_t c = (size_t)i + sy * (size_t)j + sz * (size_t)k;
-                    double fx, fy, fz, fxx, fyy, fzz, fxy, fxz, fyz, g2, num;
-                    if (a[c] >= band)
-                        continue;
-                    /* cell units: differences of phi / h */
-                    fx = 0.5 * (a[c + 1] - a[c - 1]);
-                    fy = 0.5 * (a[c + sy] - a[c - sy]);
-                    fz = 0.5 * (a[c + sz] - a[c - sz]);
-                    fxx = a[c + 1] - 2.0 * a[c] + a[c - 1];
-                    fyy = a[c + sy] - 2.0 * a[c] + a[c - sy];
-                    fzz = a[c + sz] - 2.0 * a[c] + a[c - sz];
-                    fxy = 0.25 * (a[c + 1 + sy] - a[c + 1 - sy] - a[c - 1 + sy] + a[c - 1 - sy]);
-                    fxz = 0.25 * (a[c + 1 + sz] - a[c + 1 - sz] - a[c - 1 + sz] + a[c - 1 - sz]);
-                    fyz = 0.25 * (a[c + sy + sz] - a[c + sy - sz] - a[c - sy + sz] +
-                                  a[c - sy - sz]);
-                    g2 = fx * fx + fy * fy + fz * fz;
-                    if (!(g2 > 1e-12 * (double)band * (double)band))
-                        continue;
-                    /* |grad| div(grad / |grad|) = (delta_ij - n_i n_j) phi_ij */
-                    num = fxx * (fy * fy + fz * fz) + fyy * (fx * fx + fz * fz) +
-                          fzz * (fx * fx + fy * fy) - 2.0 * (fx * fy * fxy + fx * fz * fxz +
-                                                             fy * fz * fyz);
-                    /* the differences are h times the cell-unit derivatives, so num / g2
-                       is h times the cell-unit speed: phi (mesh units) moves by dt num / g2
-                       in a time step dt of cell units */
-                    tmp[c] = (float)(a[c] + FORCE_DT * num / g2);
-                }
-        memcpy(s->phi, tmp, n * sizeof(float));
-        sm_progress_update(p, "smooth", (double)(it + 1) / (double)iters);
-        if (sm_progress_canceled(p)) {
-            sm_free(tmp);
-            sm_grid_destroy(s);
-            return SM_ECANCELED;
+        uint32_t *act = NULL;
+        size_t na = 0;
+        float *a = s->phi, *b = tmp;
+        if (iters > 0) {
+            if (n > UINT32_MAX) {
+                sm_free(tmp);
+                sm_grid_destroy(s);
+                return SM_ELIMIT;
+            }
+            for (int k = 1; k < nz - 1; k++)
+                for (int j = 1; j < ny - 1; j++)
+                    for (int i = 1; i < nx - 1; i++) {
+                        size_t c = (size_t)i + sy * (size_t)j + sz * (size_t)k;
+                        na += g->phi[c] < band;
+                    }
+            act = sm_malloc_array(na ? na : 1, sizeof(uint32_t));
+            if (!act) {
+                sm_free(tmp);
+                sm_grid_destroy(s);
+                return SM_ENOMEM;
+            }
+            na = 0;
+            for (int k = 1; k < nz - 1; k++)
+                for (int j = 1; j < ny - 1; j++)
+                    for (int i = 1; i < nx - 1; i++) {
+                        size_t c = (size_t)i + sy * (size_t)j + sz * (size_t)k;
+                        if (g->phi[c] < band)
+                            act[na++] = (uint32_t)c;
+                    }
         }
+        for (int it = 0; it < iters; it++) {
+#pragma omp parallel for schedule(static) num_threads(threads)
+            for (size_t q = 0; q < na; q++) {
+                size_t c = act[q];
+                double fx, fy, fz, fxx, fyy, fzz, fxy, fxz, fyz, g2, num;
+                if (a[c] >= band) {
+                    b[c] = a[c];
+                    continue;
+                }
+                /* cell units: differences of phi / h */
+                fx = 0.5 * (a[c + 1] - a[c - 1]);
+                fy = 0.5 * (a[c + sy] - a[c - sy]);
+                fz = 0.5 * (a[c + sz] - a[c - sz]);
+                fxx = a[c + 1] - 2.0 * a[c] + a[c - 1];
+                fyy = a[c + sy] - 2.0 * a[c] + a[c - sy];
+                fzz = a[c + sz] - 2.0 * a[c] + a[c - sz];
+                fxy = 0.25 * (a[c + 1 + sy] - a[c + 1 - sy] - a[c - 1 + sy] + a[c - 1 - sy]);
+                fxz = 0.25 * (a[c + 1 + sz] - a[c + 1 - sz] - a[c - 1 + sz] + a[c - 1 - sz]);
+                fyz = 0.25 * (a[c + sy + sz] - a[c + sy - sz] - a[c - sy + sz] + a[c - sy - sz]);
+                g2 = fx * fx + fy * fy + fz * fz;
+                if (!(g2 > 1e-12 * (double)band * (double)band)) {
+                    b[c] = a[c];
+                    continue;
+                }
+                /* |grad| div(grad / |grad|) = (delta_ij - n_i n_j) phi_ij */
+                num = fxx * (fy * fy + fz * fz) + fyy * (fx * fx + fz * fz) +
+                      fzz * (fx * fx + fy * fy) -
+                      2.0 * (fx * fy * fxy + fx * fz * fxz + fy * fz * fyz);
+                /* the differences are h times the cell-unit derivatives, so num / g2 is h
+                   times the cell-unit speed: phi (mesh units) moves by dt num / g2 in a time
+                   step dt of cell units */
+                b[c] = (float)(a[c] + FORCE_DT * num / g2);
+            }
+            {
+                float *x = a;
+                a = b;
+                b = x;
+            }
+            sm_progress_update(p, "smooth", (double)(it + 1) / (double)iters);
+            if (sm_progress_canceled(p)) {
+                sm_free(act);
+                sm_free(tmp);
+                sm_grid_destroy(s);
+                return SM_ECANCELED;
+            }
+        }
+        sm_free(act);
+        /* the result is in a: keep it as the grid's values, free the other buffer */
+        if (a != s->phi) {
+            sm_free(s->phi);
+            s->phi = a;
+        } else {
+            sm_free(tmp);
+        }
+        *out = s;
+        return SM_OK;
     }
-    sm_free(tmp);
-    *out = s;
-    return SM_OK;
 }
 
 /* ---- tracing ----------------------------------------------------------------------- */
