@@ -1670,6 +1670,25 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
         l0 = &V->ptets[s[0]];
         for (uint32_t j = 0; j < l0->n; j++) {
             const uint32_t *tv = V->tet + 4 * (size_t)l0->a[j];
+            if (s[0] < s[1] && s[1] < s[2] && !sm__tet_repeats(tv)) {
+                /* four distinct points, s[0] among them: the face is the tet's if s[1] and
+                 * s[2] are too, opposite the fourth point */
+                int h1 = -1, h2 = -1, c0 = -1;
+                for (int c = 0; c < 4; c++) {
+                    if (tv[c] == s[1])
+                        h1 = c;
+                    else if (tv[c] == s[2])
+                        h2 = c;
+                    else if (tv[c] != s[0])
+                        c0 = c;
+                }
+                if (h1 >= 0 && h2 >= 0 && c0 >= 0) {
+                    count++;
+                    owner = l0->a[j];
+                    lf = c0;
+                }
+                continue;
+            }
             if (!sm__first_occurrence(V, l0, j))
                 continue;
             for (int f2 = 0; f2 < 4; f2++) {
@@ -1848,6 +1867,8 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
                 continue;
             for (uint32_t j = 0; j < la->n && !myoom; j++) {
                 const uint32_t *tv = V->tet + 4 * (size_t)la->a[j];
+                if (tv[0] != b && tv[1] != b && tv[2] != b && tv[3] != b)
+                    continue; /* not on edge (a, b) */
                 if (!sm__first_occurrence(V, la, j))
                     continue;
                 for (int e = 0; e < 6; e++) {
