@@ -18,6 +18,8 @@
 #include <string.h>
 #include <time.h>
 
+#define SM__SDF_OUTSIDE 6.0 /* cells */
+
 static double sm__now(void)
 {
     struct timespec ts;
@@ -547,6 +549,9 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
         t0 = sm__now();
         so.resolution = p->resolution;
         so.threads = p->threads;
+        /* the methods read the field inside and within a few cells outside (gradients at
+         * the surface, the force flow's band): exact there, the sweeps' estimate beyond */
+        so.outside = SM__SDF_OUTSIDE;
         st = sm_sdf_build(res->surface, &so, pr, &grid, r);
         if (st != SM_OK)
             goto done;

@@ -38,6 +38,7 @@ void sm_sdf_opts_default(sm_sdf_opts *o)
     o->padding = 3;
     o->sign = SM_SIGN_AUTO;
     o->threads = 0;
+    o->outside = -1.0;
 }
 
 static void tri_prepare(sdf_tri *t, const double a[3], const double b[3], const double c[3])
@@ -814,8 +815,9 @@ static int refine_node(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A, uint8
         for (dj = j > 0 ? -1 : 0; dj <= (j < c->ny - 1 ? 1 : 0); dj++)
             for (di = i > 0 ? -1 : 0; di <= (i < c->nx - 1 ? 1 : 0); di++) {
                 size_t nb = node_index(c, i + di, j + dj, k + dk);
-                if ((di || dj || dk) && c->d2[nb] > band2)
-                    dirty[nb] = 1;
+                if ((di || dj || dk) && c->d2[nb] > band2 &&
+                    (c->outside2 < 0 || (dirty[nb] & 2) || c->d2[nb] <= c->outside2))
+                    dirty[nb] |= 1;
             }
     return 1;
 }
@@ -833,9 +835,12 @@ static sm_status refine_stage(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A
     atomic_int stop = 0;
     int pass;
     long li;
+    /* dirty: bit 0; bit 1 (set by the caller when outside2 >= 0): the node is inside */
 #pragma omp parallel for schedule(static) num_threads(c->threads)
     for (li = 0; li < (long)c->nnodes; li++)
-        dirty[li] = c->d2[li] > band2;
+        dirty[li] = (uint8_t)((dirty[li] & 2) |
+                              (c->d2[li] > band2 &&
+                               (c->outside2 < 0 || (dirty[li] & 2) || c->d2[li] <= c->outside2)));
     for (pass = 0; pass < SDF_MAX_REFINE; pass++) {
         long changed = 0;
         int color;
@@ -851,9 +856,9 @@ static sm_status refine_stage(sm__sdf_ctx *c, const sdf_tri *T, const sdf_adj *A
                 for (j = 0; j < c->ny; j++) {
                     const uint8_t *drow = dirty + node_index(c, 0, j, (int)k);
                     for (i = 0; i < c->nx; i++) {
-                        if (!drow[i])
+                        if (!(drow[i] & 1))
                             continue;
-                        dirty[node_index(c, i, j, (int)k)] = 0;
+                        dirty[node_index(c, i, j, (int)k)] &= 2;
                         changed += refine_node(c, T, A, dirty, i, j, (int)k, pass == 0);
                     }
                 }
@@ -970,17 +975,40 @@ sm_status sm_sdf_build(const sm_mesh *m, const sm_sdf_opts *o, const sm_progress
         st = SM_ENOMEM;
         goto done;
     }
+    c.outside2 = o->outside < 0 ? -1.0f : (float)(o->outside * o->outside);
+    c.sign_at = c.outside2 >= 0 ? 0.6 : 0.8;
+    if (c.outside2 >= 0) {
+        /* the sign first (it needs only the mesh): the refinement then skips the nodes out
+         * there beyond o->outside cells. Inside nodes see only inside and band nodes (an
+         * outside neighbour of an inside node is within a cell of the surface), so their
+         * distances are those of the full refinement */
+        st = sm__sdf_sign(&c, o->sign, dirty);
+        if (st != SM_OK)
+            goto done;
+#pragma omp parallel for schedule(static) num_threads(c.threads)
+        for (li = 0; li < (long)n; li++)
+            dirty[li] = (uint8_t)(dirty[li] ? 2 : 0);
+    } else {
+        memset(dirty, 0, n);
+    }
     if ((st = refine_stage(&c, T, &A, dirty, &passes)) != SM_OK)
         goto done;
-    sm_free(dirty);
-    dirty = NULL;
     if (passes < 0)
         sm_report_warn(r, "sdf_refine_limit", 1, -1, "sdf: distance refinement stopped after "
                        "%d passes before reaching its fixpoint", SDF_MAX_REFINE);
     sm_progress_update(p, "sdf", 0.8);
 
     /* closest-triangle ids are dead from here: their storage holds the inside flags */
-    st = sm__sdf_sign(&c, o->sign, (uint8_t *)c.tri);
+    if (c.outside2 >= 0) {
+        uint8_t *in = (uint8_t *)c.tri;
+#pragma omp parallel for schedule(static) num_threads(c.threads)
+        for (li = 0; li < (long)n; li++)
+            in[li] = (uint8_t)((dirty[li] >> 1) & 1);
+    } else {
+        st = sm__sdf_sign(&c, o->sign, (uint8_t *)c.tri);
+    }
+    sm_free(dirty);
+    dirty = NULL;
     if (st != SM_OK)
         goto done;
     {

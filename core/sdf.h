@@ -21,6 +21,9 @@ typedef struct sm_sdf_opts {
     int padding;       /* extra cells around the bounding box on each side, default 3 */
     sm_sign_mode sign;
     int threads;       /* OpenMP threads, 0 = default */
+    double outside;    /* refine distances outside the surface only within this many cells
+                          (the sweeps' estimate elsewhere out there); < 0: everywhere
+                          (default). Inside the surface every node is exact either way */
 } sm_sdf_opts;
 
 typedef struct sm_grid {

@@ -17,6 +17,8 @@ typedef struct sm__sdf_ctx {
     sm_report *r;
     float *d2;               /* squared distance per node in cells^2 (becomes phi) */
     int32_t *tri;            /* closest triangle per node (packed, see sdf.c), -1 = none */
+    float outside2;          /* refinement outside only below this d2 (cells^2); < 0: all */
+    double sign_at;          /* progress of the sdf stage when the sign stage starts */
 } sm__sdf_ctx;
 
 /* Sign stage: fills inside[nnodes] with 1 for nodes inside the solid, 0 outside; inside may

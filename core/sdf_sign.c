@@ -639,7 +639,7 @@ sm_status sm__sdf_sign(const sm__sdf_ctx *c, sm_sign_mode mode, uint8_t *inside)
     for (axis = 0; axis < 3; axis++) {
         if ((st = cast_axis(c, &s, axis, winding, inside, &bad)) != SM_OK)
             goto done;
-        sm_progress_update(c->p, "sdf", 0.8 + 0.05 * (axis + 1));
+        sm_progress_update(c->p, "sdf", c->sign_at + 0.05 * (axis + 1));
     }
     if (bad)
         sm_report_warn(c->r, "sdf_sign_rows", bad, -1,

@@ -2,6 +2,7 @@
  * against brute force over all triangles, analytic sphere and box SDFs, winding numbers on a
  * mesh with holes, gradients, cancellation and allocation failures. */
 #include "check.h"
+#include <string.h>
 #include "core/alloc.h"
 #include "core/mesh.h"
 #include "core/sdf.h"
@@ -625,7 +626,70 @@ static void test_alloc_failures(void)
     sm_mesh_destroy(m);
 }
 
+/* Refinement outside limited to a few cells (what the pipeline asks for): every node inside
+ * and within that distance outside has the value of the full refinement bit for bit, every
+ * sign is the same, and beyond it the sweeps' estimate is never below the true distance.
+ * Bunny and torus, 1 and 2 threads, with the progress still rising. */
+static double last_sdf_progress;
+static int sdf_progress_back;
+static void on_sdf_progress(void *ud, const char *stage, double f)
+{
+    (void)ud;
+    if (strcmp(stage, "sdf") == 0) {
+        if (f < last_sdf_progress)
+            sdf_progress_back = 1;
+        last_sdf_progress = f;
+    }
+}
+
+static void test_outside_limited(void)
+{
+    const char *names[2] = {"bunny.obj", "torus.obj"};
+    for (int mi = 0; mi < 2; mi++)
+        for (int th = 1; th <= 2; th++) {
+            sm_mesh *m = load(names[mi]);
+            sm_sdf_opts o;
+            sm_grid *a = NULL, *b = NULL;
+            sm_report r;
+            sm_progress pr;
+            size_t n, same = 0, far = 0, diff = 0;
+            memset(&pr, 0, sizeof pr);
+            pr.fn = on_sdf_progress;
+            sm_sdf_opts_default(&o);
+            o.resolution = 64;
+            o.threads = th;
+            sm_report_init(&r);
+            REQUIRE(sm_sdf_build(m, &o, NULL, &a, &r) == SM_OK);
+            o.outside = 3.0;
+            last_sdf_progress = 0;
+            sdf_progress_back = 0;
+            REQUIRE(sm_sdf_build(m, &o, &pr, &b, &r) == SM_OK);
+            CHECK_EQ(sdf_progress_back, 0);
+            CHECK(last_sdf_progress >= 1.0);
+            n = (size_t)a->nx * (size_t)a->ny * (size_t)a->nz;
+            for (size_t q = 0; q < n; q++) {
+                float x = a->phi[q], y = b->phi[q];
+                CHECK((x < 0) == (y < 0));
+                if (x <= 3.0f * (float)a->h) {
+                    same += x == y;
+                    diff += x != y;
+                } else {
+                    far++;
+                    if (!(y >= x * (1.0f - 1e-6f)))
+                        diff++;
+                }
+            }
+            CHECK_EQ(diff, 0);
+            CHECK(same > n / 10);
+            CHECK(far > n / 10);
+            sm_grid_destroy(a);
+            sm_grid_destroy(b);
+            sm_mesh_destroy(m);
+        }
+}
+
 TEST_MAIN("sdf", T(test_point_triangle_distance), T(test_opts_validation),
           T(test_box_analytic), T(test_sphere), T(test_bunny_bruteforce),
           T(test_modes_and_threads), T(test_sign_with_holes), T(test_gradient_radial),
-          T(test_value_and_contains), T(test_progress_and_cancel), T(test_alloc_failures))
+          T(test_value_and_contains), T(test_progress_and_cancel), T(test_alloc_failures),
+          T(test_outside_limited))
