@@ -79,6 +79,10 @@ $(B)/obj/%.o: %.c
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
+# the curvature flow's per-cell update vectorises only if floating point may be assumed not to
+# trap (the selects then become blends); the arithmetic and its rounding are unchanged
+$(B)/obj/core/force.o: CFLAGS_ALL += -fno-trapping-math
+
 $(B)/obj/%.o: %.cc
 	@mkdir -p $(@D)
 	$(CXX) $(CXXFLAGS_ALL) -c $< -o $@

@@ -58,10 +58,13 @@ sm_status sm_force_smooth(const sm_grid *g, int iters, int threads, const sm_pro
         iters = 0;
     {
         /* Only cells below the band move, and a cell at or above it never moves again (its
-         * value is final): the cells to visit are those below it at the start, listed once.
-         * Two buffers take turns (a visited cell that stays writes its value through). */
+         * value is final): the cells to visit are those below it at the start, listed once
+         * as runs along x (contiguous, so the update vectorises; its arithmetic per cell is
+         * the same). Two buffers take turns (a visited cell that stays writes its value
+         * through). */
         const float band = (float)g->h;
-        uint32_t *act = NULL;
+        const double thr = 1e-12 * (double)band * (double)band;
+        uint32_t *act = NULL; /* run start cell, run length, ... */
         size_t na = 0;
         float *a = s->phi, *b = tmp;
         if (iters > 0) {
@@ -70,59 +73,66 @@ sm_status sm_force_smooth(const sm_grid *g, int iters, int threads, const sm_pro
                 sm_grid_destroy(s);
                 return SM_ELIMIT;
             }
-            for (int k = 1; k < nz - 1; k++)
-                for (int j = 1; j < ny - 1; j++)
-                    for (int i = 1; i < nx - 1; i++) {
-                        size_t c = (size_t)i + sy * (size_t)j + sz * (size_t)k;
-                        na += g->phi[c] < band;
+            for (int pass = 0; pass < 2; pass++) {
+                na = 0;
+                for (int k = 1; k < nz - 1; k++)
+                    for (int j = 1; j < ny - 1; j++)
+                        for (int i = 1; i < nx - 1; i++) {
+                            size_t c = (size_t)i + sy * (size_t)j + sz * (size_t)k;
+                            int i0 = i;
+                            if (!(g->phi[c] < band))
+                                continue;
+                            while (i + 1 < nx - 1 && g->phi[c + (size_t)(i + 1 - i0)] < band)
+                                i++;
+                            if (pass) {
+                                act[2 * na] = (uint32_t)c;
+                                act[2 * na + 1] = (uint32_t)(i - i0 + 1);
+                            }
+                            na++;
+                        }
+                if (!pass) {
+                    act = sm_malloc_array(na ? 2 * na : 1, sizeof(uint32_t));
+                    if (!act) {
+                        sm_free(tmp);
+                        sm_grid_destroy(s);
+                        return SM_ENOMEM;
                     }
-            act = sm_malloc_array(na ? na : 1, sizeof(uint32_t));
-            if (!act) {
-                sm_free(tmp);
-                sm_grid_destroy(s);
-                return SM_ENOMEM;
+                }
             }
-            na = 0;
-            for (int k = 1; k < nz - 1; k++)
-                for (int j = 1; j < ny - 1; j++)
-                    for (int i = 1; i < nx - 1; i++) {
-                        size_t c = (size_t)i + sy * (size_t)j + sz * (size_t)k;
-                        if (g->phi[c] < band)
-                            act[na++] = (uint32_t)c;
-                    }
         }
         for (int it = 0; it < iters; it++) {
-#pragma omp parallel for schedule(static) num_threads(threads)
+#pragma omp parallel for schedule(dynamic, 64) num_threads(threads)
             for (size_t q = 0; q < na; q++) {
-                size_t c = act[q];
-                double fx, fy, fz, fxx, fyy, fzz, fxy, fxz, fyz, g2, num;
-                if (a[c] >= band) {
-                    b[c] = a[c];
-                    continue;
+                const size_t c0 = act[2 * q], len = act[2 * q + 1];
+                const float *restrict ra = a;
+                float *restrict rb = b;
+#pragma omp simd
+                for (size_t x = 0; x < len; x++) {
+                    const size_t c = c0 + x;
+                    double fx, fy, fz, fxx, fyy, fzz, fxy, fxz, fyz, g2, num, nv;
+                    /* cell units: differences of phi / h */
+                    fx = 0.5 * (ra[c + 1] - ra[c - 1]);
+                    fy = 0.5 * (ra[c + sy] - ra[c - sy]);
+                    fz = 0.5 * (ra[c + sz] - ra[c - sz]);
+                    fxx = ra[c + 1] - 2.0 * ra[c] + ra[c - 1];
+                    fyy = ra[c + sy] - 2.0 * ra[c] + ra[c - sy];
+                    fzz = ra[c + sz] - 2.0 * ra[c] + ra[c - sz];
+                    fxy = 0.25 * (ra[c + 1 + sy] - ra[c + 1 - sy] - ra[c - 1 + sy] + ra[c - 1 - sy]);
+                    fxz = 0.25 * (ra[c + 1 + sz] - ra[c + 1 - sz] - ra[c - 1 + sz] + ra[c - 1 - sz]);
+                    fyz = 0.25 * (ra[c + sy + sz] - ra[c + sy - sz] - ra[c - sy + sz] +
+                                  ra[c - sy - sz]);
+                    g2 = fx * fx + fy * fy + fz * fz;
+                    /* |grad| div(grad / |grad|) = (delta_ij - n_i n_j) phi_ij */
+                    num = fxx * (fy * fy + fz * fz) + fyy * (fx * fx + fz * fz) +
+                          fzz * (fx * fx + fy * fy) -
+                          2.0 * (fx * fy * fxy + fx * fz * fxz + fy * fz * fyz);
+                    /* the differences are h times the cell-unit derivatives, so num / g2 is
+                       h times the cell-unit speed: phi (mesh units) moves by dt num / g2 in a
+                       time step dt of cell units. A cell at or above the band, or without a
+                       gradient, keeps its value */
+                    nv = ra[c] + FORCE_DT * num / (g2 > thr ? g2 : 1.0);
+                    rb[c] = (ra[c] >= band || !(g2 > thr)) ? ra[c] : (float)nv;
                 }
-                /* cell units: differences of phi / h */
-                fx = 0.5 * (a[c + 1] - a[c - 1]);
-                fy = 0.5 * (a[c + sy] - a[c - sy]);
-                fz = 0.5 * (a[c + sz] - a[c - sz]);
-                fxx = a[c + 1] - 2.0 * a[c] + a[c - 1];
-                fyy = a[c + sy] - 2.0 * a[c] + a[c - sy];
-                fzz = a[c + sz] - 2.0 * a[c] + a[c - sz];
-                fxy = 0.25 * (a[c + 1 + sy] - a[c + 1 - sy] - a[c - 1 + sy] + a[c - 1 - sy]);
-                fxz = 0.25 * (a[c + 1 + sz] - a[c + 1 - sz] - a[c - 1 + sz] + a[c - 1 - sz]);
-                fyz = 0.25 * (a[c + sy + sz] - a[c + sy - sz] - a[c - sy + sz] + a[c - sy - sz]);
-                g2 = fx * fx + fy * fy + fz * fz;
-                if (!(g2 > 1e-12 * (double)band * (double)band)) {
-                    b[c] = a[c];
-                    continue;
-                }
-                /* |grad| div(grad / |grad|) = (delta_ij - n_i n_j) phi_ij */
-                num = fxx * (fy * fy + fz * fz) + fyy * (fx * fx + fz * fz) +
-                      fzz * (fx * fx + fy * fy) -
-                      2.0 * (fx * fy * fxy + fx * fz * fxz + fy * fz * fyz);
-                /* the differences are h times the cell-unit derivatives, so num / g2 is h
-                   times the cell-unit speed: phi (mesh units) moves by dt num / g2 in a time
-                   step dt of cell units */
-                b[c] = (float)(a[c] + FORCE_DT * num / g2);
             }
             {
                 float *x = a;
