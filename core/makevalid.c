@@ -183,15 +183,17 @@ done:
 }
 
 /* One bisection step of the growth phase: every vertex below the shortest length known to
- * fail (or its original length) tries the midpoint. Returns 0 if no vertex can grow. */
+ * fail (or its original length) by more than 1 % of it and more than tol tries the midpoint.
+ * Returns 0 if no vertex can grow. */
 static int sm__grow_step(size_t nv, double *len, const double *fail, const double *len0,
-                         unsigned char *tried)
+                         double tol, unsigned char *tried)
 {
     int grew = 0;
     memset(tried, 0, nv);
     for (size_t v = 0; v < nv; v++) {
         double hi = fmin(fail[v], len0[v]);
-        if (hi > len[v] * (1.0 + SM__MV_PRECISION) && hi - len[v] > 1e-12) {
+        if (hi > len[v] * (1.0 + SM__MV_PRECISION) && hi - len[v] > 1e-12 &&
+            hi - len[v] > tol) {
             len[v] = 0.5 * (len[v] + hi);
             tried[v] = 1;
             grew = 1;
@@ -689,7 +691,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             if (grow_steps >= SM__MV_GROW)
                 break;
             grow_steps++;
-            if (!sm__grow_step(nv, e->len, fail, len0, tried))
+            if (!sm__grow_step(nv, e->len, fail, len0, o->grow_tol, tried))
                 break;
             continue;
         }
@@ -733,7 +735,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 if (grow_steps >= SM__MV_GROW)
                     break;
                 grow_steps++;
-                if (!sm__grow_step(nv, e->len, fail, len0, tried))
+                if (!sm__grow_step(nv, e->len, fail, len0, o->grow_tol, tried))
                     break;
             }
             continue;

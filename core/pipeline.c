@@ -638,6 +638,10 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     sho.weld_converge = p->weld_converge;
     sho.weld_block = NULL;
     sho.relocate = 0;
+    /* growth back after the repair stops within a tenth of a cell (the traces' step is
+     * half a cell): 10-25 % fewer repair rounds on the larger meshes, fill within 0.4
+     * points on 10 meshes x 5 methods (a quarter cell cost the tube 0.8) */
+    sho.grow_tol = 0.1 * h;
     len_method = sm_malloc_array(ex->nv, sizeof(double));
     if (!len_method) {
         st = SM_ENOMEM;

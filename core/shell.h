@@ -24,6 +24,9 @@ typedef struct sm_shell_opts {
     const unsigned char *weld_block; /* NULL, or per label: 1 = only weld_tol welds it */
     int relocate;          /* 1: sm_shell_build_valid moves inner points for quality (a
                               little fill for fewer slivers; used by layers auto) */
+    double grow_tol;       /* sm_shell_build_valid: a shortened extrusion stops growing back
+                              within this length of its failing one (besides 1 % of it);
+                              0 = only the 1 % */
 } sm_shell_opts;
 
 typedef struct sm_shell_stats {
