@@ -721,14 +721,15 @@ size_t sm_diag_tet_cover(const double *const q[4], const double lo[3], double h,
                             may_lo = INFINITY;
                     }
                 }
-                if (!(may_lo <= may_hi))
+                if (!(may_lo <= may_hi + 1e-6))
                     continue; /* the row misses the tet */
-                /* one sample of slack for the rounding of the divisions */
-                m0 = (int)fmax((double)i0[0], floor(may_lo) - 1.0);
-                m1 = (int)fmin((double)i1[0], ceil(may_hi) + 1.0);
+                /* the divisions round by an ulp (sample indices are below 2^13): a millionth
+                 * of a sample of slack keeps both ranges on their safe side */
+                m0 = (int)fmax((double)i0[0], ceil(may_lo - 1e-6));
+                m1 = (int)fmin((double)i1[0], floor(may_hi + 1e-6));
                 if (in_lo <= in_hi) {
-                    a0 = (int)fmax((double)m0, ceil(in_lo) + 1.0);
-                    a1 = (int)fmin((double)m1, floor(in_hi) - 1.0);
+                    a0 = (int)fmax((double)m0, ceil(fmin(in_lo + 1e-6, (double)i1[0] + 1.0)));
+                    a1 = (int)fmin((double)m1, floor(fmax(in_hi - 1e-6, (double)i0[0] - 1.0)));
                 } else {
                     a0 = m1 + 1;
                     a1 = m1;
