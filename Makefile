@@ -61,7 +61,7 @@ LOAD_BIN := $(B)/load/shload
 CLI := $(B)/shellmesh
 SHELLD := $(if $(wildcard server/main.c),$(B)/shelld,)
 
-.PHONY: all deps test unit integration run bench results clean fuzz fuzz-build fuzz-run \
+.PHONY: bench-tetgen all deps test unit integration run bench results clean fuzz fuzz-build fuzz-run \
   load tsan
 # keep intermediate objects (test and bench objects are otherwise deleted after linking,
 # which also prints after the test summary)
@@ -144,6 +144,12 @@ run: all
 
 bench: all
 	@BUILD=$(B) ./bench/run.sh
+	@BUILD=$(B) BENCH_TETGEN_OUT=$(B)/bench/vs_tetgen.md ./bench/vs_tetgen.sh
+
+# only the side-by-side table against TetGen -pYq (every test mesh, the bunny x4/x16/x64)
+bench-tetgen: all
+	@mkdir -p $(B)/bench
+	@BUILD=$(B) BENCH_TETGEN_OUT=$(B)/bench/vs_tetgen.md ./bench/vs_tetgen.sh
 
 # The method x mesh x resolution table of docs/RESULTS.md (about 15 minutes); also kept in
 # $(B)/results.md.
