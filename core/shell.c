@@ -324,6 +324,9 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
     uint32_t *tet = NULL;
     int32_t *layer = NULL, *tri = NULL;
     sm__hash h = {0, NULL, NULL};
+    uint32_t *slot_lab = NULL;
+    uint8_t *slot_out = NULL;
+    uint64_t *utime = NULL;
     sm_tetmesh *tm = NULL;
     size_t welded = 0, unwelded = 0, dropped = 0, ntet = 0, npts = 0;
 
@@ -421,17 +424,56 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
     /* Tets: split every prism, map to representatives, drop repeated-point tets; a weld that
      * flattens or inverts a tet is undone and the pass repeated (bounded: each undo is
      * permanent). */
+    /* Pass 0 lists every tet slot's labels and outcome; a later pass repeats a slot's
+     * outcome unless one of its labels was unwelded between the slot's turn in the previous
+     * pass and its turn now (the outcome depends on nothing else): the same tets as
+     * evaluating every slot again, in the same order. */
+    slot_lab = sm_malloc_array(ntet_max ? ntet_max : 1, 4 * sizeof(uint32_t));
+    slot_out = sm_malloc_array(ntet_max ? ntet_max : 1, 1);
+    utime = sm_malloc_array(np ? np : 1, sizeof(uint64_t));
+    if (!slot_lab || !slot_out || !utime) {
+        status = SM_ENOMEM;
+        goto done;
+    }
+    for (size_t i = 0; i < np; i++)
+        utime[i] = UINT64_MAX; /* never unwelded */
     for (int pass = 0; pass < 8; pass++) {
-        size_t undone = 0;
+        size_t undone = 0, slot = 0;
         ntet = 0;
         dropped = 0;
         for (size_t t = 0; t < m->nt; t++) {
             for (size_t l = 0; l < L; l++) {
                 uint32_t tt[3][4];
-                sm_shell_prism_tets(m, e, o->order, t, l, tt);
-                for (int i = 0; i < 3; i++) {
+                if (pass == 0)
+                    sm_shell_prism_tets(m, e, o->order, t, l, tt);
+                else
+                    memcpy(tt, slot_lab + 4 * slot, sizeof tt);
+                for (int i = 0; i < 3; i++, slot++) {
                     size_t id[4];
                     int repd = 0;
+                    const uint64_t now = (uint64_t)pass * ntet_max + slot;
+                    if (pass == 0) {
+                        memcpy(slot_lab + 4 * slot, tt[i], sizeof tt[i]);
+                    } else if (slot_out[slot] != 2) {
+                        const uint64_t before = now - ntet_max;
+                        int again = 0;
+                        for (int k = 0; k < 4; k++) {
+                            uint64_t u = utime[tt[i][k]];
+                            again |= u != UINT64_MAX && u >= before && u < now;
+                        }
+                        if (!again) {
+                            if (slot_out[slot] == 1) {
+                                dropped++;
+                                continue;
+                            }
+                            for (int k = 0; k < 4; k++)
+                                tet[4 * ntet + (size_t)k] = (uint32_t)rep[tt[i][k]];
+                            layer[ntet] = (int32_t)l;
+                            tri[ntet] = (int32_t)t;
+                            ntet++;
+                            continue;
+                        }
+                    }
                     for (int k = 0; k < 4; k++)
                         id[k] = rep[tt[i][k]];
                     for (int a = 0; a < 4; a++)
@@ -439,6 +481,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                             repd |= id[a] == id[b];
                     if (repd) {
                         dropped++;
+                        slot_out[slot] = 1;
                         continue;
                     }
                     int wd = 0;
@@ -453,13 +496,16 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
                         for (int k = 0; k < 4; k++)
                             if (rep[tt[i][k]] != sm__ident(e, o, nv, tt[i][k] / nv, tt[i][k] % nv)) {
                                 rep[tt[i][k]] = sm__ident(e, o, nv, tt[i][k] / nv, tt[i][k] % nv);
+                                utime[tt[i][k]] = now;
                                 any = 1;
                             }
                         if (any) {
                             undone++;
+                            slot_out[slot] = 2;
                             continue;
                         }
                     }
+                    slot_out[slot] = 0;
                     for (int k = 0; k < 4; k++)
                         tet[4 * ntet + (size_t)k] = (uint32_t)id[k];
                     layer[ntet] = (int32_t)l;
@@ -530,5 +576,8 @@ done:
     sm_free(tri);
     sm_free(h.key);
     sm_free(h.head);
+    sm_free(slot_lab);
+    sm_free(slot_out);
+    sm_free(utime);
     return status;
 }
