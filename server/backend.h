@@ -2,7 +2,7 @@
  *
  *   in-process (the default): jobs.h (the store: states, SSE history, results in memory)
  *     and jobq.h (bounded queue + worker threads); one node, nothing shared;
- *   shared (--queue redis://host:port/db): this header, server/store_redis.c. Jobs go onto
+ *   shared (--queue redis://host:port/db): this header, server/redis_*.c (redis_int.h lists them). Jobs go onto
  *     a Redis stream read by a consumer group; every node's workers take jobs from it, store
  *     status, progress events and the written mesh in Redis, so any node answers for any
  *     job. A job held by a node that stopped heartbeating is claimed by another node

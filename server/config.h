@@ -26,7 +26,7 @@ typedef struct sm_config {
     size_t decode_memory;      /* RLIMIT_AS of the Draco decoding child, bytes */
     unsigned decode_cpu;       /* RLIMIT_CPU of the Draco decoding child, seconds */
     int max_streams;           /* concurrent result downloads (and, separately, SSE streams) */
-    /* shared queue on Redis (store_redis.c); queue_url "" = in-process queue */
+    /* shared queue on Redis (server/redis_*.c); queue_url "" = in-process queue */
     char queue_url[256];       /* redis://host[:port][/db] */
     char queue_prefix[256];    /* prefix of every Redis key */
     double claim_timeout;      /* a job held this long without a heartbeat is claimed */

@@ -22,6 +22,7 @@
 #include "multipart.h"
 #include "pview.h"
 #include "rstream.h"
+#include "runner.h"
 #include "worker.h"
 
 #define SSE_BLOCK 4096
@@ -1153,7 +1154,7 @@ static enum MHD_Result finish_upload(request *rq)
     if (sm_params_check(&rq->params, &rep) != SM_OK ||
         sm_params_validate(&rq->params, &rep) != SM_OK)
         return send_problem(rq, SM_PB_PARAMS, "%s", rep.error);
-    sm_worker_limits(h->cfg, &lim);
+    sm_runner_limits(h->cfg, &lim);
     st = sm_draco_prefilter(mesh, n, &lim, &rep);
     if (st != SM_OK)
         return send_problem(rq, SM_PB_MESH, "not an acceptable Draco triangle mesh: %s%s",

@@ -1,4 +1,4 @@
-/* Tests of the shared queue's settings (server/store_redis.c, server/config.c) that need no
+/* Tests of the shared queue's settings (server/redis_conn.c, server/config.c) that need no
  * Redis server: URL parsing and --queue taking either a capacity or a redis:// URL. The
  * queue itself is tested against a real redis-server by tests/api/redis_*.sh. */
 #include <string.h>
