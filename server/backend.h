@@ -91,6 +91,8 @@ void sm_redis_wait_end(sm_redis_wait *w);
 sm_rb_code sm_redis_ping(sm_redis *b);
 sm_rb_code sm_redis_waiting(sm_redis *b, size_t *waiting);
 size_t sm_redis_running(sm_redis *b);
+/* /metrics: succeeded jobs whose results the shared store holds, and their bytes. */
+sm_rb_code sm_redis_stored(sm_redis *b, size_t *succeeded, size_t *bytes);
 
 /* Shutdown, in this order: drain (workers take no new job), wait_idle (running jobs may
  * finish), requeue_running (the rest go back to the queue for another node, at once),

@@ -609,8 +609,9 @@ static enum MHD_Result get_metrics(request *rq)
     sm_store_stats(h->store, g.jobs, &g.result_bytes);
     if (h->q) {
         sm_jobq_stats(h->q, &g.queue_depth, &g.workers_busy);
-    } else {   /* shared queue: its depth, this node's busy workers */
+    } else {   /* shared queue: its depth, stored results, this node's busy workers */
         sm_redis_waiting(h->rb, &g.queue_depth);
+        sm_redis_stored(h->rb, &g.jobs[SM_JOB_SUCCEEDED], &g.result_bytes);
         g.workers_busy = sm_redis_running(h->rb);
         g.jobs[SM_JOB_RUNNING] = g.workers_busy;
     }
@@ -792,6 +793,8 @@ static enum MHD_Result rb_delete(request *rq)
         return rb_answer(rq, rc);
     SM_LOGI(rq->id, "%s", code == 200 ? "canceled while queued" : code == 202
             ? "cancel requested (the job's node stops it)" : "deleted");
+    if (code == 200)   /* as the in-process store counts a queued job's cancel */
+        sm_metrics_job_done(rq->h->m, SM_OUT_CANCELED, 0);
     if (code == 204)
         return queue(rq, MHD_HTTP_NO_CONTENT,
                      MHD_create_response_from_buffer(0, NULL, MHD_RESPMEM_PERSISTENT));

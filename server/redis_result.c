@@ -220,3 +220,28 @@ void sm__redis_tick(sm_redis *b, redisContext **c, const char *keep, int sweep)
         freeReplyObject(r);
 }
 
+
+sm_rb_code sm_redis_stored(sm_redis *b, size_t *succeeded, size_t *bytes)
+{
+    static const char lua[] =
+        "return {redis.call('ZCARD', KEYS[1]), tonumber(redis.call('GET', KEYS[2]) or '0')}\n";
+    char kr[KEYLEN], kb[KEYLEN];
+    args a;
+    redisReply *r;
+    *succeeded = *bytes = 0;
+    key(b, kr, "results", NULL);
+    key(b, kb, "rbytes", NULL);
+    a_eval(&a, lua, 2);
+    a_str(&a, kr);
+    a_str(&a, kb);
+    r = sm__redis_pcmd(b, &a);
+    if (is_err(r) || r->type != REDIS_REPLY_ARRAY || r->elements != 2) {
+        if (r)
+            freeReplyObject(r);
+        return SM_RB_DOWN;
+    }
+    *succeeded = r_int(r->element[0]) > 0 ? (size_t)r_int(r->element[0]) : 0;
+    *bytes = r_int(r->element[1]) > 0 ? (size_t)r_int(r->element[1]) : 0;
+    freeReplyObject(r);
+    return SM_RB_OK;
+}

@@ -4,6 +4,9 @@
 #   tests/run.sh unit       unit binaries only
 # SM_SKIP="name ..." leaves out integration scripts by name (e.g. cli_methods), each
 # reported as a SKIP line; SM_NO_API=1 leaves out every tests/api/ script (the daemon).
+# The tests/api/ scripts run once per job store in SM_API_STORES ("local redis" by
+# default): first on the in-process store, then again with SM_STORE=redis (reported as
+# integration.NAME@redis; the redis_* scripts, which start their own Redis, run once).
 # Unit binaries print PASS/FAIL lines; integration scripts (tests/integration/*.sh and
 # tests/api/*.sh) exit 0 on success and are counted as one test each.
 set -u
@@ -29,6 +32,17 @@ for t in "$BUILD"/tests/test_*; do
     [ "$f" -gt 0 ] && failed_names="$failed_names $(basename "$t")"
     echo "TIME $(basename "$t") $(( $(date +%s) - start )) s"
 done
+# run_script SCRIPT NAME: one integration script, counted as one test
+run_script() {
+    start=$(date +%s)
+    if sh "$1" >"$log" 2>&1; then
+        echo "PASS integration.$2 ($(( $(date +%s) - start )) s)"
+        passed=$((passed + 1))
+    else
+        echo "FAIL integration.$2"; tail -n 30 "$log" | sed 's/^/  /'
+        failed=$((failed + 1)); failed_names="$failed_names $2"
+    fi
+}
 if [ "${1:-all}" != "unit" ]; then
     for s in tests/integration/*.sh tests/api/*.sh; do
         [ -f "$s" ] || continue
@@ -37,15 +51,24 @@ if [ "${1:-all}" != "unit" ]; then
         case "$s" in tests/api/*)
             [ -n "${SM_NO_API:-}" ] && { echo "SKIP integration.$name"; continue; } ;;
         esac
-        start=$(date +%s)
-        if sh "$s" >"$log" 2>&1; then
-            echo "PASS integration.$name ($(( $(date +%s) - start )) s)"
-            passed=$((passed + 1))
-        else
-            echo "FAIL integration.$name"; tail -n 30 "$log" | sed 's/^/  /'
-            failed=$((failed + 1)); failed_names="$failed_names $name"
-        fi
+        case " ${SM_API_STORES:-local redis} " in
+            *" local "*) ;;
+            *) case "$s" in tests/api/*) case "$name" in redis_*) ;; *) continue ;; esac ;; esac ;;
+        esac
+        SM_STORE=local; export SM_STORE
+        run_script "$s" "$name"
     done
+    case " ${SM_API_STORES:-local redis} " in *" redis "*)
+        [ -n "${SM_NO_API:-}" ] || for s in tests/api/*.sh; do
+            name=$(basename "$s" .sh)
+            case "$name" in redis_*) continue ;; esac
+            case " ${SM_SKIP:-} " in *" $name "*|*" $name@redis "*)
+                echo "SKIP integration.$name@redis"; continue ;;
+            esac
+            SM_STORE=redis; export SM_STORE
+            run_script "$s" "$name@redis"
+        done ;;
+    esac
 fi
 rm -f "$log"
 [ -n "$failed_names" ] && echo "failed:$failed_names"

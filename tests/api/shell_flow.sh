@@ -80,13 +80,17 @@ note "result .msh ($(wc -c <"$TMP/bunny.msh") bytes) read by meshio and gmsh"
 
 for f in vtu vtk msh-ascii mesh; do
     code=$(req "$TMP/f" "$URL/jobs/$ID/result?format=$f")
+    if [ "$SM_STORE" = redis ]; then   # only the job's format is stored
+        expect_problem "$TMP/f" 409 "$code"
+        continue
+    fi
     [ "$code" = 200 ] || fail "result?format=$f: $code"
     ext=$f; [ "$f" = msh-ascii ] && ext=msh
     mv "$TMP/f.body" "$TMP/out.$ext"
     $PY -c "import meshio,sys; m=meshio.read(sys.argv[1]); assert sum(len(c.data) for c in m.cells if c.type=='tetra')==$TETS" "$TMP/out.$ext" ||
         fail "meshio could not read format $f"
 done
-note "vtu, vtk, msh-ascii, mesh read by meshio"
+note "vtu, vtk, msh-ascii, mesh read by meshio (SM_STORE=redis: 409 not-stored)"
 
 # Raw application/x-draco with query parameters, one request, one answer.
 code=$(req "$TMP/raw" -H 'Content-Type: application/x-draco' --data-binary "@$DRC" "$URL/shell?wait=true&resolution=64&layers=2&format=vtu")

@@ -22,7 +22,10 @@ expect_problem "$TMP/ready" 503 "$code"
 code=$(req "$TMP/c" -F "mesh=@$DRC" "$URL/shell")
 expect_problem "$TMP/c" 503 "$code"
 st=$(curl -s -m 5 "$URL/jobs/$B" | jq -r .status)
-[ "$st" = canceled ] || fail "queued job is $st during drain"
+# the Redis store leaves a queued job in the shared queue for another node
+want=canceled
+[ "$SM_STORE" = redis ] && want=queued
+[ "$st" = $want ] || fail "queued job is $st during drain, expected $want"
 note "draining: /readyz 503, POST 503, queued job canceled"
 stop_shelld 90
 [ "$RC" = 0 ] || fail "exit status $RC after SIGTERM"

@@ -1,6 +1,11 @@
 # shellmesh API tests: shared helpers, sourced by tests/api/*.sh (POSIX sh).
 # start_shelld [flags...] starts build/shelld on a free loopback port (--port 0, the bound
 # port is read from its "listening on" log line) and sets URL; the EXIT trap always kills it.
+# SM_STORE chooses the job store of every start_shelld: local (in-process, the default) or
+# redis (a redis-server on a free loopback port in the test's temp dir, started on the first
+# start_shelld; each start_shelld gets a fresh key prefix, so a restarted daemon starts
+# empty, as the in-process store does). store_only STORE REASON skips the rest of a script
+# (exit 0, a SKIP line) on the other store.
 set -u
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 BUILD=${BUILD:-build}
@@ -10,11 +15,23 @@ TMP=$(mktemp -d)
 PID=""
 URL=""
 LOG="$TMP/shelld.log"
+SM_STORE=${SM_STORE:-local}
+STORE_REDIS_PID=""
+STORE_REDIS_PORT=""
+STORE_STARTS=0
+case "$SM_STORE" in
+    local|redis) ;;
+    *) echo "FAIL: SM_STORE must be local or redis (got '$SM_STORE')"; exit 1 ;;
+esac
 
 cleanup() {
     if [ -n "$PID" ]; then
         kill -9 "$PID" 2>/dev/null
         wait "$PID" 2>/dev/null
+    fi
+    if [ -n "$STORE_REDIS_PID" ]; then
+        kill -9 "$STORE_REDIS_PID" 2>/dev/null
+        wait "$STORE_REDIS_PID" 2>/dev/null
     fi
     rm -rf "$TMP"
 }
@@ -34,9 +51,42 @@ note() {
     echo "ok: $*"
 }
 
+store_only() {
+    if [ "$SM_STORE" != "$1" ]; then
+        echo "SKIP: $2 (SM_STORE=$SM_STORE)"
+        exit 0
+    fi
+}
+
+# Starts the redis-server of SM_STORE=redis once; sets STORE_REDIS_PORT.
+store_redis_up() {
+    [ -n "$STORE_REDIS_PID" ] && return 0
+    command -v redis-server >/dev/null 2>&1 ||
+        fail "SM_STORE=redis: redis-server is not installed (scripts/install-deps.sh)"
+    STORE_REDIS_PORT=$($PY -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+    mkdir -p "$TMP/store-redis"
+    redis-server --port "$STORE_REDIS_PORT" --bind 127.0.0.1 --save '' --appendonly no \
+        --dir "$TMP/store-redis" --daemonize no >>"$TMP/store-redis.log" 2>&1 &
+    STORE_REDIS_PID=$!
+    i=0
+    while [ $i -lt 100 ]; do
+        redis-cli -p "$STORE_REDIS_PORT" ping 2>/dev/null | grep -q PONG && return 0
+        kill -0 "$STORE_REDIS_PID" 2>/dev/null || fail "redis-server exited at start-up"
+        sleep 0.1
+        i=$((i + 1))
+    done
+    fail "redis-server did not answer within 10 s"
+}
+
 start_shelld() {
     [ -x "$SHELLD" ] || fail "$SHELLD is not built"
     : >"$LOG"
+    if [ "$SM_STORE" = redis ]; then
+        store_redis_up
+        STORE_STARTS=$((STORE_STARTS + 1))
+        set -- --queue-url "redis://127.0.0.1:$STORE_REDIS_PORT/0" \
+            --queue-prefix "t$STORE_STARTS:" "$@"
+    fi
     "$SHELLD" --host 127.0.0.1 --port 0 "$@" 2>>"$LOG" &
     PID=$!
     i=0
