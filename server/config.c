@@ -36,6 +36,15 @@ static const opt opts[] = {
     {"log-level", "SHELLD_LOG_LEVEL", O_LEVEL, 0, 0, OFF(log_level)},
     {"threads", "SHELLD_THREADS", O_INT, 0, 256, OFF(threads)},
     {"conn-timeout", "SHELLD_CONN_TIMEOUT", O_INT, 1, 3600, OFF(conn_timeout)},
+    {"max-conns", "SHELLD_MAX_CONNS", O_INT, 16, 100000, OFF(max_conns)},
+    {"max-conns-per-ip", "SHELLD_MAX_CONNS_PER_IP", O_INT, 1, 100000, OFF(max_conns_per_ip)},
+    {"conn-reserve", "SHELLD_CONN_RESERVE", O_INT, 0, 99999, OFF(conn_reserve)},
+    {"header-timeout", "SHELLD_HEADER_TIMEOUT", O_SECS, 0.5, 3600, OFF(header_timeout)},
+    {"min-upload-rate", "SHELLD_MIN_UPLOAD_RATE", O_SIZE, 0, 1024.0 * 1024 * 1024,
+     OFF(min_upload_rate)},
+    {"linger-bytes", "SHELLD_LINGER_BYTES", O_SIZE, 0, 4.0 * 1024 * 1024 * 1024,
+     OFF(linger_bytes)},
+    {"linger-seconds", "SHELLD_LINGER_SECONDS", O_SECS, 0, 600, OFF(linger_seconds)},
     {"heartbeat", "SHELLD_HEARTBEAT", O_SECS, 0.1, 3600, OFF(heartbeat)},
     {"drain-timeout", "SHELLD_DRAIN_TIMEOUT", O_SECS, 0, 3600, OFF(drain_timeout)},
     {"decode-memory", "SHELLD_DECODE_MEMORY", O_SIZE, 16.0 * 1024 * 1024, 1e13, OFF(decode_memory)},
@@ -66,6 +75,13 @@ void sm_config_default(sm_config *c)
     c->log_level = SM_LOG_INFO;
     c->threads = 0;
     c->conn_timeout = 60;
+    c->max_conns = 1024;
+    c->max_conns_per_ip = 64;
+    c->conn_reserve = 64;
+    c->header_timeout = 10;
+    c->min_upload_rate = 1024;
+    c->linger_bytes = (size_t)64 << 20;
+    c->linger_seconds = 10;
     c->heartbeat = 15;
     c->drain_timeout = 30;
     c->decode_memory = (size_t)1 << 30;
@@ -108,6 +124,24 @@ const char *sm_config_help(void)
            "  --threads N              OpenMP threads per job, 0 = cores / workers (0)\n"
            "                           [SHELLD_THREADS]\n"
            "  --conn-timeout SECONDS   idle connection timeout (60) [SHELLD_CONN_TIMEOUT]\n"
+           "  --max-conns N            open connections in all, 16..100000; beyond: closed at\n"
+           "                           accept (1024) [SHELLD_MAX_CONNS]\n"
+           "  --max-conns-per-ip N     open connections of one client address, 1..100000;\n"
+           "                           beyond: closed at accept (64) [SHELLD_MAX_CONNS_PER_IP]\n"
+           "  --conn-reserve N         the last N of --max-conns only for addresses with no\n"
+           "                           connection open, 0..99999 (64) [SHELLD_CONN_RESERVE]\n"
+           "  --header-timeout SECONDS a request header (also the next one on a kept-alive\n"
+           "                           connection) must arrive within this, 0.5..3600, at most\n"
+           "                           --conn-timeout; else closed (10) [SHELLD_HEADER_TIMEOUT]\n"
+           "  --min-upload-rate SIZE   bytes per second a request body must average once it\n"
+           "                           has had --header-timeout; else closed; 0 = off (1K)\n"
+           "                           [SHELLD_MIN_UPLOAD_RATE]\n"
+           "  --linger-bytes SIZE      after an early refusal (413, 415, 401, ...) of a client\n"
+           "                           that sends its body without Expect: 100-continue, read\n"
+           "                           and discard up to this many body bytes, then answer\n"
+           "                           and close; 0 = answer at once (64M) [SHELLD_LINGER_BYTES]\n"
+           "  --linger-seconds SECONDS the longest such reading, 0..600; then closed (10)\n"
+           "                           [SHELLD_LINGER_SECONDS]\n"
            "  --heartbeat SECONDS      SSE heartbeat comment interval (15) [SHELLD_HEARTBEAT]\n"
            "  --drain-timeout SECONDS  on SIGTERM/SIGINT, how long running jobs may finish\n"
            "                           before they are canceled (30) [SHELLD_DRAIN_TIMEOUT]\n"
@@ -276,6 +310,11 @@ int sm_config_parse(sm_config *c, int argc, char **argv, char *err, size_t errn)
         }
         if (set_opt(c, o, val, "argument", err, errn) != 0)
             return -1;
+    }
+    if (c->conn_reserve >= c->max_conns) {
+        snprintf(err, errn, "--conn-reserve (%d) must be below --max-conns (%d)",
+                 c->conn_reserve, c->max_conns);
+        return -1;
     }
     if (!c->tls_cert[0] != !c->tls_key[0]) {
         snprintf(err, errn, "--tls-cert and --tls-key go together (one of them is missing)");

@@ -21,6 +21,15 @@ typedef struct sm_config {
     sm_log_level log_level;
     int threads;               /* OpenMP threads per job, 0 = max(1, cores / workers) */
     int conn_timeout;          /* idle connection timeout, seconds */
+    /* connection limits and deadlines (conns.h) */
+    int max_conns;             /* open connections in all; beyond: closed at accept */
+    int max_conns_per_ip;      /* open connections of one client address */
+    int conn_reserve;          /* the last slots of max_conns: addresses holding none only */
+    double header_timeout;     /* seconds a request header may take (capped by conn_timeout) */
+    size_t min_upload_rate;    /* bytes/s an upload must average after header_timeout; 0 off */
+    /* lingering close after an early refusal (http.c) */
+    size_t linger_bytes;       /* the most body bytes read and discarded; 0 = never linger */
+    double linger_seconds;     /* the longest time spent reading them */
     double heartbeat;          /* SSE heartbeat comment interval, seconds */
     double drain_timeout;      /* on SIGTERM: seconds running jobs may take to finish */
     size_t decode_memory;      /* RLIMIT_AS of the Draco decoding child, bytes */

@@ -17,6 +17,7 @@
 #include "../proto/draco.h"
 #include "../proto/params.h"
 #include "backend.h"
+#include "conns.h"
 #include "framing.h"
 #include "log.h"
 #include "multipart.h"
@@ -36,6 +37,7 @@ struct sm_http {
     sm_jobq *q;                   /* in-process queue, or NULL with rb */
     sm_redis *rb;                 /* shared queue on Redis (--queue-url), or NULL */
     sm_metrics *m;
+    sm_conns *conns;              /* connection limits and deadlines */
     atomic_int draining;
     atomic_int sse, downloads, waits;
     atomic_size_t upload_bytes;   /* bodies being received, bounded by upload_cap */
@@ -70,6 +72,17 @@ typedef struct request {
     sm_waiter waiter;
     int watching;
     sm_redis_wait *rwait;   /* shared queue: the thread watching the job for ?wait=true */
+    sm_conn *ck;            /* the connection's entry in h->conns (may be NULL) */
+    size_t body_len;        /* declared Content-Length (0: none) */
+    int chunked;            /* Transfer-Encoding: chunked */
+    size_t ignored;         /* body bytes of a route that needs none, discarded */
+    /* lingering close: an early refusal answered once the body is read and discarded */
+    int lingering;
+    size_t linger_left;
+    double linger_until;
+    sm_problem refusal;
+    char refusal_detail[768];
+    int close_after;        /* answer with Connection: close */
 } request;
 
 /* ---- responses ------------------------------------------------------------------------- */
@@ -137,6 +150,8 @@ static enum MHD_Result send_problem(request *rq, sm_problem p, const char *fmt, 
         return MHD_NO;
     if (p == SM_PB_UNAUTHORIZED)
         MHD_add_response_header(r, MHD_HTTP_HEADER_WWW_AUTHENTICATE, "Bearer realm=\"shelld\"");
+    if (rq->close_after)
+        MHD_add_response_header(r, MHD_HTTP_HEADER_CONNECTION, "close");
     if (p == SM_PB_QUEUE_FULL)
         MHD_add_response_header(r, MHD_HTTP_HEADER_RETRY_AFTER, "5");
     if (p == SM_PB_TOO_MANY)
@@ -148,6 +163,64 @@ static enum MHD_Result send_problem(request *rq, sm_problem p, const char *fmt, 
     if (p == SM_PB_METHOD)
         MHD_add_response_header(r, MHD_HTTP_HEADER_ALLOW, allow_for(rq->route));
     return queue(rq, (unsigned)sm_problem_status(p), r);
+}
+
+/* An early refusal of a request whose body is still to come (POST /shell checks, 401, 405).
+ * A client that sent Expect: 100-continue has not sent its body: answered at once (it then
+ * sends none). Any other client is sending it already; closing now, with its bytes unread,
+ * makes the kernel reset the connection and the client may lose the answer. So the body is
+ * read and discarded first (lingering close: at most --linger-bytes, for --linger-seconds),
+ * then the problem is answered and the connection closed. A declared body above
+ * --linger-bytes is answered at once. */
+static enum MHD_Result refuse(request *rq, sm_problem p, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+static enum MHD_Result refuse(request *rq, sm_problem p, const char *fmt, ...)
+{
+    const sm_config *cfg = rq->h->cfg;
+    const char *expect = MHD_lookup_connection_value(rq->conn, MHD_HEADER_KIND,
+                                                     MHD_HTTP_HEADER_EXPECT);
+    size_t want = rq->chunked ? cfg->linger_bytes : rq->body_len;
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(rq->refusal_detail, sizeof rq->refusal_detail, fmt, ap);
+    va_end(ap);
+    if (want == 0 || cfg->linger_bytes == 0 || !(cfg->linger_seconds > 0) ||
+        want > cfg->linger_bytes || (expect && strcasecmp(expect, "100-continue") == 0))
+        return send_problem(rq, p, "%s", rq->refusal_detail);
+    rq->lingering = 1;
+    rq->linger_left = want;
+    rq->linger_until = sm_util_mono() + cfg->linger_seconds;
+    rq->refusal = p;
+    sm_conn_body_start(rq->h->conns, rq->ck, sm_util_mono());
+    return MHD_YES;
+}
+
+/* One call of the access handler while lingering: discard, or answer at the end. */
+static enum MHD_Result linger_step(request *rq, size_t *size)
+{
+    sm_http *h = rq->h;
+    if (*size > 0) {
+        size_t n = *size;
+        *size = 0;
+        sm_conn_body_bytes(h->conns, rq->ck, n);
+        if (n > rq->linger_left || sm_util_mono() > rq->linger_until) {
+            sm_metrics_linger(h->m, SM_LINGER_CUT);
+            sm_metrics_reject(h->m, rq->refusal);
+            SM_LOGI(sm_util_is_id(rq->id) ? rq->id : NULL, "%d %s: %s; closed while reading "
+                    "the body (over --linger-bytes %zu or --linger-seconds %g)",
+                    sm_problem_status(rq->refusal), rq->path, rq->refusal_detail,
+                    h->cfg->linger_bytes, h->cfg->linger_seconds);
+            rq->lingering = 0;
+            return MHD_NO;
+        }
+        rq->linger_left -= n;
+        return MHD_YES;
+    }
+    rq->lingering = 0;
+    sm_conn_busy(h->conns, rq->ck);
+    sm_metrics_linger(h->m, SM_LINGER_ANSWERED);
+    rq->close_after = 1;
+    return send_problem(rq, rq->refusal, "%s", rq->refusal_detail);
 }
 
 /* A job's stored problem (failed or canceled) with its own status. */
@@ -620,6 +693,7 @@ static enum MHD_Result get_metrics(request *rq)
     g.result_bytes_cap = h->cfg->max_results_bytes;
     g.streams = (size_t)atomic_load(&h->downloads) + (size_t)atomic_load(&h->sse);
     g.draining = atomic_load(&h->draining);
+    g.connections = sm_conns_count(h->conns);
     for (;;) {
         buf = sm_malloc_array(cap, 1);
         if (!buf)
@@ -1004,27 +1078,27 @@ static enum MHD_Result begin_upload(request *rq)
     query_ctx qc;
     int code;
     if (atomic_load(&h->draining))
-        return send_problem(rq, SM_PB_DRAINING, "the server is shutting down and accepts no "
-                            "new jobs");
+        return refuse(rq, SM_PB_DRAINING, "the server is shutting down and accepts no "
+                      "new jobs");
     memset(&fr, 0, sizeof fr);
     MHD_get_connection_values(rq->conn, MHD_HEADER_KIND, collect_framing, &fr);
     code = sm_framing_check(&fr, 1, h->cfg->max_upload, &len, detail, sizeof detail);
     if (code == 411)
-        return send_problem(rq, SM_PB_LENGTH, "%s", detail);
+        return refuse(rq, SM_PB_LENGTH, "%s", detail);
     if (code == 413)
-        return send_problem(rq, SM_PB_TOO_LARGE, "%s (--max-upload)", detail);
+        return refuse(rq, SM_PB_TOO_LARGE, "%s (--max-upload)", detail);
     if (code != 0)
         return send_problem(rq, SM_PB_BAD_FRAMING, "%s", detail);
     if (sm_multipart_is_form(ct)) {
         sm_report_init(&rep);
         if (sm_multipart_boundary(ct, rq->boundary, &rep) != SM_OK)
-            return send_problem(rq, SM_PB_MALFORMED_MULTIPART, "%s", rep.error);
+            return refuse(rq, SM_PB_MALFORMED_MULTIPART, "%s", rep.error);
         rq->multipart = 1;
     } else if (!media_is(ct, "application/x-draco") &&
                !media_is(ct, "application/octet-stream")) {
-        return send_problem(rq, SM_PB_MEDIA, "Content-Type '%.80s' is not accepted: send "
-                            "multipart/form-data (parts 'mesh' and 'params') or "
-                            "application/x-draco", ct ? ct : "(none)");
+        return refuse(rq, SM_PB_MEDIA, "Content-Type '%.80s' is not accepted: send "
+                      "multipart/form-data (parts 'mesh' and 'params') or "
+                      "application/x-draco", ct ? ct : "(none)");
     }
     sm_params_default(&rq->params);
     rq->fmt = SM_TET_MSH;
@@ -1034,30 +1108,31 @@ static enum MHD_Result begin_upload(request *rq)
     qc.allow_wait = 1;
     MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_query, &qc);
     if (qc.bad)
-        return send_problem(rq, SM_PB_PARAMS, "%s", qc.rep.error);
+        return refuse(rq, SM_PB_PARAMS, "%s", qc.rep.error);
     if (h->q)
         sm_jobq_stats(h->q, &queued, NULL);
     if (h->q && queued >= (size_t)h->cfg->queue)
-        return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting (--queue %d); retry "
-                            "later", queued, h->cfg->queue);
+        return refuse(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting (--queue %d); retry "
+                      "later", queued, h->cfg->queue);
     if (h->rb) {   /* refused before the upload; the submit script checks again */
         if (sm_redis_waiting(h->rb, &queued) != SM_RB_OK)
             return rb_down(rq);
         if (queued >= (size_t)h->cfg->queue)
-            return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting in the shared "
-                                "queue (--queue %d); retry later", queued, h->cfg->queue);
+            return refuse(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting in the shared "
+                          "queue (--queue %d); retry later", queued, h->cfg->queue);
     }
     if (atomic_fetch_add(&h->upload_bytes, len) + len > h->upload_cap) {
         atomic_fetch_sub(&h->upload_bytes, len);
-        return send_problem(rq, SM_PB_QUEUE_FULL, "too many uploads in progress (%zu bytes "
-                            "at most); retry later", h->upload_cap);
+        return refuse(rq, SM_PB_QUEUE_FULL, "too many uploads in progress (%zu bytes "
+                      "at most); retry later", h->upload_cap);
     }
     rq->reserved = len;
     rq->body = sm_malloc_array(len, 1);
     if (!rq->body)
-        return send_problem(rq, SM_PB_INTERNAL, "out of memory for a %zu-byte upload", len);
+        return refuse(rq, SM_PB_INTERNAL, "out of memory for a %zu-byte upload", len);
     rq->cap = len;
     rq->uploading = 1;
+    sm_conn_body_start(h->conns, rq->ck, sm_util_mono());
     return MHD_YES;
 }
 
@@ -1214,16 +1289,18 @@ static enum MHD_Result first_call(request *rq, const char *url, const char *meth
     MHD_get_connection_values(rq->conn, MHD_HEADER_KIND, collect_framing, &fr);
     if (sm_framing_check(&fr, 0, (size_t)-1, &len, detail, sizeof detail) == 400)
         return send_problem(rq, SM_PB_BAD_FRAMING, "%s", detail);
+    rq->body_len = len;
+    rq->chunked = fr.n_transfer_encoding > 0;
     rq->route = parse_route(url, rq->id);
     if (rq->route != R_SHELL) {
         rq->deferred = 1;
         return MHD_YES;
     }
     if (!authorized(rq))
-        return send_problem(rq, SM_PB_UNAUTHORIZED, "this server needs 'Authorization: "
-                            "Bearer <token>'");
+        return refuse(rq, SM_PB_UNAUTHORIZED, "this server needs 'Authorization: Bearer "
+                      "<token>'");
     if (strcmp(method, "POST") != 0)
-        return send_problem(rq, SM_PB_METHOD, "%s /shell: use POST", method);
+        return refuse(rq, SM_PB_METHOD, "%s /shell: use POST", method);
     return begin_upload(rq);
 }
 
@@ -1276,29 +1353,43 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     request *rq = *con_cls;
     (void)version;
     if (!rq) {
+        const union MHD_ConnectionInfo *ci;
         rq = sm_calloc_array(1, sizeof *rq);
         if (!rq)
             return MHD_NO;
         rq->h = h;
         rq->conn = c;
+        ci = MHD_get_connection_info(c, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+        rq->ck = ci ? ci->socket_context : NULL;
+        sm_conn_busy(h->conns, rq->ck);   /* the header is complete */
         *con_cls = rq;
         atomic_fetch_add(&h->m->requests, 1);
         return first_call(rq, url, method);
     }
+    if (rq->lingering)
+        return linger_step(rq, size);
     if (rq->uploading) {
         if (*size > 0) {
             size_t k = *size < rq->cap - rq->len ? *size : rq->cap - rq->len;
             memcpy(rq->body + rq->len, data, k);
             rq->len += k;
+            sm_conn_body_bytes(h->conns, rq->ck, *size);
             *size = 0;
             return MHD_YES;
         }
+        sm_conn_busy(h->conns, rq->ck);
         return finish_upload(rq);
     }
     if (rq->waiting)
         return wait_step(rq);
-    if (*size > 0) {   /* a body on a route that needs none: ignore it */
+    if (*size > 0) {   /* a body on a route that needs none: discarded, up to --linger-bytes */
+        rq->ignored += *size;
         *size = 0;
+        if (rq->ignored > h->cfg->linger_bytes) {
+            SM_LOGI(NULL, "%s: closed after %zu body bytes on a route that takes none "
+                    "(--linger-bytes %zu)", rq->path, rq->ignored, h->cfg->linger_bytes);
+            return MHD_NO;
+        }
         return MHD_YES;
     }
     if (rq->deferred)
@@ -1316,6 +1407,7 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls,
         return;
     if (toe != MHD_REQUEST_TERMINATED_COMPLETED_OK && rq->uploading)
         SM_LOGI(NULL, "upload aborted after %zu of %zu bytes", rq->len, rq->cap);
+    sm_conn_idle(h->conns, rq->ck, sm_util_mono());   /* the next request header is due */
     if (rq->reserved)
         atomic_fetch_sub(&h->upload_bytes, rq->reserved);
     if (rq->watching)
@@ -1327,6 +1419,36 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls,
     sm_free(rq->body);
     sm_free(rq);
     *con_cls = NULL;
+}
+
+/* Accept policy: the limits of conns.h (a refused connection is closed at once). */
+static enum MHD_Result on_accept(void *cls, const struct sockaddr *addr, socklen_t addrlen)
+{
+    sm_http *h = cls;
+    return sm_conns_admit(h->conns, addr, addrlen) ? MHD_YES : MHD_NO;
+}
+
+/* Every connection is listed in h->conns from its start to its end (the socket is still
+ * open when CLOSED is notified, so the sweeper may shut it down until then). */
+static void on_connection(void *cls, struct MHD_Connection *c, void **socket_context,
+                          enum MHD_ConnectionNotificationCode code)
+{
+    sm_http *h = cls;
+    if (code == MHD_CONNECTION_NOTIFY_STARTED) {
+        const union MHD_ConnectionInfo *fd = MHD_get_connection_info(
+            c, MHD_CONNECTION_INFO_CONNECTION_FD);
+        const union MHD_ConnectionInfo *ad = MHD_get_connection_info(
+            c, MHD_CONNECTION_INFO_CLIENT_ADDRESS);
+        const struct sockaddr *sa = ad ? ad->client_addr : NULL;
+        socklen_t len = !sa ? 0 : sa->sa_family == AF_INET6
+                        ? (socklen_t)sizeof(struct sockaddr_in6)
+                        : (socklen_t)sizeof(struct sockaddr_in);
+        *socket_context = sm_conns_open(h->conns, fd ? (int)fd->connect_fd : -1, sa, len,
+                                        sm_util_mono());
+    } else if (code == MHD_CONNECTION_NOTIFY_CLOSED) {
+        sm_conns_close(h->conns, *socket_context);
+        *socket_context = NULL;
+    }
 }
 
 #pragma GCC diagnostic push
@@ -1441,13 +1563,24 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_re
     h->q = q;
     h->rb = rb;
     h->m = m;
-    h->d = MHD_start_daemon(flags, (uint16_t)cfg->port, NULL, NULL, on_request, h,
+    if (sm_conns_create(cfg, m, 1, &h->conns) != SM_OK) {
+        snprintf(err, errn, "cannot start the connection sweeper");
+        free_secret(h->tls_key);
+        sm_free(h->tls_cert);
+        sem_destroy(&h->render_slots);
+        sm_free(h);
+        return SM_EINTERNAL;
+    }
+    /* The library's own limit is divided among the pool threads (NOTES.md): set it well
+     * above --max-conns, which on_accept enforces over the whole daemon. */
+    h->d = MHD_start_daemon(flags, (uint16_t)cfg->port, on_accept, h, on_request, h,
                             MHD_OPTION_EXTERNAL_LOGGER, mhd_log, h,
                             MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&addr,
                             MHD_OPTION_THREAD_POOL_SIZE, pool,
                             MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)cfg->conn_timeout,
-                            MHD_OPTION_CONNECTION_LIMIT, (unsigned)1024,
+                            MHD_OPTION_CONNECTION_LIMIT, (unsigned)cfg->max_conns * 2 + pool,
                             MHD_OPTION_NOTIFY_COMPLETED, on_completed, h,
+                            MHD_OPTION_NOTIFY_CONNECTION, on_connection, h,
                             MHD_OPTION_ARRAY, tls,
                             MHD_OPTION_END);
     if (!h->d) {
@@ -1457,6 +1590,7 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_re
         else
             snprintf(err, errn, "cannot listen on %s:%d (address in use or not permitted?)",
                      cfg->host, cfg->port);
+        sm_conns_destroy(h->conns);
         free_secret(h->tls_key);
         sm_free(h->tls_cert);
         sem_destroy(&h->render_slots);
@@ -1506,6 +1640,7 @@ void sm_http_stop(sm_http *h)
                 atomic_load(&h->downloads) + atomic_load(&h->sse));
         return;   /* leave h allocated: the writers still reference it */
     }
+    sm_conns_destroy(h->conns);
     sem_destroy(&h->render_slots);
     free_secret(h->tls_key);
     sm_free(h->tls_cert);

@@ -7,6 +7,11 @@
 static const double bounds[SM_METRICS_BUCKETS] = {0.1, 0.25, 0.5, 1, 2.5, 5,
                                                   10, 30, 60, 120, 300, 900};
 static const char *const outcome_names[SM_OUT_COUNT] = {"succeeded", "failed", "canceled"};
+static const char *const refusal_names[SM_CONN_REFUSAL_COUNT] = {"per-ip", "total",
+                                                                  "reserve"};
+static const char *const close_names[SM_CONN_CLOSE_COUNT] = {"header-timeout",
+                                                             "slow-upload"};
+static const char *const linger_names[SM_LINGER_COUNT] = {"answered", "cut"};
 static const char *const state_names[5] = {"queued", "running", "succeeded", "failed",
                                            "canceled"};
 
@@ -32,6 +37,24 @@ void sm_metrics_job_done(sm_metrics *m, sm_outcome o, double seconds)
     m->count++;
     m->sum += seconds;
     pthread_mutex_unlock(&m->mu);
+}
+
+void sm_metrics_conn_refused(sm_metrics *m, sm_conn_refusal why)
+{
+    if ((unsigned)why < SM_CONN_REFUSAL_COUNT)
+        atomic_fetch_add(&m->conn_refused[why], 1);
+}
+
+void sm_metrics_conn_closed(sm_metrics *m, sm_conn_close why, size_t n)
+{
+    if ((unsigned)why < SM_CONN_CLOSE_COUNT)
+        atomic_fetch_add(&m->conn_closed[why], n);
+}
+
+void sm_metrics_linger(sm_metrics *m, sm_linger outcome)
+{
+    if ((unsigned)outcome < SM_LINGER_COUNT)
+        atomic_fetch_add(&m->linger[outcome], 1);
 }
 
 void sm_metrics_reject(sm_metrics *m, sm_problem p)
@@ -123,6 +146,24 @@ size_t sm_metrics_render(sm_metrics *m, const sm_metrics_gauges *g, char *buf, s
         g->result_bytes_cap);
     put(&o, "# HELP shelld_streams Open result downloads.\n# TYPE shelld_streams gauge\n"
             "shelld_streams %zu\n", g->streams);
+    put(&o, "# HELP shelld_connections Open HTTP connections.\n"
+            "# TYPE shelld_connections gauge\nshelld_connections %zu\n", g->connections);
+    put(&o, "# HELP shelld_connections_refused_total Connections closed at accept, by limit.\n"
+            "# TYPE shelld_connections_refused_total counter\n");
+    for (int i = 0; i < SM_CONN_REFUSAL_COUNT; i++)
+        put(&o, "shelld_connections_refused_total{limit=\"%s\"} %llu\n", refusal_names[i],
+            atomic_load(&m->conn_refused[i]));
+    put(&o, "# HELP shelld_connections_closed_total Connections closed past a deadline.\n"
+            "# TYPE shelld_connections_closed_total counter\n");
+    for (int i = 0; i < SM_CONN_CLOSE_COUNT; i++)
+        put(&o, "shelld_connections_closed_total{reason=\"%s\"} %llu\n", close_names[i],
+            atomic_load(&m->conn_closed[i]));
+    put(&o, "# HELP shelld_lingering_total Early refusals whose body was read before the "
+            "answer (answered) or that hit --linger-bytes/--linger-seconds (cut).\n"
+            "# TYPE shelld_lingering_total counter\n");
+    for (int i = 0; i < SM_LINGER_COUNT; i++)
+        put(&o, "shelld_lingering_total{outcome=\"%s\"} %llu\n", linger_names[i],
+            atomic_load(&m->linger[i]));
     put(&o, "# HELP shelld_draining 1 while shutting down.\n# TYPE shelld_draining gauge\n"
             "shelld_draining %d\n", g->draining);
     return o.len;
