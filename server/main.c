@@ -6,6 +6,7 @@
 #include <signal.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <time.h>
 #include <unistd.h>
 #include "../core/pipeline.h"
@@ -28,6 +29,20 @@ static void cancel_running(sm_store *s)
         if (j->state == SM_JOB_RUNNING)
             sm_job_request_cancel(j, SM_CANCEL_SHUTDOWN);
     sm_store_unlock(s);
+}
+
+/* --max-conns connections need as many descriptors, and some for Redis, decoding children
+ * and files: raise the soft limit towards the hard one when it is lower. */
+static void raise_nofile(const sm_config *cfg)
+{
+    struct rlimit rl;
+    rlim_t want = (rlim_t)cfg->max_conns + 256;
+    if (getrlimit(RLIMIT_NOFILE, &rl) != 0 || rl.rlim_cur >= want)
+        return;
+    rl.rlim_cur = rl.rlim_max == RLIM_INFINITY || rl.rlim_max >= want ? want : rl.rlim_max;
+    if (setrlimit(RLIMIT_NOFILE, &rl) != 0 || rl.rlim_cur < want)
+        SM_LOGW(NULL, "open-file limit %llu is below --max-conns %d + 256: connections past it "
+                "fail at accept", (unsigned long long)rl.rlim_cur, cfg->max_conns);
 }
 
 int main(int argc, char **argv)
@@ -60,6 +75,7 @@ int main(int argc, char **argv)
         return 2;
     }
     sm_log_set_level(cfg.log_level);
+    raise_nofile(&cfg);
 
     /* Before any thread exists: the helper that forks the Draco decoding children (a fork
      * from the multi-threaded daemon could inherit a lock held by another thread). */
