@@ -23,6 +23,20 @@ info:
     (411 without one, chunked uploads included) and answers 413 when it exceeds
     `--max-upload`. A method a route does not support gives 405 with an `Allow` header.
 
+    Early refusals of `POST /shell` (401, 405, 411, 413, 415, 422 for a query parameter,
+    503) are sent before the body is read when the client sent `Expect: 100-continue`
+    (it then sends no body). A client that sends its body without waiting has it read and
+    discarded first (at most `--linger-bytes`, 64M, for `--linger-seconds`, 10 s; a larger
+    declared body is answered at once), then gets the answer with `Connection: close`.
+
+    Connection limits (see `shelld --help`): at most `--max-conns` connections in all
+    (1024) and `--max-conns-per-ip` from one address (64), the last `--conn-reserve` (64)
+    only for addresses that hold none; a connection over a limit is closed at accept,
+    without an answer. A request header (also the next one on a kept-alive connection)
+    must be complete within `--header-timeout` (10 s) and a body must average
+    `--min-upload-rate` bytes/s (1K) once it has had `--header-timeout`; else the
+    connection is closed. All counted in `/metrics`.
+
     Shared queue (`shelld --queue redis://host:port/db`): several nodes behind a load
     balancer share one job queue and result store on Redis, so every route answers for
     every job on any node, with the same documents. The differences: the result store keeps
@@ -193,7 +207,10 @@ paths:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
         "413":
-          description: "`Content-Length` above `--max-upload`; answered before the upload."
+          description: >-
+            `Content-Length` above `--max-upload`; answered before the upload with
+            `Expect: 100-continue`, else after reading and discarding the body (up to
+            `--linger-bytes`), with `Connection: close`.
           content:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
@@ -489,7 +506,12 @@ paths:
         `shelld_job_duration_seconds` (histogram), `shelld_received_bytes_total`,
         `shelld_sent_bytes_total`, `shelld_http_requests_total`,
         `shelld_rejects_total{reason,status}`, `shelld_result_bytes`,
-        `shelld_result_bytes_limit`, `shelld_streams`, `shelld_draining`.
+        `shelld_result_bytes_limit`, `shelld_streams`, `shelld_connections`,
+        `shelld_connections_refused_total{limit}` (`per-ip`, `total`, `reserve`: closed at
+        accept), `shelld_connections_closed_total{reason}` (`header-timeout`,
+        `slow-upload`), `shelld_lingering_total{outcome}` (`answered`: an early refusal
+        answered after its body was read; `cut`: closed at `--linger-bytes` or
+        `--linger-seconds`), `shelld_draining`.
       responses:
         "200":
           description: Text exposition format 0.0.4.

@@ -28,6 +28,10 @@ services:
       SHELLD_RESULT_TTL: "3600"
       SHELLD_MAX_RESULTS_BYTES: "2G"
       SHELLD_TOKEN: "${SHELLD_TOKEN:-}"
+      # every request comes from nginx: the per-address limit must hold all of its
+      # connections (nginx limits the clients themselves)
+      SHELLD_MAX_CONNS_PER_IP: "1024"
+      SHELLD_CONN_RESERVE: "0"
     read_only: true
     tmpfs:
       - /tmp

@@ -22,8 +22,10 @@ LOAD="$ROOT/$BUILD/load/shload"
 $PY "$ROOT/tests/api/lib/bad_inputs.py" "$TMP/in" >/dev/null || fail "inputs"
 rss() { awk '/^VmRSS/ {print $2}' "/proc/$PID/status"; }
 echo "load: $(nproc) cores, $(uptime | sed 's/.*load average/load average/')"
+# every client is 127.0.0.1: its connection limit must hold the subscribers and the load
 start_shelld --workers "$WORKERS" --queue "$QUEUE" --max-streams $((NSSE + 64)) \
-    --threads 1 --heartbeat 5
+    --threads 1 --heartbeat 5 --max-conns-per-ip $((NSSE + 128)) \
+    --max-conns $((NSSE + 256))
 port=${URL##*:}
 code=$(req "$TMP/warm" -H 'Content-Type: application/x-draco' \
     --data-binary "@$TMP/in/good_octa.drc" "$URL/shell?wait=true&resolution=16")
