@@ -1294,6 +1294,8 @@ static enum MHD_Result first_call(request *rq, const char *url, const char *meth
     rq->route = parse_route(url, rq->id);
     if (rq->route != R_SHELL) {
         rq->deferred = 1;
+        if (len > 0 || rq->chunked)   /* a body it will discard: the rate rule applies */
+            sm_conn_body_start(rq->h->conns, rq->ck, sm_util_mono());
         return MHD_YES;
     }
     if (!authorized(rq))
@@ -1384,6 +1386,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
         return wait_step(rq);
     if (*size > 0) {   /* a body on a route that needs none: discarded, up to --linger-bytes */
         rq->ignored += *size;
+        sm_conn_body_bytes(h->conns, rq->ck, *size);
         *size = 0;
         if (rq->ignored > h->cfg->linger_bytes) {
             SM_LOGI(NULL, "%s: closed after %zu body bytes on a route that takes none "
@@ -1392,8 +1395,10 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
         }
         return MHD_YES;
     }
-    if (rq->deferred)
+    if (rq->deferred) {
+        sm_conn_busy(h->conns, rq->ck);
         return dispatch(rq, url, method);
+    }
     return send_problem(rq, SM_PB_INTERNAL, "request in an unexpected state");
 }
 
