@@ -1,5 +1,9 @@
 /* shelld: connection limits and deadlines (see conns.h). One mutex guards the list of
- * connections and the per-address counts (a chained hash table). */
+ * connections and the per-address counts (a chained hash table). The library's pool
+ * threads accept at once, each admitting then setting up its connection: an admission is
+ * counted as pending until its connection is set up, so two threads cannot both take the
+ * last slot; a pending count whose connection never came (the library dropped it) is
+ * forgotten after PENDING_TTL seconds. */
 #include "conns.h"
 #include <netinet/in.h>
 #include <pthread.h>
@@ -12,6 +16,7 @@
 #include "util.h"
 
 #define BUCKETS 4096
+#define PENDING_TTL 2.0
 
 typedef enum phase { PH_HEADER, PH_BUSY, PH_BODY } phase;
 
@@ -23,7 +28,9 @@ typedef struct addr_key {
 
 typedef struct ip_count {
     addr_key key;
-    size_t count;
+    size_t count;        /* connections set up */
+    size_t pending;      /* admitted, not yet set up */
+    double pending_t;    /* monotonic time of the last admission */
     struct ip_count *next;
 } ip_count;
 
@@ -43,7 +50,7 @@ struct sm_conns {
     pthread_mutex_t mu;
     ip_count *bucket[BUCKETS];
     sm_conn *head;
-    size_t open;
+    size_t open, pending;
     double header_timeout;
     pthread_t th;
     int has_thread;
@@ -112,7 +119,7 @@ static void drop_count(sm_conns *c, const addr_key *k)
         if (e->key.n == k->n && memcmp(e->key.b, k->b, k->n) == 0) {
             if (e->count > 0)
                 e->count--;
-            if (e->count == 0) {
+            if (e->count == 0 && e->pending == 0) {
                 *p = e->next;
                 sm_free(e);
             }
@@ -198,14 +205,19 @@ int sm_conns_admit(sm_conns *c, const struct sockaddr *sa, socklen_t len)
         return 1;   /* not an IP address (cannot happen on a TCP listener): no per-IP rule */
     pthread_mutex_lock(&c->mu);
     e = find(c, &k, 0);
-    mine = e ? e->count : 0;
-    total = c->open;
+    mine = e ? e->count + e->pending : 0;
+    total = c->open + c->pending;
     if (total >= (size_t)cfg->max_conns)
         why = SM_CONN_TOTAL;
     else if (mine >= (size_t)cfg->max_conns_per_ip)
         why = SM_CONN_PER_IP;
     else if (mine > 0 && total >= (size_t)(cfg->max_conns - cfg->conn_reserve))
         why = SM_CONN_RESERVE;
+    if (why < 0 && (e || (e = find(c, &k, 1)) != NULL)) {
+        e->pending++;
+        e->pending_t = sm_util_mono();
+        c->pending++;
+    }
     pthread_mutex_unlock(&c->mu);
     if (why < 0)
         return 1;
@@ -227,6 +239,10 @@ sm_conn *sm_conns_open(sm_conns *c, int fd, const struct sockaddr *sa, socklen_t
     key_of(sa, len, &k->key);
     pthread_mutex_lock(&c->mu);
     e = find(c, &k->key, 1);
+    if (e && e->pending > 0) {   /* the admission of this connection */
+        e->pending--;
+        c->pending--;
+    }
     if (e)
         e->count++;
     else
@@ -298,6 +314,20 @@ size_t sm_conns_sweep(sm_conns *c, double now)
     size_t shut[SM_CONN_CLOSE_COUNT] = {0}, n = 0;
     double rate = (double)c->cfg->min_upload_rate;
     pthread_mutex_lock(&c->mu);
+    for (size_t i = 0; c->pending > 0 && i < BUCKETS; i++)
+        for (ip_count **p = &c->bucket[i]; *p;) {
+            ip_count *e = *p;
+            if (e->pending > 0 && now - e->pending_t > PENDING_TTL) {
+                c->pending -= e->pending;
+                e->pending = 0;
+            }
+            if (e->count == 0 && e->pending == 0) {
+                *p = e->next;
+                sm_free(e);
+            } else {
+                p = &e->next;
+            }
+        }
     for (sm_conn *k = c->head; k; k = k->next) {
         int why = -1;
         double age = now - k->since;

@@ -9,6 +9,7 @@
 #include "server/config.h"
 #include "server/conns.h"
 #include "server/metrics.h"
+#include "server/util.h"
 
 static struct sockaddr_in v4(const char *ip)
 {
@@ -165,4 +166,25 @@ static void settings(void)
     }
 }
 
-TEST_MAIN("conns", T(limits), T(deadlines), T(settings))
+/* An admission holds its slot until its connection is set up, or PENDING_TTL (2 s). */
+static void pending(void)
+{
+    sm_config cfg;
+    sm_conns *c;
+    sm_conn *k;
+    struct sockaddr_in a = v4("10.0.0.1");
+    sm_config_default(&cfg);
+    cfg.max_conns_per_ip = 2;
+    CHECK_EQ(sm_conns_create(&cfg, NULL, 0, &c), SM_OK);
+    CHECK_EQ(sm_conns_admit(c, SA(a)), 1);
+    CHECK_EQ(sm_conns_admit(c, SA(a)), 1);
+    CHECK_EQ(sm_conns_admit(c, SA(a)), 0);   /* two admitted, none set up yet */
+    k = sm_conns_open(c, -1, SA(a), sm_util_mono() + 3);   /* takes one admission */
+    CHECK_EQ(sm_conns_admit(c, SA(a)), 0);
+    CHECK_EQ(sm_conns_sweep(c, sm_util_mono() + 3), 0);   /* the other one is forgotten */
+    CHECK_EQ(sm_conns_admit(c, SA(a)), 1);
+    sm_conns_close(c, k);
+    sm_conns_destroy(c);
+}
+
+TEST_MAIN("conns", T(limits), T(deadlines), T(settings), T(pending))
