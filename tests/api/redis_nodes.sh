@@ -45,8 +45,12 @@ $PY -c "import meshio,sys; m=meshio.read(sys.argv[1], file_format='gmsh'); asser
 note "status and result from C ($TETS tets, $(wc -c <"$TMP/rC.body") bytes, the same bytes from A, B and C)"
 
 # a late client resumes with Last-Event-ID from a third node: exactly the frames after it
+# (B's live stream may hold heartbeat comments, --heartbeat 1, when the job is slow: the
+# sanitizer build; they are not frames)
 curl -s -m 10 -H 'Last-Event-ID: 3' "$C_URL/jobs/$ID/events" >"$TMP/c.sse"
-sed -n '/^id: 4$/,$p' "$TMP/b.sse" | cmp -s - "$TMP/c.sse" ||
+sed -n '/^id: 4$/,$p' "$TMP/b.sse" |
+    awk '/^: heartbeat$/ { skip = 1; next } skip && /^$/ { skip = 0; next } { skip = 0; print }' |
+    cmp -s - "$TMP/c.sse" ||
     failn "Last-Event-ID resume from C differs"
 note "Last-Event-ID: 3 on C gives frames 4..$n exactly"
 
