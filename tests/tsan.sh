@@ -2,7 +2,8 @@
 # shellmesh: the daemon's tests under ThreadSanitizer (make tsan; BUILD=build/tsan).
 # Runs the server's unit binaries and the API scripts whose jobs are small (shell_flow,
 # errors, bad_inputs, many_jobs: concurrent submissions, polling, downloads, previews, SSE
-# and deletes; the bunny-at-resolution-512 jobs of jobs.sh, faults.sh and sigterm.sh take
+# and deletes; linger, slow_clients: lingering close, connection limits and the sweeper;
+# the bunny-at-resolution-512 jobs of jobs.sh, faults.sh and sigterm.sh take
 # many minutes under TSan) against a TSan-built shelld, with one
 # OpenMP thread per job (libgomp is not instrumented, so its own barriers would be reported)
 # and generous request time limits (TSan runs 5-15x slower). Any report fails the run: TSan
@@ -28,7 +29,7 @@ check_reports() {   # name: fail it when TSan wrote a report meanwhile
     fi
     return 0
 }
-for t in jobq jobs evlog rstream shelld_misc framing multipart pview; do
+for t in jobq jobs evlog rstream shelld_misc framing multipart pview conns; do
     "$BUILD/tests/test_$t" >"$log" 2>&1
     p=$(grep -c '^PASS ' "$log")
     f=$(grep -c '^FAIL ' "$log")
@@ -37,7 +38,7 @@ for t in jobq jobs evlog rstream shelld_misc framing multipart pview; do
     echo "unit test_$t: $p passed, $f failed"
     passed=$((passed + p)); failed=$((failed + f))
 done
-for s in shell_flow errors bad_inputs many_jobs; do
+for s in shell_flow errors bad_inputs many_jobs linger slow_clients; do
     start=$(date +%s)
     if sh "tests/api/$s.sh" >"$log" 2>&1 && check_reports "$s"; then
         echo "PASS tsan.$s ($(( $(date +%s) - start )) s)"
