@@ -2,7 +2,7 @@
  *
  *   in-process (the default): jobs.h (the store: states, SSE history, results in memory)
  *     and jobq.h (bounded queue + worker threads); one node, nothing shared;
- *   shared (--queue redis://host:port/db): this header, server/store_redis.c. Jobs go onto
+ *   shared (--queue redis://host:port/db): this header, server/redis_*.c (redis_int.h lists them). Jobs go onto
  *     a Redis stream read by a consumer group; every node's workers take jobs from it, store
  *     status, progress events and the written mesh in Redis, so any node answers for any
  *     job. A job held by a node that stopped heartbeating is claimed by another node
@@ -91,6 +91,8 @@ void sm_redis_wait_end(sm_redis_wait *w);
 sm_rb_code sm_redis_ping(sm_redis *b);
 sm_rb_code sm_redis_waiting(sm_redis *b, size_t *waiting);
 size_t sm_redis_running(sm_redis *b);
+/* /metrics: succeeded jobs whose results the shared store holds, and their bytes. */
+sm_rb_code sm_redis_stored(sm_redis *b, size_t *succeeded, size_t *bytes);
 
 /* Shutdown, in this order: drain (workers take no new job), wait_idle (running jobs may
  * finish), requeue_running (the rest go back to the queue for another node, at once),
