@@ -1,6 +1,7 @@
 // shellmesh: Draco 1.5.5 behind the C interface of draco.h: header pre-filter, in-process
-// decode, sandboxed decode in a forked child (RLIMIT_AS / RLIMIT_CPU, result over a pipe)
-// and edgebreaker encoding. No Draco type or C++ exception crosses the interface.
+// decode, sandboxed decode in a forked child (RLIMIT_AS / RLIMIT_CPU, result over a pipe;
+// the same child also runs the OBJ, OFF, PLY and STL readers for untrusted bytes) and
+// edgebreaker encoding. No Draco type or C++ exception crosses the interface.
 extern "C" {
 #include "draco.h"
 #include "../core/alloc.h"
@@ -178,38 +179,39 @@ int sm__decode_arrays(const void *buf, size_t n, std::vector<float> &pos,
 
 // Checks decoded counts against the limits and the input size.
 sm_status sm__check_counts(uint64_t nv, uint64_t nt, size_t n, const sm_read_limits *lim,
-                           sm_report *r)
+                           const char *fmt, sm_report *r)
 {
     if (lim && lim->max_vertices && nv > lim->max_vertices) {
-        sm_report_error(r, "Draco: decoded %llu vertices exceed the max_vertices limit of %zu",
-                        (unsigned long long)nv, lim->max_vertices);
+        sm_report_error(r, "%s: decoded %llu vertices exceed the max_vertices limit of %zu",
+                        fmt, (unsigned long long)nv, lim->max_vertices);
         return SM_ELIMIT;
     }
     if (lim && lim->max_triangles && nt > lim->max_triangles) {
         sm_report_error(r,
-                        "Draco: decoded %llu triangles exceed the max_triangles limit of %zu",
-                        (unsigned long long)nt, lim->max_triangles);
+                        "%s: decoded %llu triangles exceed the max_triangles limit of %zu",
+                        fmt, (unsigned long long)nt, lim->max_triangles);
         return SM_ELIMIT;
     }
     if (nv > UINT32_MAX || nt > UINT32_MAX / 3 || !sm__plausible(nv, n) ||
         !sm__plausible(nt, n)) {
         sm_report_error(r,
-                        "Draco: decoded %llu vertices and %llu triangles from %zu bytes, more "
+                        "%s: decoded %llu vertices and %llu triangles from %zu bytes, more "
                         "than %llu per byte",
-                        (unsigned long long)nv, (unsigned long long)nt, n,
+                        fmt, (unsigned long long)nv, (unsigned long long)nt, n,
                         (unsigned long long)kMaxPerByte);
         return SM_EPARSE;
     }
     return SM_OK;
 }
 
-// Converts one chunk of floats into m->v starting at vertex v0; refuses NaN / Inf.
-sm_status sm__store_positions(sm_mesh *m, size_t v0, const float *xyz, size_t count,
-                              sm_report *r)
+// Copies one chunk of coordinates into m->v starting at vertex v0; refuses NaN / Inf.
+template <typename T>
+sm_status sm__store_positions(sm_mesh *m, size_t v0, const T *xyz, size_t count,
+                              const char *fmt, sm_report *r)
 {
     for (size_t i = 0; i < 3 * count; i++) {
         if (!std::isfinite(xyz[i])) {
-            sm_report_error(r, "Draco: vertex %zu has a non-finite coordinate", v0 + i / 3);
+            sm_report_error(r, "%s: vertex %zu has a non-finite coordinate", fmt, v0 + i / 3);
             return SM_ENONFINITE;
         }
         m->v[3 * v0 + i] = (double)xyz[i];
@@ -217,14 +219,38 @@ sm_status sm__store_positions(sm_mesh *m, size_t v0, const float *xyz, size_t co
     return SM_OK;
 }
 
+// The format's name in messages.
+const char *sm__format_name(sm_mesh_format f)
+{
+    switch (f) {
+    case SM_MESH_OBJ: return "OBJ";
+    case SM_MESH_OFF: return "OFF";
+    case SM_MESH_PLY: return "PLY";
+    case SM_MESH_STL: return "STL";
+    case SM_MESH_DRACO: return "Draco";
+    default: return "mesh";
+    }
+}
+
 // ---- sandbox ----
 
+// Child -> caller: the header, then (code OK) 3 nv doubles and 3 nt uint32 indices, or
+// (code PARSE) nv bytes of message; nt is then the reader's sm_status.
 struct WireHeader {
     uint32_t magic;   // kWireMagic
     uint32_t code;    // SM__CHILD_*
     uint64_t nv, nt;  // arrays that follow when code == OK; else nv = message length
 };
-const uint32_t kWireMagic = 0x53444331;   // "SDC1"
+const uint32_t kWireMagic = 0x53444332;   // "SDC2"
+
+// What a child decodes: the format and the reader limits (max_bytes is checked before).
+struct Task {
+    uint32_t format;   // sm_mesh_format
+    uint64_t max_vertices, max_triangles;
+};
+
+// Bytes the child held per decoded vertex (Draco: float positions; the readers: double).
+uint64_t sm__vertex_bytes(uint32_t format) { return format == SM_MESH_DRACO ? 12 : 24; }
 
 bool sm__write_all(int fd, const void *buf, size_t n)
 {
@@ -243,7 +269,8 @@ bool sm__write_all(int fd, const void *buf, size_t n)
 
 // Runs in the forked child: limits, decode, results down the pipe, _exit. Never returns.
 [[noreturn]] void sm__child(int wfd, int max_fd, const struct rlimit *as,
-                            const struct rlimit *cpu, const void *buf, size_t n, pid_t parent)
+                            const struct rlimit *cpu, const Task &task, const void *buf,
+                            size_t n, pid_t parent)
 {
     // Never outlive the caller: if the daemon dies (SIGKILL, crash) while this child
     // decodes, the kernel kills the child too, instead of leaving it behind for good (the
@@ -278,16 +305,45 @@ bool sm__write_all(int fd, const void *buf, size_t n)
     std::string err;
     int code = SM__CHILD_EXCEPTION;
     try {
-        std::vector<float> pos;
-        std::vector<uint32_t> tri;
-        code = sm__decode_arrays(buf, n, pos, tri, err);
-        if (code == SM__CHILD_OK) {
-            h.nv = pos.size() / 3;
-            h.nt = tri.size() / 3;
-            bool ok = sm__write_all(wfd, &h, sizeof h) &&
-                      sm__write_all(wfd, pos.data(), pos.size() * sizeof(float)) &&
-                      sm__write_all(wfd, tri.data(), tri.size() * sizeof(uint32_t));
-            _exit(ok ? SM__CHILD_OK : 122);
+        if (task.format != SM_MESH_DRACO) {
+            sm_read_limits lim = {0, (size_t)task.max_vertices, (size_t)task.max_triangles};
+            sm_report rep;
+            sm_mesh *m = nullptr;
+            sm_report_init(&rep);
+            sm_status st = sm_read_mesh_memory(buf, n, (sm_mesh_format)task.format, &lim, &m,
+                                               &rep);
+            if (st == SM_OK) {
+                h.nv = m->nv;
+                h.nt = m->nt;
+                bool ok = sm__write_all(wfd, &h, sizeof h) &&
+                          sm__write_all(wfd, m->v, m->nv * 3 * sizeof(double)) &&
+                          sm__write_all(wfd, m->t, m->nt * 3 * sizeof(uint32_t));
+                _exit(ok ? SM__CHILD_OK : 122);
+            }
+            if (st == SM_ENOMEM)
+                _exit(SM__CHILD_NOMEM);
+            code = SM__CHILD_PARSE;
+            err = rep.error[0] ? rep.error : sm_status_str(st);
+            h.nt = (uint64_t)st;
+        } else {
+            std::vector<float> pos;
+            std::vector<uint32_t> tri;
+            code = sm__decode_arrays(buf, n, pos, tri, err);
+            h.nt = SM_EPARSE;
+            if (code == SM__CHILD_OK) {
+                h.nv = pos.size() / 3;
+                h.nt = tri.size() / 3;
+                bool ok = sm__write_all(wfd, &h, sizeof h);
+                double chunk[3 * 1024];
+                for (size_t v0 = 0; ok && v0 < h.nv; v0 += 1024) {
+                    size_t k = h.nv - v0 < 1024 ? (size_t)(h.nv - v0) : 1024;
+                    for (size_t i = 0; i < 3 * k; i++)
+                        chunk[i] = (double)pos[3 * v0 + i];
+                    ok = sm__write_all(wfd, chunk, 3 * k * sizeof(double));
+                }
+                ok = ok && sm__write_all(wfd, tri.data(), tri.size() * sizeof(uint32_t));
+                _exit(ok ? SM__CHILD_OK : 122);
+            }
         }
     } catch (const std::bad_alloc &) {
         code = SM__CHILD_NOMEM;
@@ -297,6 +353,8 @@ bool sm__write_all(int fd, const void *buf, size_t n)
         err.clear();
     }
     h.code = (uint32_t)code;
+    if (code != SM__CHILD_PARSE)
+        h.nt = 0;
     h.nv = err.size() > 255 ? 255 : err.size();
     if (sm__write_all(wfd, &h, sizeof h))
         sm__write_all(wfd, err.data(), (size_t)h.nv);
@@ -370,39 +428,39 @@ size_t sm__mapped_bytes()
 }
 
 sm_status sm__child_status(int status, bool have_status, bool timed_out,
-                           const sm_draco_sandbox *sb, sm_report *r)
+                           const sm_draco_sandbox *sb, const char *who, sm_report *r)
 {
     const unsigned long mib = (unsigned long)(sb->max_memory / kMiB);
     if (timed_out) {
-        sm_report_error(r, "Draco decoder did not finish within its wall-clock limit of %u s "
-                           "and was killed", 2 * sb->cpu_seconds + 5);
+        sm_report_error(r, "%s did not finish within its wall-clock limit of %u s "
+                           "and was killed", who, 2 * sb->cpu_seconds + 5);
         return SM_ELIMIT;
     }
     if (!have_status) {
-        sm_report_error(r, "Draco decoder ended without a result (exit status unavailable)");
+        sm_report_error(r, "%s ended without a result (exit status unavailable)", who);
         return SM_EINTERNAL;
     }
     if (WIFSIGNALED(status)) {
         int sig = WTERMSIG(status);
         const char *name = sigabbrev_np(sig);
         if (sig == SIGXCPU || sig == SIGKILL) {
-            sm_report_error(r, "Draco decoder exceeded its CPU limit of %u s (SIG%s)",
-                            sb->cpu_seconds, name ? name : "?");
+            sm_report_error(r, "%s exceeded its CPU limit of %u s (SIG%s)",
+                            who, sb->cpu_seconds, name ? name : "?");
             return SM_ELIMIT;
         }
         sm_report_error(r,
-                        "Draco decoder crashed with signal %d (SIG%s): the stream is malformed "
+                        "%s crashed with signal %d (SIG%s): the input is malformed "
                         "or needs more than its memory limit of %lu MiB",
-                        sig, name ? name : "?", mib);
+                        who, sig, name ? name : "?", mib);
         return SM_EPARSE;
     }
     int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
     if (code == SM__CHILD_NOMEM) {
-        sm_report_error(r, "Draco decoder exceeded its memory limit of %lu MiB", mib);
+        sm_report_error(r, "%s exceeded its memory limit of %lu MiB", who, mib);
         return SM_ELIMIT;
     }
     if (code == SM__CHILD_EXCEPTION) {
-        sm_report_error(r, "Draco decoder threw an exception on this stream");
+        sm_report_error(r, "%s threw an exception on this input", who);
         return SM_EPARSE;
     }
     if (code == 121) {
@@ -410,9 +468,9 @@ sm_status sm__child_status(int status, bool have_status, bool timed_out,
         return SM_EINTERNAL;
     }
     sm_report_error(r,
-                    "Draco decoder failed (exit status %d), most likely at its memory limit "
+                    "%s failed (exit status %d), most likely at its memory limit "
                     "of %lu MiB",
-                    code, mib);
+                    who, code, mib);
     return SM_ELIMIT;
 }
 
@@ -462,6 +520,7 @@ struct ZygoteReq {
     uint32_t cpu_seconds;
     uint64_t n;            // bytes of the stream in the memfd
     uint64_t max_memory;
+    Task task;
 };
 
 enum { kZStarted = 1, kZExited = 2, kZFailed = 3 };
@@ -493,7 +552,7 @@ void sm__zsend(int fd, const ZygoteMsg &m)
     int max_fd;
     if (!sm__child_limits(sb, sm__mapped_bytes(), &as, &cpu, &max_fd))
         _exit(121);
-    sm__child(wfd, max_fd, &as, &cpu, buf, (size_t)q.n, zygote);
+    sm__child(wfd, max_fd, &as, &cpu, q.task, buf, (size_t)q.n, zygote);
 }
 
 [[noreturn]] void sm__zygote_main(int ctl, pid_t daemon)
@@ -659,8 +718,8 @@ enum LaunchResult { kLaunched, kNoZygote, kLaunchFailed, kLaunchNoMem };
 
 // Asks the zygote for a child decoding buf. kNoZygote: none is running (or it is gone),
 // so the caller forks itself.
-LaunchResult sm__zygote_launch(const void *buf, size_t n, const sm_draco_sandbox &sb, Kid *kid,
-                               sm_report *r)
+LaunchResult sm__zygote_launch(const Task &task, const void *buf, size_t n,
+                               const sm_draco_sandbox &sb, Kid *kid, sm_report *r)
 {
     int zfd = g_zygote_fd.load();
     if (zfd < 0)
@@ -689,7 +748,7 @@ LaunchResult sm__zygote_launch(const void *buf, size_t n, const sm_draco_sandbox
         close(pfd[1]);
         return kLaunchFailed;
     }
-    ZygoteReq q = {kZygoteMagic, sb.cpu_seconds, (uint64_t)n, (uint64_t)sb.max_memory};
+    ZygoteReq q = {kZygoteMagic, sb.cpu_seconds, (uint64_t)n, (uint64_t)sb.max_memory, task};
     int fds[3] = {mfd, pfd[1], sp[1]};
     alignas(struct cmsghdr) char cbuf[CMSG_SPACE(sizeof fds)];
     memset(cbuf, 0, sizeof cbuf);
@@ -729,8 +788,8 @@ LaunchResult sm__zygote_launch(const void *buf, size_t n, const sm_draco_sandbox
 }
 
 // Forks the decoding child from this process.
-LaunchResult sm__fork_launch(const void *buf, size_t n, const sm_draco_sandbox &sb, Kid *kid,
-                             sm_report *r)
+LaunchResult sm__fork_launch(const Task &task, const void *buf, size_t n,
+                             const sm_draco_sandbox &sb, Kid *kid, sm_report *r)
 {
     // Everything the child needs is computed here, before fork: it then runs only
     // system calls and the decoder itself.
@@ -756,7 +815,7 @@ LaunchResult sm__fork_launch(const void *buf, size_t n, const sm_draco_sandbox &
     }
     if (pid == 0) {
         close(pfd[0]);
-        sm__child(pfd[1], max_fd, &as, &cpu, buf, n, self);
+        sm__child(pfd[1], max_fd, &as, &cpu, task, buf, n, self);
     }
     close(pfd[1]);
     kid->pid = pid;
@@ -953,7 +1012,7 @@ extern "C" sm_status sm_draco_decode(const void *buf, size_t n, const sm_read_li
             return SM_EPARSE;
         }
         size_t nv = pos.size() / 3, nt = tri.size() / 3;
-        st = sm__check_counts(nv, nt, n, lim, r);
+        st = sm__check_counts(nv, nt, n, lim, "Draco", r);
         if (st != SM_OK)
             return st;
         st = sm_mesh_create(nv, nt, &m);
@@ -961,7 +1020,7 @@ extern "C" sm_status sm_draco_decode(const void *buf, size_t n, const sm_read_li
             sm_report_error(r, "Draco: out of memory for %zu vertices", nv);
             return st;
         }
-        st = sm__store_positions(m, 0, pos.data(), nv, r);
+        st = sm__store_positions(m, 0, pos.data(), nv, "Draco", r);
         if (st != SM_OK) {
             sm_mesh_destroy(m);
             return st;
@@ -981,9 +1040,10 @@ extern "C" sm_status sm_draco_decode(const void *buf, size_t n, const sm_read_li
     }
 }
 
-extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_read_limits *lim,
-                                          const sm_draco_sandbox *sb_in, sm_mesh **out,
-                                          sm_report *r)
+extern "C" sm_status sm_mesh_decode_safe(const void *buf, size_t n, sm_mesh_format f,
+                                         const sm_read_limits *lim,
+                                         const sm_draco_sandbox *sb_in, sm_mesh **out,
+                                         sm_report *r)
 {
     *out = NULL;
     sm_draco_sandbox sb = {(size_t)1 << 30, 10};
@@ -993,16 +1053,39 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
         if (sb_in->cpu_seconds)
             sb.cpu_seconds = sb_in->cpu_seconds;
     }
-    sm_status st = sm_draco_prefilter(buf, n, lim, r);
-    if (st != SM_OK)
-        return st;
+    if (f == SM_MESH_UNKNOWN)
+        f = sm_mesh_format_sniff(buf, n);
+    if (f != SM_MESH_OBJ && f != SM_MESH_OFF && f != SM_MESH_PLY && f != SM_MESH_STL &&
+        f != SM_MESH_DRACO) {
+        sm_report_error(r, "unrecognised mesh format (%zu bytes; expected OBJ, OFF, PLY, STL "
+                           "or Draco)", n);
+        return SM_EFORMAT;
+    }
+    const char *fmt = sm__format_name(f);
+    const std::string who = f == SM_MESH_DRACO ? std::string("Draco decoder")
+                                               : std::string(fmt) + " reader";
+    sm_status st;
+    if (f == SM_MESH_DRACO) {
+        st = sm_draco_prefilter(buf, n, lim, r);
+        if (st != SM_OK)
+            return st;
+    } else if (!buf || n == 0) {
+        sm_report_error(r, "%s: the input is empty", fmt);
+        return SM_EPARSE;
+    } else if (lim && lim->max_bytes && n > lim->max_bytes) {
+        sm_report_error(r, "%s: %zu bytes exceed the max_bytes limit of %zu", fmt, n,
+                        lim->max_bytes);
+        return SM_ELIMIT;
+    }
+    const Task task = {(uint32_t)f, lim ? (uint64_t)lim->max_vertices : 0,
+                       lim ? (uint64_t)lim->max_triangles : 0};
 
     Kid kid;
-    LaunchResult lr = sm__zygote_launch(buf, n, sb, &kid, r);
+    LaunchResult lr = sm__zygote_launch(task, buf, n, sb, &kid, r);
     if (lr == kNoZygote) {
         if (r)
             r->error[0] = '\0';
-        lr = sm__fork_launch(buf, n, sb, &kid, r);
+        lr = sm__fork_launch(task, buf, n, sb, &kid, r);
     }
     if (lr != kLaunched)
         return lr == kLaunchNoMem ? SM_ENOMEM : SM_EINTERNAL;
@@ -1015,12 +1098,13 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     int rd = sm__read_all(rfd, &h, sizeof h, deadline);
     st = SM_EINTERNAL;
     if (rd == 1 && h.magic == kWireMagic && h.code == SM__CHILD_OK) {
-        st = sm__check_counts(h.nv, h.nt, n, lim, r);
-        // The child held both arrays under its limit: larger claims are not believed.
-        if (st == SM_OK && (h.nv > sb.max_memory / 12 || h.nt > sb.max_memory / 12 ||
-                            12 * (h.nv + h.nt) > sb.max_memory)) {
-            sm_report_error(r, "Draco sandbox: child reported %llu vertices and %llu "
-                               "triangles, more than its %lu MiB could hold",
+        st = sm__check_counts(h.nv, h.nt, n, lim, fmt, r);
+        // The child held the arrays under its limit: larger claims are not believed.
+        const uint64_t vb = sm__vertex_bytes(task.format);
+        if (st == SM_OK && (h.nv > sb.max_memory / vb || h.nt > sb.max_memory / 12 ||
+                            vb * h.nv + 12 * h.nt > sb.max_memory)) {
+            sm_report_error(r, "%s sandbox: child reported %llu vertices and %llu "
+                               "triangles, more than its %lu MiB could hold", fmt,
                             (unsigned long long)h.nv, (unsigned long long)h.nt,
                             (unsigned long)(sb.max_memory / kMiB));
             st = SM_EPARSE;
@@ -1028,18 +1112,18 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
         if (st == SM_OK) {
             st = sm_mesh_create((size_t)h.nv, (size_t)h.nt, &m);
             if (st != SM_OK)
-                sm_report_error(r, "Draco: out of memory for %llu vertices",
+                sm_report_error(r, "%s: out of memory for %llu vertices", fmt,
                                 (unsigned long long)h.nv);
         }
-        // Positions in chunks (float on the wire, double in the mesh), then indices.
-        float chunk[3 * 1024];
+        // Positions in chunks (checked finite), then indices.
+        double chunk[3 * 1024];
         for (size_t v0 = 0; st == SM_OK && v0 < h.nv; v0 += 1024) {
             size_t k = h.nv - v0 < 1024 ? (size_t)(h.nv - v0) : 1024;
-            rd = sm__read_all(rfd, chunk, 3 * k * sizeof(float), deadline);
+            rd = sm__read_all(rfd, chunk, 3 * k * sizeof(double), deadline);
             if (rd != 1)
                 st = SM_EINTERNAL;
             else
-                st = sm__store_positions(m, v0, chunk, k, r);
+                st = sm__store_positions(m, v0, chunk, k, fmt, r);
         }
         if (st == SM_OK && h.nt > 0) {
             rd = sm__read_all(rfd, m->t, (size_t)h.nt * 3 * sizeof(uint32_t), deadline);
@@ -1056,8 +1140,15 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
         if (sm__read_all(rfd, msg, len, deadline) != 1)
             len = 0;
         msg[len] = '\0';
-        sm_report_error(r, "Draco: %s", len ? msg : "decoder error");
-        st = SM_EPARSE;
+        // the reader's own status when it is one a reader returns, else a parse error
+        st = h.nt == SM_EFORMAT || h.nt == SM_ELIMIT || h.nt == SM_ENONFINITE ||
+                     h.nt == SM_EINDEX
+                 ? (sm_status)h.nt
+                 : SM_EPARSE;
+        if (f == SM_MESH_DRACO)
+            sm_report_error(r, "Draco: %s", len ? msg : "decoder error");
+        else
+            sm_report_error(r, "%s", len ? msg : sm_status_str(st));
     }
     if (rd == -1) {
         timed_out = true;
@@ -1071,14 +1162,14 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     if (st == SM_EINTERNAL) {
         // No usable result: the child's end tells why.
         if (have_status && !killed && WIFEXITED(status) && WEXITSTATUS(status) == 0)
-            sm_report_error(r, "Draco sandbox: truncated result from the decoder");
+            sm_report_error(r, "%s sandbox: truncated result from the child", fmt);
         else
-            st = sm__child_status(status, have_status, timed_out, &sb, r);
+            st = sm__child_status(status, have_status, timed_out, &sb, who.c_str(), r);
         if (st == SM_OK)
             st = SM_EINTERNAL;
     } else if (st == SM_OK && have_status &&
                !(WIFEXITED(status) && WEXITSTATUS(status) == 0)) {
-        st = sm__child_status(status, have_status, false, &sb, r);
+        st = sm__child_status(status, have_status, false, &sb, who.c_str(), r);
     }
     if (st != SM_OK) {
         sm_mesh_destroy(m);
@@ -1086,6 +1177,13 @@ extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_re
     }
     *out = m;
     return SM_OK;
+}
+
+extern "C" sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_read_limits *lim,
+                                          const sm_draco_sandbox *sb, sm_mesh **out,
+                                          sm_report *r)
+{
+    return sm_mesh_decode_safe(buf, n, SM_MESH_DRACO, lim, sb, out, r);
 }
 
 extern "C" sm_status sm_draco_zygote_start(sm_report *r)

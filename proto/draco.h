@@ -1,7 +1,8 @@
 /* shellmesh: Draco mesh decoding and encoding (the C++ library behind a C interface).
  * Untrusted data: sm_draco_prefilter() checks the header and the counts it claims against the
  * input size; sm_draco_decode_safe() decodes in a forked child under RLIMIT_AS / RLIMIT_CPU
- * and validates the result, so a hostile stream costs one child process, never the caller. */
+ * and validates the result, so a hostile stream costs one child process, never the caller;
+ * sm_mesh_decode_safe() runs the OBJ, OFF, PLY and STL readers in the same child. */
 #ifndef SM_DRACO_H
 #define SM_DRACO_H
 #include <stddef.h>
@@ -32,6 +33,14 @@ typedef struct sm_draco_sandbox {
  * the zygote first (below). */
 sm_status sm_draco_decode_safe(const void *buf, size_t n, const sm_read_limits *lim,
                                const sm_draco_sandbox *sb, sm_mesh **out, sm_report *r);
+/* The same sandbox for any format of read.h: the child runs the Draco path above or
+ * sm_read_mesh_memory() (under lim's vertex and triangle limits; max_bytes is checked here)
+ * and hands back double positions bit for bit. f = SM_MESH_UNKNOWN sniffs the first bytes
+ * (SM_EFORMAT if that fails). Errors as sm_read_mesh_memory(), plus SM_ELIMIT for a child
+ * over a limit and SM_ENONFINITE for NaN / Inf positions. */
+sm_status sm_mesh_decode_safe(const void *buf, size_t n, sm_mesh_format f,
+                              const sm_read_limits *lim, const sm_draco_sandbox *sb,
+                              sm_mesh **out, sm_report *r);
 
 /* The decoding zygote. fork() from a multi-threaded process leaves the child with whatever
  * locks other threads held (malloc's, a sanitizer's, the C++ runtime's), so a long-running

@@ -79,7 +79,7 @@ void sm_config_default(sm_config *c)
 const char *sm_config_help(void)
 {
     return "usage: shelld [options]\n"
-           "Shell-meshing HTTP service: POST a Draco surface mesh to /shell, get a tet mesh.\n"
+           "Shell-meshing HTTP service: POST a surface mesh (Draco, OBJ, PLY, STL, OFF) to /shell, get a tet mesh.\n"
            "Every option can also be set by the environment variable in brackets;\n"
            "flags win over the environment. Sizes take K, M, G suffixes (binary).\n"
            "\n"
@@ -111,9 +111,9 @@ const char *sm_config_help(void)
            "  --heartbeat SECONDS      SSE heartbeat comment interval (15) [SHELLD_HEARTBEAT]\n"
            "  --drain-timeout SECONDS  on SIGTERM/SIGINT, how long running jobs may finish\n"
            "                           before they are canceled (30) [SHELLD_DRAIN_TIMEOUT]\n"
-           "  --decode-memory SIZE     address-space limit of the Draco decoding child (1G)\n"
+           "  --decode-memory SIZE     address-space limit of the decoding child (1G)\n"
            "                           [SHELLD_DECODE_MEMORY]\n"
-           "  --decode-cpu SECONDS     CPU limit of the Draco decoding child (10)\n"
+           "  --decode-cpu SECONDS     CPU limit of the decoding child (10)\n"
            "                           [SHELLD_DECODE_CPU]\n"
            "  --max-streams N          concurrent result downloads, and concurrent event\n"
            "                           streams; beyond: 429 (64 each)\n"

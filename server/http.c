@@ -16,6 +16,7 @@
 #include "../core/alloc.h"
 #include "../proto/draco.h"
 #include "../proto/params.h"
+#include "../proto/upload.h"
 #include "backend.h"
 #include "framing.h"
 #include "log.h"
@@ -57,8 +58,9 @@ typedef struct request {
     /* POST /shell */
     int uploading;
     size_t reserved;        /* bytes counted in h->upload_bytes */
-    unsigned char *body;
-    size_t len, cap;
+    unsigned char *body;    /* SM_UPLOAD_TAG_LEN bytes for the tag, then the body */
+    size_t len, cap;        /* of the body after the tag */
+    sm_mesh_format mfmt;    /* of a raw body: from its Content-Type (UNKNOWN = sniff) */
     int multipart;
     char boundary[SM_MP_MAX_BOUNDARY + 1];
     int wait, waiting;
@@ -566,7 +568,7 @@ static int media_is(const char *ct, const char *type)
 static enum MHD_Result get_root(request *rq)
 {
     return send_json(rq, MHD_HTTP_OK,
-        "{\"service\":\"shelld\",\"description\":\"shell meshing: POST a Draco surface mesh, "
+        "{\"service\":\"shelld\",\"description\":\"shell meshing: POST a surface mesh (Draco, OBJ, PLY, STL, OFF), "
         "get a tetrahedral shell\",\"openapi\":\"openapi.yaml in the source tree\","
         "\"routes\":{\"submit\":\"POST /shell\",\"status\":\"GET /jobs/{id}\","
         "\"events\":\"GET /jobs/{id}/events\",\"result\":\"GET /jobs/{id}/result\","
@@ -972,7 +974,8 @@ static enum MHD_Result rb_submit(request *rq, const unsigned char *mesh, size_t 
         return rb_answer(rq, rc);
     }
     SM_LOGI(rq->id, "accepted into the shared queue (place %zu): %zu bytes, resolution %d, "
-            "layers %d, format %s%s", pos, n, rq->params.resolution, rq->params.layers,
+            "layers %d, format %s%s", pos, n - SM_UPLOAD_TAG_LEN, rq->params.resolution,
+            rq->params.layers,
             sm__tet_format_name(rq->fmt), rq->wait ? ", wait" : "");
     atomic_fetch_add(&h->m->submitted, 1);
     if (!rq->wait)
@@ -1016,11 +1019,12 @@ static enum MHD_Result begin_upload(request *rq)
         if (sm_multipart_boundary(ct, rq->boundary, &rep) != SM_OK)
             return send_problem(rq, SM_PB_MALFORMED_MULTIPART, "%s", rep.error);
         rq->multipart = 1;
-    } else if (!media_is(ct, "application/x-draco") &&
-               !media_is(ct, "application/octet-stream")) {
+    } else if (!sm_upload_media_format(ct, &rq->mfmt)) {
         return send_problem(rq, SM_PB_MEDIA, "Content-Type '%.80s' is not accepted: send "
-                            "multipart/form-data (parts 'mesh' and 'params') or "
-                            "application/x-draco", ct ? ct : "(none)");
+                            "multipart/form-data (parts 'mesh' and 'params') or a raw mesh: "
+                            "application/x-draco, model/obj, model/stl, model/x-ply, "
+                            "model/x-off (application/octet-stream: format from the bytes)",
+                            ct ? ct : "(none)");
     }
     sm_params_default(&rq->params);
     rq->fmt = SM_TET_MSH;
@@ -1049,7 +1053,7 @@ static enum MHD_Result begin_upload(request *rq)
                             "at most); retry later", h->upload_cap);
     }
     rq->reserved = len;
-    rq->body = sm_malloc_array(len, 1);
+    rq->body = sm_malloc_array(len + SM_UPLOAD_TAG_LEN, 1);
     if (!rq->body)
         return send_problem(rq, SM_PB_INTERNAL, "out of memory for a %zu-byte upload", len);
     rq->cap = len;
@@ -1100,7 +1104,7 @@ static enum MHD_Result finish_upload(request *rq)
     sm_http *h = rq->h;
     sm_report rep;
     sm_read_limits lim;
-    unsigned char *mesh = rq->body;
+    unsigned char *mesh = rq->body + SM_UPLOAD_TAG_LEN;
     size_t n = rq->len, pos = 0;
     sm_job *job = NULL;
     sm_status st;
@@ -1113,7 +1117,7 @@ static enum MHD_Result finish_upload(request *rq)
         sm_mp_part parts[8];
         size_t np = 0;
         const sm_mp_part *mp = NULL, *pp = NULL;
-        st = sm_multipart_parse(rq->body, rq->len, rq->boundary, parts, 8, &np, &rep);
+        st = sm_multipart_parse(mesh, rq->len, rq->boundary, parts, 8, &np, &rep);
         if (st != SM_OK)
             return send_problem(rq, SM_PB_MALFORMED_MULTIPART, "%s", rep.error);
         for (size_t i = 0; i < np; i++) {
@@ -1129,7 +1133,7 @@ static enum MHD_Result finish_upload(request *rq)
             *slot = &parts[i];
         }
         if (!mp)
-            return send_problem(rq, SM_PB_PARAMS, "form field 'mesh' (the Draco file) is "
+            return send_problem(rq, SM_PB_PARAMS, "form field 'mesh' (the mesh file) is "
                                 "missing");
         if (pp) {
             st = sm_params_from_json((const char *)pp->data, pp->len, &rq->params, &rq->fmt,
@@ -1139,14 +1143,24 @@ static enum MHD_Result finish_upload(request *rq)
             if (st != SM_OK)
                 return send_problem(rq, SM_PB_PARAMS, "%s", rep.error);
         }
-        /* Keep only the mesh bytes: move them to the front of the body buffer. */
-        pos = (size_t)(mp->data - rq->body);
+        /* The part's format: its mesh media type, else its file name's extension, else
+         * sniffed from the bytes. */
+        if (mp->content_type[0] && !sm_upload_media_format(mp->content_type, &rq->mfmt) &&
+            !media_is(mp->content_type, "text/plain"))
+            return send_problem(rq, SM_PB_MEDIA, "form field 'mesh' has Content-Type '%.80s': "
+                                "send the file as application/octet-stream (format from its "
+                                "name or bytes) or application/x-draco, model/obj, model/stl, "
+                                "model/x-ply, model/x-off", mp->content_type);
+        if (rq->mfmt == SM_MESH_UNKNOWN)
+            rq->mfmt = sm_mesh_format_from_name(mp->filename);
+        /* Keep only the mesh bytes: move them to the front of the body, after the tag. */
+        pos = (size_t)(mp->data - mesh);
         n = mp->len;
-        memmove(rq->body, rq->body + pos, n);
-        mesh = sm_realloc_array(rq->body, n ? n : 1, 1);
+        memmove(mesh, mesh + pos, n);
+        mesh = sm_realloc_array(rq->body, n + SM_UPLOAD_TAG_LEN, 1);
         if (mesh)
             rq->body = mesh;
-        mesh = rq->body;
+        mesh = rq->body + SM_UPLOAD_TAG_LEN;
     }
     if (n == 0)
         return send_problem(rq, SM_PB_MESH, "the mesh is empty");
@@ -1154,14 +1168,16 @@ static enum MHD_Result finish_upload(request *rq)
         sm_params_validate(&rq->params, &rep) != SM_OK)
         return send_problem(rq, SM_PB_PARAMS, "%s", rep.error);
     sm_worker_limits(h->cfg, &lim);
-    st = sm_draco_prefilter(mesh, n, &lim, &rep);
+    st = sm_upload_prefilter(&rq->mfmt, mesh, n, &lim, &rep);
     if (st != SM_OK)
-        return send_problem(rq, SM_PB_MESH, "not an acceptable Draco triangle mesh: %s%s",
+        return send_problem(rq, SM_PB_MESH, "not an acceptable %s triangle mesh: %s%s",
+                            rq->mfmt == SM_MESH_DRACO ? "Draco" : "surface",
                             rep.error[0] ? rep.error : sm_status_str(st),
                             st == SM_ELIMIT ? " (server limit --max-vertices)" : "");
+    sm_upload_tag(rq->body, rq->mfmt);
     if (h->rb)
-        return rb_submit(rq, mesh, n);
-    st = sm_job_create(&rq->params, rq->fmt, rq->body, n, &job);
+        return rb_submit(rq, rq->body, n + SM_UPLOAD_TAG_LEN);
+    st = sm_job_create(&rq->params, rq->fmt, rq->body, n + SM_UPLOAD_TAG_LEN, &job);
     rq->body = NULL;
     if (st != SM_OK)
         return send_problem(rq, SM_PB_INTERNAL, "cannot create the job: %s", sm_status_str(st));
@@ -1284,7 +1300,7 @@ static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const cha
     if (rq->uploading) {
         if (*size > 0) {
             size_t k = *size < rq->cap - rq->len ? *size : rq->cap - rq->len;
-            memcpy(rq->body + rq->len, data, k);
+            memcpy(rq->body + SM_UPLOAD_TAG_LEN + rq->len, data, k);
             rq->len += k;
             *size = 0;
             return MHD_YES;

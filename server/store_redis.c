@@ -38,6 +38,7 @@
 #include "../core/alloc.h"
 #include "../proto/diag_json.h"
 #include "../proto/draco.h"
+#include "../proto/upload.h"
 #include "../proto/params.h"
 #include "log.h"
 #include "worker.h"
@@ -1692,11 +1693,11 @@ static void run_body(run *rn)
     sb.cpu_seconds = b->cfg->decode_cpu;
     run_progress(rn, "decode", 0);
     t0 = sm_util_mono();
-    st = sm_draco_decode_safe((const unsigned char *)up->str, up->len, &lim, &sb, &mesh, &rep);
+    st = sm_upload_decode_safe((const unsigned char *)up->str, up->len, &lim, &sb, &mesh, &rep);
     t1 = sm_util_mono();
     freeReplyObject(up);
     if (st != SM_OK) {
-        run_fail(rn, "the Draco mesh could not be decoded", st, &rep);
+        run_fail(rn, "the mesh could not be decoded", st, &rep);
         goto done;
     }
     run_progress(rn, "decode", 1);

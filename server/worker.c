@@ -5,6 +5,7 @@
 #include "../core/alloc.h"
 #include "../proto/diag_json.h"
 #include "../proto/draco.h"
+#include "../proto/upload.h"
 #include "log.h"
 
 typedef struct progress_ctx {
@@ -65,12 +66,12 @@ void sm_worker_run(void *ud, void *item, int worker)
     sm_report_init(&rep);
     sm_job_progress(s, job, "decode", 0);
     t0 = sm_util_mono();
-    st = sm_draco_decode_safe(job->upload, job->upload_len, &lim, &sb, &mesh, &rep);
+    st = sm_upload_decode_safe(job->upload, job->upload_len, &lim, &sb, &mesh, &rep);
     t1 = sm_util_mono();
     sm_free(job->upload);
     job->upload = NULL;
     if (st != SM_OK) {
-        fail_status(s, job, "the Draco mesh could not be decoded", st, &rep);
+        fail_status(s, job, "the mesh could not be decoded", st, &rep);
         goto done;
     }
     sm_job_progress(s, job, "decode", 1);
