@@ -7,7 +7,8 @@ set -eu
 
 PKGS="build-essential pkg-config libembree-dev libdraco-dev draco libmicrohttpd-dev \
 libcjson-dev libgmp-dev libpng-dev libomp-dev curl jq python3 python3-meshio python3-yaml gmsh \
-tetgen time redis-server redis-tools libhiredis-dev openssl clang libclang-rt-14-dev"
+tetgen time redis-server redis-tools libhiredis-dev openssl clang libclang-rt-14-dev \
+libcurl4-openssl-dev"
 # Only for make bench: OpenVDB for the distance-field peer (bench/vdb_sdf.cpp); its headers
 # include Boost's, which libopenvdb-dev does not pull in.
 BENCH_PKGS="libopenvdb-dev libtbb-dev libboost-dev python3-numpy"
