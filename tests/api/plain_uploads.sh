@@ -86,7 +86,7 @@ expect bad_index 422 "triangle 0 references vertex 8 but the mesh has 3 vertices
 expect nan 422 "non-finite" -F "mesh=@$TMP/nan.obj" "$URL/shell?wait=true"
 expect short_off 422 "OFF line 2: header claims 4 vertices and 4 faces" -H "Content-Type: model/x-off" --data-binary "@$TMP/short.off" "$URL/shell?wait=true"
 expect no_ply_line 422 "PLY byte 0: no 'ply' line" -H "Content-Type: model/x-ply" --data-binary "@$TMP/nomagic.ply" "$URL/shell"
-expect huge_ply 422 "PLY line 3: header claims 99999999999 elements" -H "Content-Type: model/x-ply" --data-binary "@$TMP/huge.ply" "$URL/shell?wait=true"
+expect huge_ply 422 "PLY line 3: 99999999999 vertices exceed the max_vertices limit of 4000000" -H "Content-Type: model/x-ply" --data-binary "@$TMP/huge.ply" "$URL/shell?wait=true"
 expect huge_stl 422 "triangles exceed the max_triangles limit" -H "Content-Type: model/stl" --data-binary "@$TMP/huge.stl" "$URL/shell"
 expect cut_stl 422 "header claims 10 triangles (584 bytes), but the input has 184 bytes" -H "Content-Type: model/stl" --data-binary "@$TMP/cut.stl" "$URL/shell?wait=true"
 expect no_triangles 422 "the mesh is empty: 1 vertices and 0 triangles" -H "Content-Type: model/obj" --data-binary "@$TMP/novert.obj" "$URL/shell?wait=true"
