@@ -94,7 +94,7 @@ expect draco_as_stl 422 "the body is a Draco file, not STL" -H "Content-Type: mo
 expect ply_as_obj 422 "the body is a PLY file, not OBJ" -H "Content-Type: model/obj" --data-binary "@$TMP/box.ply" "$URL/shell"
 expect unknown_bytes 422 "is not recognised" -H "Content-Type: application/octet-stream" --data-binary "garbage bytes" "$URL/shell"
 expect empty_obj 400 "the request body is empty" -H "Content-Type: model/obj" --data-binary "" "$URL/shell"
-expect sandbox_memory 422 "OBJ reader exceeded its memory limit of 64 MiB" -H "Content-Type: model/obj" --data-binary "@$TMP/many.obj" "$URL/shell?wait=true"
+expect sandbox_memory 422 "memory limit of 64 MiB (SM_ELIMIT)" -H "Content-Type: model/obj" --data-binary "@$TMP/many.obj" "$URL/shell?wait=true"
 head -c 40000000 /dev/zero >"$TMP/big.stl"
 expect too_large 413 "exceeds the limit" -H "Content-Type: model/stl" -H 'Expect: 100-continue' --data-binary "@$TMP/big.stl" "$URL/shell"
 
