@@ -83,8 +83,8 @@ $(B)/obj/%.o: %.cc
 	@mkdir -p $(@D)
 	$(CXX) $(CXXFLAGS_ALL) -c $< -o $@
 
-$(CLI): $(B)/obj/cli/shellmesh.o $(LIB)
-	$(CXX) $(LDFLAGS_ALL) -o $@ $^ $(LDLIBS_ALL)
+$(CLI): $(B)/obj/cli/shellmesh.o $(B)/obj/cli/remote.o $(LIB)
+	$(CXX) $(LDFLAGS_ALL) -o $@ $^ $(LDLIBS_ALL) -lcurl
 
 $(B)/shelld: $(B)/obj/server/main.o $(SERVER_OBJ) $(LIB)
 	$(CXX) $(LDFLAGS_ALL) -o $@ $^ $(LDLIBS_ALL)

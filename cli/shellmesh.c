@@ -1,5 +1,7 @@
 /* shellmesh: the command-line tool: surface mesh file in, layered shell tet mesh file out,
- * with diagnostics JSON, optional inner surface and traces, and a progress bar on stderr. */
+ * with diagnostics JSON, optional inner surface and traces, and a progress bar on stderr;
+ * with --server URL the same run as a job on shelld (cli/remote.c). */
+#include "cli/remote.h"
 #include "core/alloc.h"
 #include "core/pipeline.h"
 #include "proto/diag_json.h"
@@ -15,19 +17,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
-
-enum {
-    EXIT_OK = 0,
-    EXIT_USAGE = 2,     /* bad command line or parameter */
-    EXIT_INPUT = 3,     /* input missing, unreadable or malformed */
-    EXIT_REFUSED = 4,   /* mesh refused by the checks (open, non-manifold, ...) */
-    EXIT_OUTPUT = 5,    /* an output file could not be written */
-    EXIT_INTERNAL = 6,  /* out of memory or internal error */
-    EXIT_INVALID = 7,   /* no valid shell could be built (nothing written) */
-    EXIT_CANCELED = 130 /* interrupted (SIGINT / SIGTERM) */
-};
 
 static atomic_int g_cancel;
 
@@ -87,6 +79,7 @@ static void usage(FILE *f)
 {
     fprintf(f,
         "usage: shellmesh INPUT -o OUTPUT [options]\n"
+        "       shellmesh --server URL INPUT... -o OUTPUT|DIR/ [--jobs N] [options]\n"
         "\n"
         "Turns a closed triangle surface mesh into a thick shell of tetrahedra: prism layers\n"
         "between the surface and its inward extrusion toward the medial surface, each prism\n"
@@ -169,8 +162,20 @@ static void usage(FILE *f)
         "  -q, --quiet            no progress output\n"
         "  -h, --help             this text\n"
         "\n"
+        "on a shelld server (the same options; --inner, --surface, --traces are local only):\n"
+        "      --server URL       run the job on shelld at URL (http:// or https://): the\n"
+        "                         input's bytes are uploaded as they are, progress follows\n"
+        "                         the job's events, the result comes back in -o's format;\n"
+        "                         a busy server (503) is retried, Ctrl-C cancels the job\n"
+        "      --token T          bearer token for the server\n"
+        "      --token-file F     the token from the first line of F\n"
+        "      --jobs N           several INPUTs with -o DIR/: N jobs in flight (4)\n"
+        "      --output-format F  with -o DIR/: msh msh-ascii vtu vtk mesh node (msh);\n"
+        "                         DIR/NAME.EXT per input, -d DIR/ and --preview DIR/ alike\n"
+        "\n"
         "exit status: 0 ok, 2 bad arguments, 3 unreadable input, 4 mesh refused,\n"
-        "             5 output not written, 6 internal error, 7 no valid shell, 130 interrupted\n");
+        "             5 output not written, 6 internal error (or server unreachable),\n"
+        "             7 no valid shell, 130 interrupted\n");
 }
 
 static int write_traces(const char *path, const sm_result *res)
@@ -193,24 +198,182 @@ static int write_traces(const char *path, const sm_result *res)
     return fclose(f) == 0 ? 0 : -1;
 }
 
-static int exit_for(sm_status st)
-{
-    switch (st) {
-    case SM_OK: return EXIT_OK;
-    case SM_EINVAL: return EXIT_USAGE;
-    case SM_EIO: case SM_EPARSE: case SM_EFORMAT: case SM_ELIMIT: return EXIT_INPUT;
-    case SM_EEMPTY: case SM_ENONFINITE: case SM_EINDEX: case SM_EDEGENERATE:
-    case SM_ENONMANIFOLD: case SM_EOPEN: case SM_ENONORIENTABLE: return EXIT_REFUSED;
-    case SM_ECANCELED: return EXIT_CANCELED;
-    case SM_EINVALIDSHELL: return EXIT_INVALID;
-    default: return EXIT_INTERNAL;
-    }
-}
-
 static void print_warnings(const sm_report *r)
 {
     for (size_t i = 0; i < r->nwarnings; i++)
         fprintf(stderr, "shellmesh: warning: %s\n", r->warnings[i].message);
+}
+
+static int is_dir_arg(const char *p)
+{
+    size_t n = p ? strlen(p) : 0;
+    struct stat sb;
+    return n > 0 && (p[n - 1] == '/' || (stat(p, &sb) == 0 && S_ISDIR(sb.st_mode)));
+}
+
+/* DIR/NAME.EXT for an input: NAME its file name without the extension (malloc'ed). */
+static char *path_in_dir(const char *dir, const char *input, const char *ext)
+{
+    const char *base = strrchr(input, '/'), *dot;
+    size_t nd = strlen(dir), nb;
+    char *out;
+    base = base ? base + 1 : input;
+    dot = strrchr(base, '.');
+    nb = dot && dot != base ? (size_t)(dot - base) : strlen(base);
+    out = sm_malloc_array(nd + nb + strlen(ext) + 3, 1);
+    if (out)
+        sprintf(out, "%s%s%.*s.%s", dir, nd && dir[nd - 1] == '/' ? "" : "/", (int)nb, base,
+                ext);
+    return out;
+}
+
+/* --server: the parameters are checked here, the jobs run on shelld (cli/remote.c). */
+static int run_remote(const char *server, const char *token, const char *token_file, int jobs,
+                      const char *out_format, const char *cut, int preview_size,
+                      int threads_set, int quiet, int ascii, int local_only,
+                      const sm_params *params, const char *out_path, const char *diag_path,
+                      const char *preview_path, char **inputs, size_t n)
+{
+    static const struct { const char *name, *ext; sm_tet_format f; } fmts[] = {
+        {"msh", "msh", SM_TET_MSH}, {"msh-ascii", "msh", SM_TET_MSH_ASCII},
+        {"vtu", "vtu", SM_TET_VTU}, {"vtk", "vtk", SM_TET_VTK}, {"mesh", "mesh", SM_TET_MEDIT},
+        {"node", "node", SM_TET_NODE}};
+    char tok[512];
+    sm_remote_opts o;
+    sm_remote_item *items = NULL;
+    sm_tet_format fmt = SM_TET_UNKNOWN;
+    sm_report rep;
+    int dir, rc = EXIT_OK;
+    const char *ext = "msh";
+    sm_report_init(&rep);
+    if (n == 0 || !out_path) {
+        fprintf(stderr, "shellmesh: %s\n", n == 0 ? "missing INPUT" : "missing -o OUTPUT");
+        usage(stderr);
+        return EXIT_USAGE;
+    }
+    if (strncmp(server, "http://", 7) != 0 && strncmp(server, "https://", 8) != 0) {
+        fprintf(stderr, "shellmesh: --server: '%s' is not an http:// or https:// URL\n", server);
+        return EXIT_USAGE;
+    }
+    if (local_only) {
+        fprintf(stderr, "shellmesh: --inner, --surface and --traces are not available with "
+                        "--server (the server keeps only the tets)\n");
+        return EXIT_USAGE;
+    }
+    if (threads_set && !quiet)
+        fprintf(stderr, "shellmesh: warning: --threads is ignored with --server (the server's "
+                        "--threads applies)\n");
+    if (token_file) {
+        FILE *f = fopen(token_file, "r");
+        size_t k;
+        if (!f || !fgets(tok, sizeof tok, f)) {
+            fprintf(stderr, "shellmesh: --token-file: cannot read '%s': %s\n", token_file,
+                    f ? "empty file" : strerror(errno));
+            if (f)
+                fclose(f);
+            return EXIT_USAGE;
+        }
+        fclose(f);
+        k = strcspn(tok, "\r\n");
+        tok[k] = '\0';
+        token = tok;
+    }
+    if (sm_params_validate(params, &rep) != SM_OK) {
+        fprintf(stderr, "shellmesh: %s\n", rep.error);
+        return EXIT_USAGE;
+    }
+    dir = is_dir_arg(out_path);
+    if (!dir && n > 1) {
+        fprintf(stderr, "shellmesh: several inputs need -o DIR/ (one output per input)\n");
+        return EXIT_USAGE;
+    }
+    if (dir) {
+        fmt = SM_TET_UNKNOWN;
+        for (size_t i = 0; i < sizeof fmts / sizeof fmts[0]; i++)
+            if (strcmp(out_format ? out_format : (ascii ? "msh-ascii" : "msh"),
+                       fmts[i].name) == 0) {
+                fmt = fmts[i].f;
+                ext = fmts[i].ext;
+            }
+        if (fmt == SM_TET_UNKNOWN) {
+            fprintf(stderr, "shellmesh: --output-format: '%s' is not one of msh msh-ascii vtu "
+                            "vtk mesh node\n", out_format);
+            return EXIT_USAGE;
+        }
+        if ((diag_path && strcmp(diag_path, "-") != 0 && !is_dir_arg(diag_path)) ||
+            (preview_path && !is_dir_arg(preview_path))) {
+            fprintf(stderr, "shellmesh: with -o DIR/, -d and --preview name directories too\n");
+            return EXIT_USAGE;
+        }
+        if (mkdir(out_path, 0777) != 0 && errno != EEXIST) {
+            fprintf(stderr, "shellmesh: %s: %s\n", out_path, strerror(errno));
+            return EXIT_OUTPUT;
+        }
+    } else {
+        fmt = sm_tet_format_from_path(out_path, ascii);
+        if (fmt == SM_TET_UNKNOWN) {
+            fprintf(stderr, "shellmesh: %s: unknown output format (use .msh .vtu .vtk .mesh "
+                            ".node)\n", out_path);
+            return EXIT_USAGE;
+        }
+    }
+    items = sm_calloc_array(n, sizeof *items);
+    if (!items)
+        return EXIT_INTERNAL;
+    for (size_t i = 0; i < n && rc == EXIT_OK; i++) {
+        items[i].input = inputs[i];
+        if (!dir) {
+            items[i].output = out_path;
+            items[i].diagnostics = diag_path;
+            items[i].preview = preview_path;
+            continue;
+        }
+        items[i].output = path_in_dir(out_path, inputs[i], ext);
+        if (diag_path)
+            items[i].diagnostics = strcmp(diag_path, "-") == 0
+                                       ? diag_path : path_in_dir(diag_path, inputs[i], "json");
+        if (preview_path)
+            items[i].preview = path_in_dir(preview_path, inputs[i], "png");
+        if (!items[i].output || (diag_path && !items[i].diagnostics) ||
+            (preview_path && !items[i].preview))
+            rc = EXIT_INTERNAL;
+        for (size_t j = 0; j < i && rc == EXIT_OK; j++)
+            if (strcmp(items[i].output, items[j].output) == 0) {
+                fprintf(stderr, "shellmesh: %s and %s would both write %s\n", inputs[j],
+                        inputs[i], items[i].output);
+                rc = EXIT_USAGE;
+            }
+    }
+    if (rc == EXIT_OK) {
+        progress_state ps;
+        memset(&ps, 0, sizeof ps);
+        ps.tty = isatty(STDERR_FILENO);
+        ps.quiet = quiet;
+        ps.last_pct = -1;
+        ps.start = now_s();
+        memset(&o, 0, sizeof o);
+        o.server = server;
+        o.token = token;
+        o.jobs = jobs;
+        o.quiet = quiet;
+        o.cut = cut;
+        o.preview_size = preview_size;
+        o.cancel = &g_cancel;
+        o.progress = on_progress;
+        o.progress_ud = &ps;
+        signal(SIGINT, on_signal);
+        signal(SIGTERM, on_signal);
+        rc = sm_remote_run(&o, params, fmt, items, n);
+    }
+    if (dir)
+        for (size_t i = 0; i < n; i++) {
+            sm_free((char *)items[i].output);
+            if (items[i].diagnostics != diag_path)
+                sm_free((char *)items[i].diagnostics);
+            sm_free((char *)items[i].preview);
+        }
+    sm_free(items);
+    return rc;
 }
 
 int main(int argc, char **argv)
@@ -241,7 +404,13 @@ int main(int argc, char **argv)
         {"junction-tol", required_argument, 0, 35}, {"no-postprocess", no_argument, 0, 36},
         {"trace-end", required_argument, 0, 37}, {"allow-invalid", no_argument, 0, 38},
         {"weld-converge", required_argument, 0, 39},
+        {"server", required_argument, 0, 40},    {"token", required_argument, 0, 41},
+        {"token-file", required_argument, 0, 42}, {"jobs", required_argument, 0, 43},
+        {"output-format", required_argument, 0, 44},
         {0, 0, 0, 0}};
+    const char *server = NULL, *token = NULL, *token_file = NULL, *cut = NULL;
+    const char *out_format = NULL;
+    int jobs = 4, preview_size = 0, threads_set = 0;
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
     const char *preview_path = NULL, *surface_path = NULL;
     sm_preview_opts popts;
@@ -282,6 +451,7 @@ int main(int argc, char **argv)
         case 11: params.fix_overlaps = 0; break;
         case 12: preview_path = optarg; break;
         case 13:
+            cut = optarg;
             if (sm_preview_parse_cut(optarg, &popts, &rep) != SM_OK) {
                 fprintf(stderr, "shellmesh: --cut: %s\n", rep.error);
                 return EXIT_USAGE;
@@ -295,8 +465,23 @@ int main(int argc, char **argv)
                 return EXIT_USAGE;
             }
             popts.size = (int)v;
+            preview_size = (int)v;
             break;
         }
+        case 40: server = optarg; break;
+        case 41: token = optarg; break;
+        case 42: token_file = optarg; break;
+        case 43: {
+            char *end = NULL;
+            long v = strtol(optarg, &end, 10);
+            if (end == optarg || *end || v < 1 || v > 64) {
+                fprintf(stderr, "shellmesh: --jobs: must be an integer in 1..64\n");
+                return EXIT_USAGE;
+            }
+            jobs = (int)v;
+            break;
+        }
+        case 44: out_format = optarg; break;
         case 15: name = "delta"; break;
         case 16: name = "jump"; break;
         case 17: name = "medial"; break;
@@ -320,7 +505,7 @@ int main(int argc, char **argv)
         case 35: name = "junction_tol"; break;
         case 36: params.postprocess = 0; break;
         case 37: name = "trace_end"; break;
-        case 't': name = "threads"; break;
+        case 't': name = "threads"; threads_set = 1; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;
         default: usage(stderr); return EXIT_USAGE;
@@ -330,6 +515,11 @@ int main(int argc, char **argv)
             return EXIT_USAGE;
         }
     }
+    if (server)
+        return run_remote(server, token, token_file, jobs, out_format, cut, preview_size,
+                          threads_set, quiet, ascii, inner_path || surface_path || traces_path,
+                          &params, out_path, diag_path, preview_path, argv + optind,
+                          (size_t)(argc - optind));
     if (optind != argc - 1 || !out_path) {
         fprintf(stderr, "shellmesh: %s\n", optind >= argc ? "missing INPUT" :
                         optind < argc - 1 ? "more than one INPUT" : "missing -o OUTPUT");
@@ -365,7 +555,7 @@ int main(int argc, char **argv)
     if (st != SM_OK) {
         if (ps.tty && !quiet) fputc('\n', stderr);
         fprintf(stderr, "shellmesh: %s: %s\n", argv[optind], rep.error[0] ? rep.error : sm_status_str(st));
-        rc = exit_for(st);
+        rc = sm_cli_exit_for(st);
         goto done;
     }
     on_progress(&ps, "read", 1.0);
@@ -377,7 +567,7 @@ int main(int argc, char **argv)
             print_warnings(&rep);
         fprintf(stderr, "shellmesh: %s: %s\n", argv[optind],
                 st == SM_ECANCELED ? "interrupted" : (rep.error[0] ? rep.error : sm_status_str(st)));
-        rc = exit_for(st);
+        rc = sm_cli_exit_for(st);
         goto done;
     }
     if (!quiet)
