@@ -78,18 +78,35 @@ paths:
       description: |
         Two forms of body:
 
-        * `multipart/form-data` with a part `mesh` (the Draco bytes) and an optional part
+        * `multipart/form-data` with a part `mesh` (the mesh file) and an optional part
           `params` (a JSON object with the parameters below, e.g.
           `curl -F mesh=@bunny.drc -F 'params={"layers":2};type=application/json' .../shell`);
-        * a raw `application/x-draco` (or `application/octet-stream`) body with the
-          parameters in the query string (`.../shell?layers=2&format=vtu`).
+          the part's format is its media type when that is one of the mesh types below,
+          else its file name's extension (`.drc .obj .off .ply .stl`), else sniffed from
+          its bytes; a part typed otherwise (except `application/octet-stream` and
+          `text/plain`) is refused (415);
+        * a raw body with the parameters in the query string
+          (`.../shell?layers=2&format=vtu`), typed `application/x-draco` (Draco),
+          `model/obj` (Wavefront OBJ), `model/stl` (STL, ASCII or binary), `model/x-ply`
+          or `model/ply` (PLY: ASCII, binary little or big endian), `model/x-off` or
+          `model/off` (OFF), or `application/octet-stream` (the format sniffed from the
+          bytes: magic numbers and keywords).
+
+        Every format is parsed like Draco: the bytes are untrusted, so the parser runs in
+        the job, in the sandboxed decoding child (`--decode-memory`, `--decode-cpu`, the
+        same size and vertex limits), and the mesh it hands back (positions bit for bit as
+        double precision) is validated. Polygons are fan-triangulated; only positions and
+        faces are read.
 
         Query parameters apply in both forms; the `params` part is applied after them.
         Unknown parameter names, form fields other than `mesh`/`params`, or a field given
-        twice are refused (422). The Draco stream's header is checked at once (422 when it
-        is not a Draco triangle mesh or claims implausible sizes); the decoding itself runs
-        in a sandboxed child process in the job, so a mesh that fails to decode makes the
-        job fail with a 422 problem.
+        twice are refused (422). Header-deep checks are made at once (422): a Draco stream
+        that is not a triangle mesh or claims implausible sizes, a body whose magic bytes
+        name another format than its media type (Draco or PLY sent as OBJ, ...), a PLY
+        without its `ply` line, a binary STL claiming more triangles than the server
+        allows, bytes of no recognisable format; the parsing itself runs in a sandboxed
+        child process in the job, so a mesh that fails to parse (the detail names the line
+        or byte) makes the job fail with a 422 problem.
 
         Without `wait` the answer is 202 with the job. With `wait=true` the connection is
         held until the job ends: 200 with the tet mesh (the job stays reachable through
@@ -143,21 +160,49 @@ paths:
               properties:
                 mesh:
                   type: string
-                  contentMediaType: application/x-draco
-                  description: Draco-encoded closed triangle mesh (e.g. `draco_encoder -qp 14`).
+                  contentMediaType: application/octet-stream
+                  description: |
+                    Closed triangle mesh: Draco, OBJ, PLY, STL or OFF (format from the
+                    part's media type, its file name, or its bytes).
                 params:
                   $ref: "#/components/schemas/Params"
             encoding:
+              mesh:
+                contentType: application/x-draco, model/obj, model/stl, model/x-ply, model/ply, model/x-off, model/off, application/octet-stream
               params:
                 contentType: application/json
           application/x-draco:
             schema:
               type: string
               contentMediaType: application/x-draco
+          model/obj:
+            schema:
+              type: string
+              contentMediaType: model/obj
+          model/stl:
+            schema:
+              type: string
+              contentMediaType: model/stl
+          model/x-ply:
+            schema:
+              type: string
+              contentMediaType: model/x-ply
+          model/ply:
+            schema:
+              type: string
+              contentMediaType: model/ply
+          model/x-off:
+            schema:
+              type: string
+              contentMediaType: model/x-off
+          model/off:
+            schema:
+              type: string
+              contentMediaType: model/off
           application/octet-stream:
             schema:
               type: string
-              contentMediaType: application/x-draco
+              description: Any of the formats above, recognised from its bytes.
       responses:
         "200":
           description: "`wait=true`: the finished tet mesh, streamed (chunked)."
@@ -198,15 +243,17 @@ paths:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
         "415":
-          description: A body that is neither multipart/form-data nor application/x-draco.
+          description: |
+            A body that is neither multipart/form-data nor one of the mesh media types, or
+            a multipart `mesh` part typed as something else.
           content:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
         "422":
           description: |
             Parameters out of range or unknown (the detail names the field and its allowed
-            range), a missing or unknown form field, a body that is not a Draco triangle
-            mesh, or (`wait=true`) a job the core refused, over its time limit or with a
+            range), a missing or unknown form field, a body that is not an acceptable
+            triangle mesh (not Draco, not of its declared format, malformed), or (`wait=true`) a job the core refused, over its time limit or with a
             result too large for the result store.
           content:
             application/problem+json:

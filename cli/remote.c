@@ -19,7 +19,7 @@
 
 #define MAX_SUBMITS 60           /* 503 answers retried after Retry-After, at most */
 #define CONNECT_TIMEOUT_MS 5000  /* an unreachable server fails fast */
-#define STALL_SECONDS 60         /* no byte for this long (shelld sends heartbeats) */
+#define STALL_SECONDS 60         /* an upload or download that stalls this long fails */
 
 int sm_cli_exit_for(sm_status st)
 {
@@ -112,6 +112,7 @@ typedef struct client {
     long last_id;
     int final;           /* a final SSE event arrived */
     int no_cancel;       /* this exchange is not aborted by the cancel flag (the DELETE) */
+    buf diag;            /* the data of the "diagnostics" event: numbers as the job wrote them */
 } client;
 
 static size_t on_sse_line(client *c, const char *s, size_t n)
@@ -124,6 +125,11 @@ static size_t on_sse_line(client *c, const char *s, size_t n)
             if (cJSON_IsString(st) && cJSON_IsNumber(fr))
                 c->o->progress(c->o->progress_ud, st->valuestring, fr->valuedouble);
             cJSON_Delete(d);
+        }
+        if (strcmp(c->ev_name, "diagnostics") == 0 && c->ev_data.p) {
+            c->diag.n = 0;
+            if (buf_add(&c->diag, c->ev_data.p, c->ev_data.n) != 0)
+                return 1;
         }
         if (strcmp(c->ev_name, "succeeded") == 0 || strcmp(c->ev_name, "failed") == 0 ||
             strcmp(c->ev_name, "canceled") == 0)
@@ -201,8 +207,15 @@ static answer perform(client *c, const char *method, const char *path, curl_mime
     curl_easy_setopt(c->h, CURLOPT_NOSIGNAL, 1L);
     curl_easy_setopt(c->h, CURLOPT_ERRORBUFFER, c->err);
     curl_easy_setopt(c->h, CURLOPT_CONNECTTIMEOUT_MS, (long)CONNECT_TIMEOUT_MS);
-    curl_easy_setopt(c->h, CURLOPT_LOW_SPEED_LIMIT, 1L);
-    curl_easy_setopt(c->h, CURLOPT_LOW_SPEED_TIME, (long)STALL_SECONDS);
+    /* the event stream is quiet for long stretches (a heartbeat every --heartbeat s):
+     * there a vanished server is noticed by TCP keepalive, elsewhere by the stall limit */
+    curl_easy_setopt(c->h, CURLOPT_TCP_KEEPALIVE, 1L);
+    curl_easy_setopt(c->h, CURLOPT_TCP_KEEPIDLE, 30L);
+    curl_easy_setopt(c->h, CURLOPT_TCP_KEEPINTVL, 10L);
+    if (!c->sse) {
+        curl_easy_setopt(c->h, CURLOPT_LOW_SPEED_LIMIT, 1L);
+        curl_easy_setopt(c->h, CURLOPT_LOW_SPEED_TIME, (long)STALL_SECONDS);
+    }
     curl_easy_setopt(c->h, CURLOPT_WRITEFUNCTION, on_write);
     curl_easy_setopt(c->h, CURLOPT_WRITEDATA, c);
     curl_easy_setopt(c->h, CURLOPT_NOPROGRESS, 0L);
@@ -425,8 +438,10 @@ static int finish(client *c, const sm_remote_item *it, sm_tet_format fmt, const 
         rc = download(c, path, it->preview);
     }
     if (rc == EXIT_OK && it->diagnostics) {
-        char *txt = cJSON_Print(diag);
-        rc = txt ? write_text(it->diagnostics, txt) : EXIT_INTERNAL;
+        /* the event's text keeps every number bit for bit (cJSON's printer may not) */
+        char *txt = c->diag.n ? NULL : cJSON_PrintUnformatted(diag);
+        rc = c->diag.n ? write_text(it->diagnostics, c->diag.p)
+                       : txt ? write_text(it->diagnostics, txt) : EXIT_INTERNAL;
         cJSON_free(txt);
     }
     if (rc != EXIT_OK || c->o->quiet)
@@ -472,20 +487,19 @@ static int run_one(client *c, const sm_remote_opts *o, const char *params_json,
     }
     base = strrchr(it->input, '/');
     base = base ? base + 1 : it->input;
-    mime = curl_mime_init(c->h);
-    part = curl_mime_addpart(mime);
-    curl_mime_name(part, "mesh");
-    curl_mime_data(part, (const char *)data, n);
-    curl_mime_filename(part, base);
-    curl_mime_type(part, sm_upload_media_type(mf));
-    part = curl_mime_addpart(mime);
-    curl_mime_name(part, "params");
-    curl_mime_data(part, params_json, CURL_ZERO_TERMINATED);
-    curl_mime_type(part, "application/json");
-    sm_free(data);
-    data = NULL;
-
     for (int attempt = 0;; attempt++) {
+        /* a fresh form per attempt: a refused one may have been read partly */
+        curl_mime_free(mime);
+        mime = curl_mime_init(c->h);
+        part = curl_mime_addpart(mime);
+        curl_mime_name(part, "mesh");
+        curl_mime_data(part, (const char *)data, n);
+        curl_mime_filename(part, base);
+        curl_mime_type(part, sm_upload_media_type(mf));
+        part = curl_mime_addpart(mime);
+        curl_mime_name(part, "params");
+        curl_mime_data(part, params_json, CURL_ZERO_TERMINATED);
+        curl_mime_type(part, "application/json");
         a = perform(c, "POST", "/shell", mime, NULL);
         if (a.rc != CURLE_OK) {
             rc = transport_fail(c, &a);
@@ -509,6 +523,8 @@ static int run_one(client *c, const sm_remote_opts *o, const char *params_json,
         }
         break;
     }
+    sm_free(data);
+    data = NULL;
     if (a.status != 202) {
         rc = answer_fail(c, &a);
         if (rc == EXIT_OK)
@@ -530,6 +546,7 @@ static int run_one(client *c, const sm_remote_opts *o, const char *params_json,
 
     /* follow the events to the end (a dropped stream resumes after the last id) */
     c->sse = 1;
+    c->diag.n = 0;
     c->last_id = 0;
     c->final = 0;
     c->ev_name[0] = '\0';
@@ -651,6 +668,7 @@ static void *batch_worker(void *ud)
     sm_free(c.body.p);
     sm_free(c.line.p);
     sm_free(c.ev_data.p);
+    sm_free(c.diag.p);
     return NULL;
 }
 

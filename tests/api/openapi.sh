@@ -54,6 +54,8 @@ obs POST /shell -H 'Content-Type: application/x-draco' --data-binary "@$TMP/trun
 obs POST /shell -F "mesh=@$DRC" -F 'params={"layers":0}' "$URL/shell"
 obs POST /shell -F "mesh=@$DRC" -F 'params={' "$URL/shell"
 obs POST /shell -H 'Content-Type: text/plain' --data-binary "@$DRC" "$URL/shell"
+obs POST /shell -H 'Content-Type: model/obj' --data-binary "@$ROOT/tests/data/box.obj" "$URL/shell?wait=true&resolution=24&format=vtu"
+obs POST /shell -H 'Content-Type: model/x-ply' --data-binary "@$ROOT/tests/data/box.obj" "$URL/shell"
 head -c 200000 /dev/urandom >"$TMP/big.drc"
 obs POST /shell -H 'Content-Type: application/x-draco' --data-binary "@$TMP/big.drc" "$URL/shell"
 obs POST /shell -H 'Content-Type: application/x-draco' -H 'Transfer-Encoding: chunked' --data-binary "@$DRC" "$URL/shell"

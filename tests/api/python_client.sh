@@ -141,6 +141,7 @@ grep -q "503 /shell" "$LOG" || fail "the client's first submission was not refus
 note "503 queue-full retried after Retry-After"
 
 # Ctrl-C cancels the remote job (DELETE), exit 130
+: >"$TMP/int.err"
 $PY "$PC" --server "$URL" "$TMP/box.obj" -o "$TMP/int.msh" --param resolution=400 --param layers=3 \
     2>"$TMP/int.err" &
 CPID=$!
