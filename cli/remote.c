@@ -339,6 +339,17 @@ static int download(client *c, const char *path, const char *dst)
     c->out = NULL;
     if (a.rc != CURLE_OK || a.status != 200) {
         int rc;
+        if (a.rc == CURLE_OK) {   /* the problem document went to the file: read it back */
+            FILE *f = fopen(tmp, "rb");
+            char chunk[4096];
+            size_t k;
+            c->body.n = 0;
+            while (f && (k = fread(chunk, 1, sizeof chunk, f)) > 0 && c->body.n < 65536)
+                if (buf_add(&c->body, chunk, k) != 0)
+                    break;
+            if (f)
+                fclose(f);
+        }
         remove(tmp);
         if (a.rc == CURLE_WRITE_ERROR) {
             fprintf(stderr, "shellmesh: %s: cannot write\n", dst);
@@ -346,9 +357,7 @@ static int download(client *c, const char *path, const char *dst)
         }
         if (a.rc != CURLE_OK)
             return transport_fail(c, &a);
-        /* the error body went to the file: fetch the problem again into memory */
-        a = perform(c, "GET", path, NULL, NULL);
-        rc = a.rc == CURLE_OK ? answer_fail(c, &a) : transport_fail(c, &a);
+        rc = answer_fail(c, &a);
         return rc == EXIT_OK ? EXIT_INTERNAL : rc;
     }
     if (rename(tmp, dst) != 0) {
