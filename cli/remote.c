@@ -115,6 +115,15 @@ typedef struct client {
     buf diag;            /* the data of the "diagnostics" event: numbers as the job wrote them */
 } client;
 
+static void client_free(client *c)
+{
+    curl_easy_cleanup(c->h);
+    sm_free(c->body.p);
+    sm_free(c->line.p);
+    sm_free(c->ev_data.p);
+    sm_free(c->diag.p);
+}
+
 static size_t on_sse_line(client *c, const char *s, size_t n)
 {
     if (n == 0) {   /* dispatch */
@@ -673,11 +682,7 @@ static void *batch_worker(void *ud)
                     b->items[i].input, b->items[i].output, rc == EXIT_OK ? "ok" : "failed");
         pthread_mutex_unlock(&b->mu);
     }
-    curl_easy_cleanup(c.h);
-    sm_free(c.body.p);
-    sm_free(c.line.p);
-    sm_free(c.ev_data.p);
-    sm_free(c.diag.p);
+    client_free(&c);
     return NULL;
 }
 
@@ -715,10 +720,7 @@ int sm_remote_run(const sm_remote_opts *o, const sm_params *p, sm_tet_format fmt
         c.single = 1;
         c.h = curl_easy_init();
         b.rcs[0] = c.h ? run_one(&c, o, params_json, fmt, &items[0]) : EXIT_INTERNAL;
-        curl_easy_cleanup(c.h);
-        sm_free(c.body.p);
-        sm_free(c.line.p);
-        sm_free(c.ev_data.p);
+        client_free(&c);
     } else {
         pthread_mutex_init(&b.mu, NULL);
         nth = o->jobs < 1 ? 1 : o->jobs > 64 ? 64 : o->jobs;
