@@ -440,19 +440,16 @@ static int finish(client *c, const sm_remote_item *it, sm_tet_format fmt, const 
         rc = download(c, path, ele);
     }
     if (rc == EXIT_OK && it->preview) {
-        char cut[64] = "", size[32] = "";
+        size_t k = (size_t)snprintf(path, sizeof path, "/jobs/%s/preview.png", id);
+        char sep = '?';
         if (c->o->cut) {
             char *e = curl_easy_escape(c->h, c->o->cut, 0);
-            snprintf(cut, sizeof cut, "&cut=%s", e ? e : "");
+            k += (size_t)snprintf(path + k, sizeof path - k, "%ccut=%s", sep, e ? e : "");
             curl_free(e);
+            sep = '&';
         }
-        if (c->o->preview_size)
-            snprintf(size, sizeof size, "&size=%d", c->o->preview_size);
-        snprintf(path, sizeof path, "/jobs/%s/preview.png%s%s", id, cut, size);
-        if (!cut[0] && size[0])
-            path[strlen(path) - strlen(size)] = '?';
-        else if (cut[0])
-            path[strlen(path) - strlen(cut) - strlen(size)] = '?';
+        if (c->o->preview_size && k < sizeof path)
+            snprintf(path + k, sizeof path - k, "%csize=%d", sep, c->o->preview_size);
         rc = download(c, path, it->preview);
     }
     if (rc == EXIT_OK && it->diagnostics) {
