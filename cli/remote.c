@@ -235,6 +235,8 @@ static answer perform(client *c, const char *method, const char *path, curl_mime
         curl_easy_setopt(c->h, CURLOPT_CUSTOMREQUEST, method);
     if (mime)
         curl_easy_setopt(c->h, CURLOPT_MIMEPOST, mime);
+    if (c->o->cacert)
+        curl_easy_setopt(c->h, CURLOPT_CAINFO, c->o->cacert);
     if (c->o->token) {
         snprintf(auth, sizeof auth, "Authorization: Bearer %s", c->o->token);
         hd = curl_slist_append(hd, auth);

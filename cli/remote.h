@@ -26,6 +26,8 @@ int sm_cli_exit_for(sm_status st);
 typedef struct sm_remote_opts {
     const char *server;   /* base URL, e.g. http://127.0.0.1:8080 */
     const char *token;    /* bearer token, NULL for none */
+    const char *cacert;   /* PEM file of the CA (or certificate) to trust for https, NULL for
+                             the system's */
     int jobs;             /* jobs in flight when there are several inputs (>= 1) */
     int quiet;
     const char *cut;      /* --cut as given, NULL for the server's default */

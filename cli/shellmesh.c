@@ -169,6 +169,7 @@ static void usage(FILE *f)
         "                         a busy server (503) is retried, Ctrl-C cancels the job\n"
         "      --token T          bearer token for the server\n"
         "      --token-file F     the token from the first line of F\n"
+        "      --cacert FILE      https: trust the CA (or certificate) in this PEM file\n"
         "      --jobs N           several INPUTs with -o DIR/: N jobs in flight (4)\n"
         "      --output-format F  with -o DIR/: msh msh-ascii vtu vtk mesh node (msh);\n"
         "                         DIR/NAME.EXT per input, -d DIR/ and --preview DIR/ alike\n"
@@ -228,7 +229,8 @@ static char *path_in_dir(const char *dir, const char *input, const char *ext)
 }
 
 /* --server: the parameters are checked here, the jobs run on shelld (cli/remote.c). */
-static int run_remote(const char *server, const char *token, const char *token_file, int jobs,
+static int run_remote(const char *server, const char *token, const char *token_file,
+                      const char *cacert, int jobs,
                       const char *out_format, const char *cut, int preview_size,
                       int threads_set, int quiet, int ascii, int local_only,
                       const sm_params *params, const char *out_path, const char *diag_path,
@@ -354,6 +356,7 @@ static int run_remote(const char *server, const char *token, const char *token_f
         memset(&o, 0, sizeof o);
         o.server = server;
         o.token = token;
+        o.cacert = cacert;
         o.jobs = jobs;
         o.quiet = quiet;
         o.cut = cut;
@@ -406,9 +409,9 @@ int main(int argc, char **argv)
         {"weld-converge", required_argument, 0, 39},
         {"server", required_argument, 0, 40},    {"token", required_argument, 0, 41},
         {"token-file", required_argument, 0, 42}, {"jobs", required_argument, 0, 43},
-        {"output-format", required_argument, 0, 44},
+        {"output-format", required_argument, 0, 44}, {"cacert", required_argument, 0, 45},
         {0, 0, 0, 0}};
-    const char *server = NULL, *token = NULL, *token_file = NULL, *cut = NULL;
+    const char *server = NULL, *token = NULL, *token_file = NULL, *cut = NULL, *cacert = NULL;
     const char *out_format = NULL;
     int jobs = 4, preview_size = 0, threads_set = 0;
     const char *out_path = NULL, *diag_path = NULL, *inner_path = NULL, *traces_path = NULL;
@@ -482,6 +485,7 @@ int main(int argc, char **argv)
             break;
         }
         case 44: out_format = optarg; break;
+        case 45: cacert = optarg; break;
         case 15: name = "delta"; break;
         case 16: name = "jump"; break;
         case 17: name = "medial"; break;
@@ -516,7 +520,7 @@ int main(int argc, char **argv)
         }
     }
     if (server)
-        return run_remote(server, token, token_file, jobs, out_format, cut, preview_size,
+        return run_remote(server, token, token_file, cacert, jobs, out_format, cut, preview_size,
                           threads_set, quiet, ascii, inner_path || surface_path || traces_path,
                           &params, out_path, diag_path, preview_path, argv + optind,
                           (size_t)(argc - optind));

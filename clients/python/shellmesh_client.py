@@ -23,6 +23,7 @@ As a command (same exit status as a local `shellmesh` run):
 import json
 import os
 import signal
+import ssl
 import sys
 import time
 import urllib.error
@@ -53,6 +54,9 @@ _STATUS_EXIT = {
     "SM_EINVALIDSHELL": EXIT_INVALID,
 }
 PROBLEM_PREFIX = "urn:shellmesh:problem:"
+# https: the ssl.SSLContext every request uses (None: the system's CAs), e.g.
+# shellmesh_client.SSL_CONTEXT = ssl.create_default_context(cafile="ca.pem")
+SSL_CONTEXT = None
 
 
 class ShellmeshError(Exception):
@@ -156,7 +160,7 @@ def _problem_of(e):
 def _open(req, timeout):
     """urlopen that turns every failure into ProblemError or Unreachable."""
     try:
-        return urllib.request.urlopen(req, timeout=timeout)
+        return urllib.request.urlopen(req, timeout=timeout, context=SSL_CONTEXT)
     except urllib.error.HTTPError as e:
         raise ProblemError(e.code, _problem_of(e), e.headers.get("Retry-After")) from None
     except (urllib.error.URLError, OSError) as e:
@@ -379,10 +383,18 @@ def main(argv=None):
                     help="job parameter, e.g. layers=2 (repeatable)")
     ap.add_argument("--token", help="bearer token")
     ap.add_argument("--token-file", help="file whose first line is the bearer token")
+    ap.add_argument("--cacert", help="https: PEM file of the CA (or certificate) to trust")
     ap.add_argument("-d", "--diagnostics", help="write the job's diagnostics JSON here")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     a = ap.parse_args(argv)
     token = a.token
+    global SSL_CONTEXT
+    if a.cacert:
+        try:
+            SSL_CONTEXT = ssl.create_default_context(cafile=a.cacert)
+        except (OSError, ssl.SSLError) as e:
+            print("shellmesh_client: --cacert: %s" % e, file=sys.stderr)
+            return EXIT_USAGE
     if a.token_file:
         try:
             with open(a.token_file) as f:

@@ -27,6 +27,18 @@ plain="http://${URL#https://}"
 code=$(curl -s -m 5 -o /dev/null -w '%{http_code}' "$plain/healthz")
 [ "$code" = 000 ] || fail "plain HTTP on the TLS port answered $code"
 note "HTTPS: healthz, 401 without the token, a job end to end; plain HTTP refused"
+# the clients: shellmesh --server and the Python client trust the certificate with --cacert
+"$ROOT/$BUILD/shellmesh" -q --server "$URL" --cacert "$TMP/cert.pem" --token t0k \
+    "$ROOT/tests/data/cube_uv.drc" -o "$TMP/c.vtu" -r 16 || fail "shellmesh --server over TLS"
+grep -q '<VTKFile' "$TMP/c.vtu" || fail "shellmesh --server over TLS: no mesh"
+"$ROOT/$BUILD/shellmesh" -q --server "$URL" --token t0k "$ROOT/tests/data/cube_uv.drc" \
+    -o "$TMP/c2.vtu" -r 16 2>"$TMP/c2.err"
+[ $? = 6 ] && grep -qi "certificate" "$TMP/c2.err" || fail "an unknown certificate must fail: $(cat "$TMP/c2.err")"
+$PY "$ROOT/clients/python/shellmesh_client.py" -q --server "$URL" --cacert "$TMP/cert.pem" \
+    --token t0k "$ROOT/tests/data/cube_uv.drc" -o "$TMP/p.msh" --param resolution=16 ||
+    fail "Python client over TLS"
+head -c 11 "$TMP/p.msh" | grep -q '^\$MeshFormat' || fail "Python client over TLS: not a mesh"
+note "clients over HTTPS with --cacert; an untrusted certificate fails (exit 6)"
 stop_shelld
 [ "$RC" = 0 ] || fail "exit status $RC"
 "$SHELLD" --port 0 --tls-cert "$TMP/cert.pem" --tls-key "$TMP/key2.pem" 2>"$TMP/bad.log" &
