@@ -5,6 +5,7 @@
 #include "../core/alloc.h"
 #include "../proto/diag_json.h"
 #include "../proto/draco.h"
+#include "../proto/upload.h"
 #include "log.h"
 #include "util.h"
 
@@ -65,12 +66,12 @@ void sm_runner_run(const sm_config *cfg, int threads, const sm_run_job *job,
     sm_report_init(&rep);
     ops->progress(ud, "decode", 0);
     t0 = sm_util_mono();
-    st = sm_draco_decode_safe(job->upload, job->upload_len, &lim, &sb, &mesh, &rep);
+    st = sm_upload_decode_safe(job->upload, job->upload_len, &lim, &sb, &mesh, &rep);
     t1 = sm_util_mono();
     if (ops->decoded)
         ops->decoded(ud);
     if (st != SM_OK) {
-        fail_status(job, ops, ud, "the Draco mesh could not be decoded", st, &rep);
+        fail_status(job, ops, ud, "the mesh could not be decoded", st, &rep);
         goto done;
     }
     ops->progress(ud, "decode", 1);

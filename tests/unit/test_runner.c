@@ -190,7 +190,7 @@ static void failures(void)
     run(&f, &writes_bytes, (const unsigned char *)"not a mesh", 10, &p);
     CHECK_STR(f.calls, "pdf");
     CHECK_EQ(f.kind, SM_PB_MESH);
-    CHECK(strstr(f.detail, "the Draco mesh could not be decoded: ") == f.detail);
+    CHECK(strstr(f.detail, "the mesh could not be decoded: ") == f.detail);
     memset(&f, 0, sizeof f);   /* the store refuses the bytes: its problem */
     f.end = 1;
     f.end_kind = SM_PB_RESULT_LIMIT;
