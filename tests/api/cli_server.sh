@@ -5,6 +5,7 @@
 # after Retry-After; Ctrl-C cancels the remote job (DELETE); an unreachable server fails
 # at once; a bearer token from a file.
 . "$(dirname "$0")/lib/common.sh"
+store_only local "downloads one job in several formats and its preview (the Redis store keeps the submitted format only: 409 not-stored, shell_flow.sh)"
 CLI="$ROOT/$BUILD/shellmesh"
 DATA="$ROOT/tests/data"
 D="$TMP/in"

@@ -5,6 +5,7 @@
 # 503 retried after Retry-After; Ctrl-C cancels the remote job; unreachable server fails
 # fast; bearer token from a file).
 . "$(dirname "$0")/lib/common.sh"
+store_only local "downloads one job in several formats and its preview (the Redis store keeps the submitted format only: 409 not-stored, shell_flow.sh)"
 CLI="$ROOT/$BUILD/shellmesh"
 PC="$ROOT/clients/python/shellmesh_client.py"
 D="$TMP/in"
