@@ -145,6 +145,9 @@ run: all
 bench: all
 	@BUILD=$(B) ./bench/run.sh
 	@BUILD=$(B) BENCH_TETGEN_OUT=$(B)/bench/vs_tetgen.md ./bench/vs_tetgen.sh
+	@{ echo; echo "## 7. The whole default run against TetGen -pYq, side by side (bench/vs_tetgen.sh)"; \
+	  echo; echo "Medians of 3 runs each, whole processes, 2 threads; stage columns are ours (the diagnostics seconds)."; \
+	  echo; cat $(B)/bench/vs_tetgen.md; } >> docs/BENCHMARKS.md
 
 # only the side-by-side table against TetGen -pYq (every test mesh, the bunny x4/x16/x64)
 bench-tetgen: all
