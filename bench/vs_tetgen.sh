@@ -27,17 +27,7 @@ trap 'rm -rf "$TMP"' EXIT INT TERM
 # median of the numbers on stdin
 median() { sort -g | awk '{ a[NR] = $1 } END { if (NR == 0) print "nan"; else if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2 }'; }
 
-# timed CMD...: WALL (s) and RSS (KB) of one run; RC its status
-timed() {
-    _t0=$(date +%s.%N)
-    set +e
-    "$TIME" -f '%M' -o "$TMP/time" "$@" >"$TMP/out" 2>"$TMP/err"
-    RC=$?
-    set -e
-    _t1=$(date +%s.%N)
-    WALL=$(awk -v a="$_t0" -v b="$_t1" 'BEGIN { printf "%.4f", b - a }')
-    RSS=$(tail -n 1 "$TMP/time" | awk '{ print $1 + 0 }')
-}
+. "$ROOT/bench/lib.sh"
 
 cases=""
 for f in $MESHES; do cases="$cases $f"; done
@@ -60,14 +50,14 @@ for f in $cases; do
     i=0
     while [ "$i" -lt "$RUNS" ]; do
         i=$((i + 1))
-        timed "$CLI" "$f" -o "$TMP/o.vtu" --diagnostics "$TMP/d.json"
+        timed "$TMP/out" "$TMP/err" "$CLI" "$f" -o "$TMP/o.vtu" --diagnostics "$TMP/d.json"
         if [ "$RC" -ne 0 ]; then ok=0; echo "vs_tetgen: $name: exit $RC: $(tail -c 300 "$TMP/err")" >&2; break; fi
         echo "$WALL $RSS" >>"$TMP/ours"
         jq -r '[.seconds.sdf // 0, .seconds.extrude // 0, .seconds.shell // 0, .seconds.diagnostics // 0] | @tsv' "$TMP/d.json" >>"$TMP/st"
         ntri=$(jq '.surface_triangles' "$TMP/d.json")
         ntet=$(jq '.tets' "$TMP/d.json")
         rm -f "$TMP"/tg.1.*
-        timed tetgen -pYqQ "$TMP/tg.off"
+        timed "$TMP/out" "$TMP/err" tetgen -pYqQ "$TMP/tg.off"
         tgt=0
         [ -s "$TMP/tg.1.ele" ] && tgt=$(head -n 1 "$TMP/tg.1.ele" | awk '{ print $1 }')
         [ "$RC" -eq 0 ] && echo "$WALL $RSS" >>"$TMP/tg"

@@ -7,33 +7,27 @@ prism's top/bottom size, shear and top tilt. Used for docs/RESULTS.md ('One laye
 usage: scripts/prism_bound.py SURFACE.obj INNER.obj SHELL.vtu
    (shellmesh SURFACE.obj -o SHELL.vtu --inner INNER.obj; one layer)
 """
-import sys, itertools
+import os, sys, itertools
 import numpy as np
 import meshio
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+sys.path.insert(0, os.path.join(HERE, "..", "bench"))
+from tet_quality import min_dihedral   # noqa: E402 (the project's independent quality code)
+from tools import read_obj             # noqa: E402
+
+
 def load_obj(p):
-    V=[];T=[]
-    for l in open(p):
-        s=l.split()
-        if not s: continue
-        if s[0]=='v': V.append([float(x) for x in s[1:4]])
-        elif s[0]=='f': T.append([int(x.split('/')[0])-1 for x in s[1:4]])
-    return np.array(V),np.array(T)
+    v, t = read_obj(p)
+    return np.array(v, dtype=float), np.array(t, dtype=int)
+
+
 def mindih(P):
-    # P: (n,4,3) -> min dihedral deg per tet
-    faces=[(1,2,3),(0,3,2),(0,1,3),(0,2,1)]
-    N=[]
-    for f in faces:
-        a,b,c=P[:,f[0]],P[:,f[1]],P[:,f[2]]
-        n=np.cross(b-a,c-a); n/=np.linalg.norm(n,axis=1)[:,None]+1e-300; N.append(n)
-    best=np.full(P.shape[0],180.0)
-    for i,j in itertools.combinations(range(4),2):
-        d=np.clip(-(N[i]*N[j]).sum(1),-1,1)
-        best=np.minimum(best,np.degrees(np.arccos(d)))
-    return best
+    """Smallest dihedral angle (degrees) of the tets P, shape (n, 4, 3)."""
+    return min_dihedral(P.reshape(-1, 3), np.arange(4 * len(P)).reshape(-1, 4))
+
+
 # ideal right prism, equilateral edge 1, height r: best of the 6 splits
-def prism_split(a,b,c,A,B,C):
-    # split with diagonals chosen by order a<b<c (one valid split)
-    return [(a,b,c,A),(b,c,A,B),(c,A,B,C)]
 def f(r):
     tri=np.array([[0,0,0],[1,0,0],[0.5,np.sqrt(3)/2,0]])
     P=np.vstack([tri,tri+[0,0,r]])

@@ -103,6 +103,19 @@ sm_rb_code sm_redis_waiting(sm_redis *b, size_t *waiting)
     return SM_RB_OK;
 }
 
+/* 1 (reply freed) if a queue read failed; a missing consumer group is created again for the
+ * next try. */
+static int read_failed(sm_redis *b, redisContext **c, redisReply *r)
+{
+    if (!is_err(r))
+        return 0;
+    if (r && strncmp(r->str, "NOGROUP", 7) == 0)
+        sm__redis_ensure_group(b, c);
+    if (r)
+        freeReplyObject(r);
+    return 1;
+}
+
 /* The next entry for this worker: a stale one (its node stopped heartbeating) first, else a
  * new one (blocking up to BLOCK_MS). 1 with eid/id set, 0 none, -1 Redis trouble. */
 static int next_entry(slot *s, redisContext **c, char *eid, size_t eidn, char *id, size_t idn)
@@ -122,13 +135,8 @@ static int next_entry(slot *s, redisContext **c, char *eid, size_t eidn, char *i
     a_str(&a, "COUNT");
     a_str(&a, "1");
     r = sm__redis_ccmd(c, &a);
-    if (is_err(r)) {
-        if (r && strncmp(r->str, "NOGROUP", 7) == 0)
-            sm__redis_ensure_group(b, c);
-        if (r)
-            freeReplyObject(r);
+    if (read_failed(b, c, r))
         return -1;
-    }
     if (r->type == REDIS_REPLY_ARRAY && r->elements >= 2 &&
         r->element[1]->type == REDIS_REPLY_ARRAY)
         entries = r->element[1];
@@ -149,13 +157,8 @@ static int next_entry(slot *s, redisContext **c, char *eid, size_t eidn, char *i
         a_str(&a, kq);
         a_str(&a, ">");
         r = sm__redis_ccmd(c, &a);
-        if (is_err(r)) {
-            if (r && strncmp(r->str, "NOGROUP", 7) == 0)
-                sm__redis_ensure_group(b, c);
-            if (r)
-                freeReplyObject(r);
+        if (read_failed(b, c, r))
             return -1;
-        }
         if (r->type == REDIS_REPLY_ARRAY && r->elements >= 1 && r->element[0]->elements >= 2)
             entries = r->element[0]->element[1];
         else

@@ -630,18 +630,6 @@ static void test_alloc_failures(void)
  * and within that distance outside has the value of the full refinement bit for bit, every
  * sign is the same, and beyond it the sweeps' estimate is never below the true distance.
  * Bunny and torus, 1 and 2 threads, with the progress still rising. */
-static double last_sdf_progress;
-static int sdf_progress_back;
-static void on_sdf_progress(void *ud, const char *stage, double f)
-{
-    (void)ud;
-    if (strcmp(stage, "sdf") == 0) {
-        if (f < last_sdf_progress)
-            sdf_progress_back = 1;
-        last_sdf_progress = f;
-    }
-}
-
 static void test_outside_limited(void)
 {
     const char *names[2] = {"bunny.obj", "torus.obj"};
@@ -652,20 +640,23 @@ static void test_outside_limited(void)
             sm_grid *a = NULL, *b = NULL;
             sm_report r;
             sm_progress pr;
+            prog pg;
             size_t n, same = 0, far = 0, diff = 0;
             memset(&pr, 0, sizeof pr);
-            pr.fn = on_sdf_progress;
+            memset(&pg, 0, sizeof pg);
+            pg.cancel_at = -1;
+            pr.fn = on_progress;
+            pr.ud = &pg;
             sm_sdf_opts_default(&o);
             o.resolution = 64;
             o.threads = th;
             sm_report_init(&r);
             REQUIRE(sm_sdf_build(m, &o, NULL, &a, &r) == SM_OK);
             o.outside = 3.0;
-            last_sdf_progress = 0;
-            sdf_progress_back = 0;
             REQUIRE(sm_sdf_build(m, &o, &pr, &b, &r) == SM_OK);
-            CHECK_EQ(sdf_progress_back, 0);
-            CHECK(last_sdf_progress >= 1.0);
+            CHECK_EQ(pg.backwards, 0);
+            CHECK_EQ(pg.bad_stage, 0);
+            CHECK(pg.last >= 1.0);
             n = (size_t)a->nx * (size_t)a->ny * (size_t)a->nz;
             for (size_t q = 0; q < n; q++) {
                 float x = a->phi[q], y = b->phi[q];

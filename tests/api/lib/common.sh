@@ -58,24 +58,38 @@ store_only() {
     fi
 }
 
+# redis_launch PORT DIR LOG: a redis-server on 127.0.0.1:PORT without persistence (data in
+# DIR, output appended to LOG), in the background; sets LAUNCHED_PID. Returns once it answers
+# PING: 0, or 1 if it exited, 2 if it did not answer within 10 s.
+redis_launch() {
+    mkdir -p "$2"
+    redis-server --port "$1" --bind 127.0.0.1 --save '' --appendonly no \
+        --dir "$2" --daemonize no >>"$3" 2>&1 &
+    LAUNCHED_PID=$!
+    i=0
+    while [ $i -lt 100 ]; do
+        redis-cli -p "$1" ping 2>/dev/null | grep -q PONG && return 0
+        kill -0 "$LAUNCHED_PID" 2>/dev/null || return 1
+        sleep 0.1
+        i=$((i + 1))
+    done
+    return 2
+}
+
 # Starts the redis-server of SM_STORE=redis once; sets STORE_REDIS_PORT.
 store_redis_up() {
     [ -n "$STORE_REDIS_PID" ] && return 0
     command -v redis-server >/dev/null 2>&1 ||
         fail "SM_STORE=redis: redis-server is not installed (scripts/install-deps.sh)"
     STORE_REDIS_PORT=$($PY -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
-    mkdir -p "$TMP/store-redis"
-    redis-server --port "$STORE_REDIS_PORT" --bind 127.0.0.1 --save '' --appendonly no \
-        --dir "$TMP/store-redis" --daemonize no >>"$TMP/store-redis.log" 2>&1 &
-    STORE_REDIS_PID=$!
-    i=0
-    while [ $i -lt 100 ]; do
-        redis-cli -p "$STORE_REDIS_PORT" ping 2>/dev/null | grep -q PONG && return 0
-        kill -0 "$STORE_REDIS_PID" 2>/dev/null || fail "redis-server exited at start-up"
-        sleep 0.1
-        i=$((i + 1))
-    done
-    fail "redis-server did not answer within 10 s"
+    rc=0
+    redis_launch "$STORE_REDIS_PORT" "$TMP/store-redis" "$TMP/store-redis.log" || rc=$?
+    STORE_REDIS_PID=$LAUNCHED_PID
+    case $rc in
+        0) return 0 ;;
+        1) fail "redis-server exited at start-up" ;;
+        *) fail "redis-server did not answer within 10 s" ;;
+    esac
 }
 
 start_shelld() {

@@ -47,18 +47,14 @@ failn() {
 start_redis() {
     [ -n "$REDIS_PORT" ] || REDIS_PORT=$(free_port)
     QURL="redis://127.0.0.1:$REDIS_PORT/0"
-    mkdir -p "$TMP/redis"
-    redis-server --port "$REDIS_PORT" --bind 127.0.0.1 --save '' --appendonly no \
-        --dir "$TMP/redis" --daemonize no >>"$TMP/redis.log" 2>&1 &
-    REDIS_PID=$!
-    i=0
-    while [ $i -lt 100 ]; do
-        redis-cli -p "$REDIS_PORT" ping 2>/dev/null | grep -q PONG && return 0
-        kill -0 "$REDIS_PID" 2>/dev/null || failn "redis-server exited at start-up"
-        sleep 0.1
-        i=$((i + 1))
-    done
-    failn "redis-server did not answer within 10 s"
+    rc=0
+    redis_launch "$REDIS_PORT" "$TMP/redis" "$TMP/redis.log" || rc=$?
+    REDIS_PID=$LAUNCHED_PID
+    case $rc in
+        0) return 0 ;;
+        1) failn "redis-server exited at start-up" ;;
+        *) failn "redis-server did not answer within 10 s" ;;
+    esac
 }
 
 kill_redis() {

@@ -1,0 +1,21 @@
+# shellmesh benchmarks: what bench/run.sh and bench/vs_tetgen.sh share (sourced; needs TIME
+# = GNU time and TMP = a scratch directory).
+
+# timed OUT ERR CMD...: runs CMD under GNU time; sets RC, WALL (s, ns clock), RSS (KB peak),
+# CPU (user + system s of the process and its children: less distorted than WALL when other
+# jobs share the cores).
+timed() {
+    _out=$1 _err=$2
+    shift 2
+    _t0=$(date +%s.%N)
+    set +e
+    "$TIME" -f '%M %U %S' -o "$TMP/time" "$@" >"$_out" 2>"$_err"
+    RC=$?
+    set -e
+    _t1=$(date +%s.%N)
+    WALL=$(awk -v a="$_t0" -v b="$_t1" 'BEGIN { printf "%.6f", b - a }')
+    RSS=$(tail -n 1 "$TMP/time" | awk 'NF == 3 { print $1 }')
+    CPU=$(tail -n 1 "$TMP/time" | awk 'NF == 3 { printf "%.2f", $2 + $3 }')
+    [ -n "$RSS" ] || RSS=0
+    [ -n "$CPU" ] || CPU=0
+}
