@@ -1,6 +1,7 @@
 #!/bin/sh
 # Many jobs through one daemon, then a clean exit: the leak run. tests/load/shload submits
-# small jobs on 4 connections for 10 s (each also polled), up to 30 of them are downloaded in
+# small jobs on 4 connections for 10 s or until 4,000 are accepted (each also polled; the
+# daemon keeps at most 10,000 finished jobs, and a fast machine submits ~1,000 a second), up to 30 of them are downloaded in
 # every format, previewed, followed over SSE and deleted; then SIGTERM. Under config=sanitize
 # LeakSanitizer checks the daemon at exit (and the job store frees every job it still
 # holds), so anything a job leaked shows as a report and a non-zero exit status. Every
@@ -10,7 +11,7 @@
 $PY "$ROOT/tests/api/lib/bad_inputs.py" "$TMP/in" >/dev/null || fail "inputs"
 start_shelld --workers 2 --queue 32 --result-ttl 600
 port=${URL##*:}
-"$ROOT/$BUILD/load/shload" --port "$port" --conns 4 --seconds 10 --get-ratio 1 \
+"$ROOT/$BUILD/load/shload" --port "$port" --conns 4 --seconds 10 --get-ratio 1 --max-jobs 4000 \
     --mesh "$TMP/in/good_octa.drc" --query "resolution=12&diag_samples=16" >"$TMP/load.out" 2>&1 ||
     fail "load client: $(cat "$TMP/load.out")"
 n=$(sed -n 's/^accepted jobs \([0-9]*\).*/\1/p' "$TMP/load.out")

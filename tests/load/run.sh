@@ -39,10 +39,10 @@ code=$(req "$TMP/long" -F "mesh=@$DRC" -F 'params={"resolution":384}' "$URL/shel
 LONG=$(jq -r .id "$TMP/long.body")
 echo "shelld pid $PID on port $port: workers $WORKERS, queue $QUEUE; VmRSS after warm-up ${rss0} kB"
 echo "command: $LOAD --port $port --conns $CONNS --seconds $SECONDS_ --mesh good_octa.drc" \
-    "--query resolution=16&diag_samples=16 --sse $NSSE --sse-job LONG --delete 1"
+    "--query resolution=16&diag_samples=16 --sse $NSSE --sse-job LONG --delete 1 --max-jobs 9000"
 "$LOAD" --port "$port" --conns "$CONNS" --seconds "$SECONDS_" --mesh "$TMP/in/good_octa.drc" \
     --query "resolution=16&diag_samples=16" --sse "$NSSE" --sse-job "$LONG" --delete 1 \
-    >"$TMP/load.out" 2>"$TMP/load.err"
+    --max-jobs 9000 >"$TMP/load.out" 2>"$TMP/load.err"
 rc=$?
 cat "$TMP/load.out"
 head -n 5 "$TMP/load.err"

@@ -1,11 +1,13 @@
 /* shload: a small load client for shelld on loopback (make load, tests/load/run.sh).
  *   shload --port P [--conns 8] [--seconds 30] [--mesh FILE] [--query Q] [--sse N]
- *          [--sse-job ID] [--token T] [--get-ratio K] [--delete 1]
+ *          [--sse-job ID] [--token T] [--get-ratio K] [--delete 1] [--max-jobs M]
  * --conns threads each keep one HTTP/1.1 keep-alive connection and loop for --seconds:
  * POST /shell?Q with the Draco mesh as application/x-draco (202 = accepted; the job id is
  * kept), and after every submission K status requests GET /jobs/{id}. --sse connections
  * subscribe to GET /jobs/{sse-job}/events and stay open (idle, heartbeats only) for the whole
- * run. Afterwards every accepted job is polled until it is final: an accepted job that is
+ * run. With --max-jobs the clients stop submitting once M jobs are accepted in all (a daemon
+ * keeps at most 10,000 finished jobs, so a longer run would see the first ones evicted).
+ * Afterwards every accepted job is polled until it is final: an accepted job that is
  * missing (404) or not succeeded counts as lost; with --delete 1 each one is then deleted
  * (204), as a client that has its result would. Prints request counts by status and reason,
  * throughput, latency p50/p90/p99/max, the SSE subscribers still open at the end, and
@@ -27,6 +29,8 @@
 #include <unistd.h>
 
 static int port = 0, conns = 8, seconds = 30, nsse = 0, get_ratio = 1, delete_after = 0;
+static long max_jobs = 0;
+static atomic_long accepted_all;
 static const char *query = "resolution=16";
 static const char *token = NULL;
 static const char *sse_job = NULL;
@@ -256,13 +260,14 @@ static void *client(void *arg)
         return NULL;
     c->fd = -1;
     snprintf(path, sizeof path, "/shell?%s", query);
-    while (now() < t_end) {
+    while (now() < t_end && (max_jobs <= 0 || atomic_load(&accepted_all) < max_jobs)) {
         double t0 = now();
         int st = request(c, "POST", path, mesh, mesh_n, "application/x-draco", body,
                          sizeof body);
         count(&s, st, body, now() - t0);
         if (st == 202 && json_str(body, "id", id, sizeof id) == 0 && strlen(id) == 32) {
             add_id(&s, id);
+            atomic_fetch_add(&accepted_all, 1);
             for (int k = 0; k < get_ratio && now() < t_end; k++) {
                 char jp[64];
                 snprintf(jp, sizeof jp, "/jobs/%s", id);
@@ -415,6 +420,7 @@ int main(int argc, char **argv)
         else if (!strcmp(k, "--token")) token = v;
         else if (!strcmp(k, "--get-ratio")) get_ratio = atoi(v);
         else if (!strcmp(k, "--delete")) delete_after = atoi(v);
+        else if (!strcmp(k, "--max-jobs")) max_jobs = atol(v);
         else {
             fprintf(stderr, "shload: unknown option %s\n", k);
             return 2;
@@ -422,7 +428,8 @@ int main(int argc, char **argv)
     }
     if (port <= 0 || conns < 1 || seconds < 1 || (nsse > 0 && !sse_job)) {
         fprintf(stderr, "usage: shload --port P [--conns N] [--seconds S] [--mesh F] "
-                        "[--query Q] [--sse N --sse-job ID] [--token T] [--get-ratio K]\n");
+                        "[--query Q] [--sse N --sse-job ID] [--token T] [--get-ratio K] [--delete 1] "
+                        "[--max-jobs M]\n");
         return 2;
     }
     if (read_file(mesh_path) != 0) {
