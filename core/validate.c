@@ -1501,13 +1501,61 @@ static int sm__wind_point(const sm_tetmesh *m, const sm__frec *x, double q[3])
     return 1;
 }
 
+/* How many tets of V have sorted face s (out[0]), and the last of them (out[1]) with the
+ * face's position in it (out[2], as in sm__fv). */
+static void sm__face_tets(const sm_validator *V, const uint32_t s[3], uint32_t out[3])
+{
+    uint32_t owner = 0, count = 0;
+    int lf = 0;
+    const sm__vec *l0 = &V->ptets[s[0]];
+    for (uint32_t j = 0; j < l0->n; j++) {
+        const uint32_t *tv = V->tet + 4 * (size_t)l0->a[j];
+        if (s[0] < s[1] && s[1] < s[2] && !sm__tet_repeats(tv)) {
+            /* four distinct points, s[0] among them: the face is the tet's if s[1] and
+             * s[2] are too, opposite the fourth point */
+            int h1 = -1, h2 = -1, c0 = -1;
+            for (int c = 0; c < 4; c++) {
+                if (tv[c] == s[1])
+                    h1 = c;
+                else if (tv[c] == s[2])
+                    h2 = c;
+                else if (tv[c] != s[0])
+                    c0 = c;
+            }
+            if (h1 >= 0 && h2 >= 0 && c0 >= 0) {
+                count++;
+                owner = l0->a[j];
+                lf = c0;
+            }
+            continue;
+        }
+        if (!sm__first_occurrence(V, l0, j))
+            continue;
+        for (int f2 = 0; f2 < 4; f2++) {
+            uint32_t x[3];
+            for (int c = 0; c < 3; c++)
+                x[c] = tv[sm__fv[f2][c]];
+            sm__sort3u(x);
+            if (x[0] == s[0] && x[1] == s[1] && x[2] == s[2]) {
+                count++;
+                owner = l0->a[j];
+                lf = f2;
+            }
+        }
+    }
+    out[0] = count;
+    out[1] = owner;
+    out[2] = (uint32_t)lf;
+}
+
 sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char *bad_point,
                              sm_validate_result *res, size_t *pairs_out, size_t max_pairs)
 {
     sm_status st = SM_ENOMEM;
     uint32_t *changed = NULL, *dpts = NULL, *found = NULL, *dedges = NULL;
     sm__k3 *dfaces = NULL;
-    uint32_t *drec = NULL, *rrec = NULL;
+    uint32_t *drec = NULL, *rrec = NULL, *fcount = NULL;
+    size_t capfc = 0;
     size_t nch = 0, capch = 0, ndp = 0, capdp = 0, nfound = 0, capfound = 0;
     size_t nde = 0, capde = 0, ndf = 0, capdf = 0, ndr = 0, capdr = 0, nrr = 0, caprr = 0;
     unsigned char *efold = NULL;
@@ -1661,48 +1709,17 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
     ndf = sm__dedupe(dfaces ? dfaces->s : NULL, ndf, 3);
     if (ndf == SIZE_MAX)
         goto done;
+    /* the tets of every changed face (read-only: in parallel), then the records (serial) */
+    if (ndf && sm__grow((void **)&fcount, &capfc, 3 * ndf, sizeof(uint32_t), 0))
+        goto done;
+#pragma omp parallel for schedule(dynamic, 256)
+    for (size_t i = 0; i < ndf; i++)
+        sm__face_tets(V, dfaces[i].s, fcount + 3 * i);
     for (size_t i = 0; i < ndf; i++) {
         const uint32_t *s = dfaces[i].s;
         sm__hkey key;
-        uint32_t *ri, owner = 0, count = 0;
-        int lf = 0;
-        const sm__vec *l0;
-        l0 = &V->ptets[s[0]];
-        for (uint32_t j = 0; j < l0->n; j++) {
-            const uint32_t *tv = V->tet + 4 * (size_t)l0->a[j];
-            if (s[0] < s[1] && s[1] < s[2] && !sm__tet_repeats(tv)) {
-                /* four distinct points, s[0] among them: the face is the tet's if s[1] and
-                 * s[2] are too, opposite the fourth point */
-                int h1 = -1, h2 = -1, c0 = -1;
-                for (int c = 0; c < 4; c++) {
-                    if (tv[c] == s[1])
-                        h1 = c;
-                    else if (tv[c] == s[2])
-                        h2 = c;
-                    else if (tv[c] != s[0])
-                        c0 = c;
-                }
-                if (h1 >= 0 && h2 >= 0 && c0 >= 0) {
-                    count++;
-                    owner = l0->a[j];
-                    lf = c0;
-                }
-                continue;
-            }
-            if (!sm__first_occurrence(V, l0, j))
-                continue;
-            for (int f2 = 0; f2 < 4; f2++) {
-                uint32_t x[3];
-                for (int c = 0; c < 3; c++)
-                    x[c] = tv[sm__fv[f2][c]];
-                sm__sort3u(x);
-                if (x[0] == s[0] && x[1] == s[1] && x[2] == s[2]) {
-                    count++;
-                    owner = l0->a[j];
-                    lf = f2;
-                }
-            }
-        }
+        uint32_t *ri, owner = fcount[3 * i + 1], count = fcount[3 * i];
+        int lf = (int)fcount[3 * i + 2];
         key = sm__key3(s);
         if (count > 2) {
             if (sm__hput(&V->nonman, key, 1))
@@ -2103,6 +2120,7 @@ done:
     sm_free(found);
     sm_free(dedges);
     sm_free(dfaces);
+    sm_free(fcount);
     sm_free(drec);
     sm_free(rrec);
     sm_free(efold);

@@ -508,6 +508,46 @@ static void test_layers_auto_welded(void)
     sm_result_destroy(b);
 }
 
+/* CAD-like slivers: every triangle of the box split at a point 1 % of its height off one
+ * edge into a cap (angle near 180 degrees) and two halves. One prism per triangle cannot be
+ * both thick and positive there (docs/RESULTS.md, known limits), so the repair thins a lot;
+ * every method must still end with a valid shell that keeps every input triangle. */
+static void test_cap_slivers(void)
+{
+    sm_mesh *s = load("box.obj"), *c = NULL;
+    const sm_method methods[] = {SM_METHOD_SDF, SM_METHOD_AOF, SM_METHOD_JUNCTIONS,
+                                 SM_METHOD_FORCE, SM_METHOD_POTENTIAL};
+    REQUIRE(sm_mesh_create(s->nv + s->nt, 3 * s->nt, &c) == SM_OK);
+    memcpy(c->v, s->v, 3 * s->nv * sizeof(double));
+    for (size_t t = 0; t < s->nt; t++) {
+        const uint32_t a = s->t[3 * t], b = s->t[3 * t + 1], d = s->t[3 * t + 2];
+        const uint32_t i = (uint32_t)(s->nv + t);
+        const uint32_t tri[3][3] = {{a, b, i}, {b, d, i}, {d, a, i}};
+        for (int k = 0; k < 3; k++) {
+            double mid = 0.5 * (s->v[3 * a + (size_t)k] + s->v[3 * b + (size_t)k]);
+            c->v[3 * (size_t)i + (size_t)k] = mid + 0.01 * (s->v[3 * d + (size_t)k] - mid);
+        }
+        memcpy(c->t + 9 * t, tri, sizeof tri);
+    }
+    for (size_t k = 0; k < sizeof methods / sizeof methods[0]; k++) {
+        sm_params p;
+        sm_result *res = NULL;
+        sm_report r;
+        sm_params_default(&p);
+        p.method = methods[k];
+        p.resolution = 40;
+        p.diag_samples = 32;
+        sm_report_init(&r);
+        REQUIRE(sm_pipeline_run(c, &p, NULL, &res, &r) == SM_OK);
+        CHECK_EQ(res->diag.valid, 1);
+        CHECK_EQ(res->diag.inverted_tets, 0);
+        CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+        sm_result_destroy(res);
+    }
+    sm_mesh_destroy(c);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
@@ -516,4 +556,4 @@ TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"self_intersecting_fails", test_self_intersecting_fails},
           {"converging_welds", test_converging_welds}, {"layers_auto", test_layers_auto},
           {"layers_auto_welded", test_layers_auto_welded},
-          {"empty_cone_rim", test_empty_cone_rim})
+          {"empty_cone_rim", test_empty_cone_rim}, {"cap_slivers", test_cap_slivers})
