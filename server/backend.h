@@ -1,18 +1,15 @@
-/* shelld: where jobs wait, run and keep their results. Two implementations:
+/* shelld: the shared job store on Redis (--queue redis://host:port/db), the functions
+ * store_redis.c adapts to the store interface of store.h (http.c and main.c use only that).
+ * server/redis_*.c implement it (redis_int.h lists them). Jobs go onto a Redis stream read
+ * by a consumer group; every node's workers take jobs from it, store status, progress
+ * events and the written mesh in Redis, so any node answers for any job. A job held by a
+ * node that stopped heartbeating is claimed by another node (XAUTOCLAIM) after
+ * --claim-timeout, at most --max-attempts starts.
  *
- *   in-process (the default): jobs.h (the store: states, SSE history, results in memory)
- *     and jobq.h (bounded queue + worker threads); one node, nothing shared;
- *   shared (--queue redis://host:port/db): this header, server/redis_*.c (redis_int.h lists them). Jobs go onto
- *     a Redis stream read by a consumer group; every node's workers take jobs from it, store
- *     status, progress events and the written mesh in Redis, so any node answers for any
- *     job. A job held by a node that stopped heartbeating is claimed by another node
- *     (XAUTOCLAIM) after --claim-timeout, at most --max-attempts starts.
- *
- * http.c and main.c choose by cfg->queue_url. Every function here may be called from any
- * thread; each Redis connection is used by one thread at a time (a small pool for the HTTP
- * threads, one connection per worker, per stream and for the heartbeat thread). Redis
- * unreachable gives SM_RB_DOWN (503 queue-unavailable), never a crash; connections are
- * retried with backoff. */
+ * Every function here may be called from any thread; each Redis connection is used by one
+ * thread at a time (a small pool for the HTTP threads, one connection per worker, per stream
+ * and for the heartbeat thread). Redis unreachable gives SM_RB_DOWN (503 queue-unavailable),
+ * never a crash; connections are retried with backoff. */
 #ifndef SM_BACKEND_H
 #define SM_BACKEND_H
 #include <stddef.h>
@@ -23,6 +20,7 @@
 #include "metrics.h"
 #include "problem.h"
 #include "rstream.h"
+#include "store.h"
 
 typedef struct sm_redis sm_redis;
 
@@ -34,14 +32,6 @@ typedef enum sm_rb_code {
     SM_RB_FULL,       /* the shared queue holds --queue waiting jobs */
     SM_RB_NOMEM
 } sm_rb_code;
-
-/* What the HTTP layer needs to know about a job to pick its answer. */
-typedef struct sm_rb_info {
-    sm_job_state state;
-    sm_tet_format format;
-    sm_problem error_kind;   /* failed or canceled */
-    char *error_json;        /* failed or canceled: the problem (sm_free()), else NULL */
-} sm_rb_info;
 
 /* Parses redis://host[:port][/db] (port 6379, db 0 by default). 0, or -1 with err set. */
 int sm_redis_parse_url(const char *url, char *host, size_t hostn, int *port, int *db,
@@ -61,9 +51,8 @@ sm_rb_code sm_redis_submit(sm_redis *b, const sm_params *p, sm_tet_format fmt,
 /* GET /jobs/{id}: the status JSON (the in-process shape plus "node" and "attempts"),
  * malloc'ed (sm_free()). */
 sm_rb_code sm_redis_job_json(sm_redis *b, const char *id, char **json);
-/* State, format and error of a job; sm_rb_info_free() afterwards. */
-sm_rb_code sm_redis_job_info(sm_redis *b, const char *id, sm_rb_info *info);
-void sm_rb_info_free(sm_rb_info *info);
+/* State, format and error of a job; sm_js_info_free() afterwards. */
+sm_rb_code sm_redis_job_info(sm_redis *b, const char *id, sm_js_info *info);
 /* DELETE /jobs/{id}: *http = 200 (queued job canceled), 202 (cancel of the running job
  * requested; its node stops it within a heartbeat), 204 (finished job deleted). */
 sm_rb_code sm_redis_delete(sm_redis *b, const char *id, int *http);

@@ -17,33 +17,26 @@
 #include "../proto/draco.h"
 #include "../proto/params.h"
 #include "../proto/upload.h"
-#include "backend.h"
 #include "conns.h"
 #include "framing.h"
 #include "log.h"
 #include "multipart.h"
 #include "pview.h"
-#include "rstream.h"
 #include "runner.h"
-#include "worker.h"
 
 #define SSE_BLOCK 4096
 #define RESULT_BLOCK (64 * 1024)
-#define RESULT_RING (256 * 1024)
 
 struct sm_http {
     struct MHD_Daemon *d;
     const sm_config *cfg;
-    sm_store *store;
-    sm_jobq *q;                   /* in-process queue, or NULL with rb */
-    sm_redis *rb;                 /* shared queue on Redis (--queue-url), or NULL */
+    sm_jobstore *js;              /* where jobs go (store.h) */
     sm_metrics *m;
     sm_conns *conns;              /* connection limits and deadlines */
     atomic_int draining;
     atomic_int sse, downloads, waits;
     atomic_size_t upload_bytes;   /* bodies being received, bounded by upload_cap */
     size_t upload_cap;
-    sem_t render_slots;           /* previews rendering at once: --workers */
     char *tls_cert, *tls_key;     /* PEM text of --tls-cert / --tls-key, NULL for HTTP */
 };
 
@@ -70,10 +63,7 @@ typedef struct request {
     int deferred;           /* answered once the request is complete (all but POST /shell) */
     sm_params params;
     sm_tet_format fmt;
-    sm_job *job;
-    sm_waiter waiter;
-    int watching;
-    sm_redis_wait *rwait;   /* shared queue: the thread watching the job for ?wait=true */
+    sm_js_wait *jwait;      /* ?wait=true: the store watching the job until it is final */
     sm_conn *ck;            /* the connection's entry in h->conns (may be NULL) */
     size_t body_len;        /* declared Content-Length (0: none) */
     int chunked;            /* Transfer-Encoding: chunked */
@@ -89,7 +79,6 @@ typedef struct request {
 
 /* ---- responses ------------------------------------------------------------------------- */
 
-static enum MHD_Result rb_down(request *rq);
 
 static enum MHD_Result queue(request *rq, unsigned status, struct MHD_Response *r)
 {
@@ -226,34 +215,49 @@ static enum MHD_Result linger_step(request *rq, size_t *size)
 }
 
 /* A job's stored problem (failed or canceled) with its own status. */
-static enum MHD_Result send_job_error(request *rq, sm_job *job)
+static enum MHD_Result not_found_job(request *rq)
 {
-    struct MHD_Response *r;
-    sm_problem kind;
-    char *copy;
-    sm_store_lock(rq->h->store);
-    kind = job->error_kind;
-    copy = job->error_json ? strdup(job->error_json) : NULL;
-    sm_store_unlock(rq->h->store);
-    if (!copy)
-        return send_problem(rq, SM_PB_INTERNAL, "the job ended without a result");
-    sm_metrics_reject(rq->h->m, kind);
-    r = buffer_response(rq->h, "application/problem+json", copy, strlen(copy));
-    free(copy);
-    return queue(rq, (unsigned)sm_problem_status(kind), r);
+    if (!sm_util_is_id(rq->id)) {
+        const char *given = rq->path + 6;   /* after "/jobs/" */
+        int n = (int)strcspn(given, "/");
+        return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.*s%s': job ids are 32 lowercase "
+                            "hexadecimal digits", n > 40 ? 40 : n, given, n > 40 ? "..." : "");
+    }
+    return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.40s': unknown, deleted, evicted or "
+                        "expired (finished jobs are kept %.0f s)", rq->id,
+                        rq->h->cfg->result_ttl);
 }
 
-/* ---- streamed result and preview ---------------------------------------------------------- */
+/* What the store said instead of doing it: 404, or the problem it named. */
+static enum MHD_Result store_answer(request *rq, sm_js_code rc, const sm_js_error *e)
+{
+    if (rc == SM_JS_NOTFOUND)
+        return not_found_job(rq);
+    return send_problem(rq, e->kind, "%s", e->detail);
+}
 
+/* A job's stored problem (failed or canceled) with its own status. */
+static enum MHD_Result send_job_error(request *rq, const sm_js_info *info)
+{
+    if (!info->error_json)
+        return send_problem(rq, SM_PB_INTERNAL, "the job ended without a result");
+    sm_metrics_reject(rq->h->m, info->error_kind);
+    return queue(rq, (unsigned)sm_problem_status(info->error_kind),
+                 buffer_response(rq->h, "application/problem+json", info->error_json,
+                                 strlen(info->error_json)));
+}
+
+/* ---- streams: result, preview, SSE ---------------------------------------------------------- */
+
+/* One streamed answer: the store's stream (store.h) read by libmicrohttpd, which suspends
+ * the connection while nothing is ready. */
 typedef struct download {
     sm_http *h;
-    sm_job *job;        /* in-process: the job's reference; NULL on the shared queue */
     char id[SM_ID_LEN + 1];
-    atomic_int *count;  /* h->downloads, or h->sse for a shared-queue event stream */
-    sm_rstream *rs;
+    atomic_int *count;  /* h->downloads, or h->sse for an event stream */
+    sm_js_stream *st;
     struct MHD_Connection *conn;
-    const char *what;   /* "result" or "preview", for the log */
-    sm_pview pv;        /* preview: what the writer thread renders */
+    const char *what;   /* "result", "preview" or "event stream", for the log */
 } download;
 
 static void dl_suspend(void *arg)
@@ -267,17 +271,15 @@ static void dl_wake(void *ud)
     MHD_resume_connection(d->conn);
 }
 
-static void dl_finalize(void *ud, size_t sent, sm_status st)
+static void dl_finalize(void *ud, size_t sent, sm_status st, const char *why)
 {
     download *d = ud;
     atomic_fetch_add(&d->h->m->bytes_out, sent);
     if (st != SM_OK)
         SM_LOGI(d->id, "%s download ended early after %zu bytes (%s%s%s)", d->what, sent,
-                sm_status_str(st), d->pv.rep.error[0] ? ": " : "", d->pv.rep.error);
+                sm_status_str(st), why[0] ? ": " : "", why);
     else
         SM_LOGI(d->id, "%s sent, %zu bytes", d->what, sent);
-    if (d->job)
-        sm_job_unref(d->h->store, d->job);
     atomic_fetch_sub(d->count, 1);
     sm_free(d);
 }
@@ -285,7 +287,7 @@ static void dl_finalize(void *ud, size_t sent, sm_status st)
 static ssize_t dl_read(void *cls, uint64_t pos, char *buf, size_t max)
 {
     download *d = cls;
-    ssize_t n = sm_rstream_read(d->rs, buf, max, dl_suspend, d->conn);
+    ssize_t n = d->st->read(d->st, buf, max, dl_suspend, d->conn);
     (void)pos;
     if (n == -1)
         return MHD_CONTENT_READER_END_OF_STREAM;
@@ -297,7 +299,7 @@ static ssize_t dl_read(void *cls, uint64_t pos, char *buf, size_t max)
 static void dl_free(void *cls)
 {
     download *d = cls;
-    sm_rstream_release(d->rs);
+    d->st->release(d->st);   /* finalize frees d */
 }
 
 static const char *format_ext(sm_tet_format f)
@@ -312,214 +314,120 @@ static const char *format_ext(sm_tet_format f)
     }
 }
 
-/* Counts a download against --max-streams and allocates it with its own job reference.
- * NULL when refused: *ok then holds the answer already queued. */
-static download *download_new(request *rq, sm_job *job, const char *what, enum MHD_Result *ok)
+/* Counts a stream against --max-streams (event streams and downloads apart) and allocates
+ * it; hooks are set for the store. NULL when refused: *ok then holds the answer queued. */
+static download *download_new(request *rq, const char *what, sm_js_hooks *hooks,
+                              enum MHD_Result *ok)
 {
     sm_http *h = rq->h;
+    int events = strcmp(what, "event stream") == 0;
+    atomic_int *count = events ? &h->sse : &h->downloads;
     download *d;
-    if (atomic_fetch_add(&h->downloads, 1) >= h->cfg->max_streams) {
-        atomic_fetch_sub(&h->downloads, 1);
-        *ok = send_problem(rq, SM_PB_TOO_MANY, "%d result and preview downloads are already "
-                           "open (--max-streams); retry shortly", h->cfg->max_streams);
+    if (atomic_fetch_add(count, 1) >= h->cfg->max_streams) {
+        atomic_fetch_sub(count, 1);
+        *ok = send_problem(rq, SM_PB_TOO_MANY, "%d %s are already open (--max-streams); "
+                           "retry shortly", h->cfg->max_streams,
+                           events ? "event streams" : "result and preview downloads");
         return NULL;
     }
     d = sm_calloc_array(1, sizeof *d);
     if (!d) {
-        atomic_fetch_sub(&h->downloads, 1);
+        atomic_fetch_sub(count, 1);
         *ok = send_problem(rq, SM_PB_INTERNAL, "out of memory");
         return NULL;
     }
     d->h = h;
-    d->job = job;
-    snprintf(d->id, sizeof d->id, "%s", job ? job->id : rq->id);
-    d->count = &h->downloads;
+    snprintf(d->id, sizeof d->id, "%s", rq->id);
+    d->count = count;
     d->conn = rq->conn;
     d->what = what;
-    sm_report_init(&d->pv.rep);
-    if (job)
-        sm_job_ref(h->store, job);
+    hooks->wake = dl_wake;
+    hooks->finalize = dl_finalize;
+    hooks->ud = d;
     return d;
 }
 
-/* Sends the download whose writer has started (st == SM_OK), or undoes download_new. */
-static enum MHD_Result download_send(request *rq, download *d, sm_status st, unsigned status,
-                                     const char *ctype, const char *disposition,
-                                     const char *ext)
+/* Sends the stream the store opened (rc, e: its answer), or undoes download_new. An event
+ * stream has no disposition. */
+static enum MHD_Result download_send(request *rq, download *d, sm_js_code rc,
+                                     const sm_js_error *e, const char *ctype,
+                                     const char *disposition, const char *ext)
 {
-    sm_http *h = rq->h;
-    sm_job *job = d->job;
     const char *id = d->id;
     struct MHD_Response *r;
     char hdr[160];
-    if (st != SM_OK) {
-        const char *what = d->what;
-        if (job)
-            sm_job_unref(h->store, job);
+    if (rc != SM_JS_OK) {
         atomic_fetch_sub(d->count, 1);
         sm_free(d);
-        return send_problem(rq, SM_PB_INTERNAL, "cannot start the %s writer: %s", what,
-                            sm_status_str(st));
+        return store_answer(rq, rc, e);
     }
-    r = MHD_create_response_from_callback(MHD_SIZE_UNKNOWN, RESULT_BLOCK, dl_read, d, dl_free);
+    r = MHD_create_response_from_callback(MHD_SIZE_UNKNOWN,
+                                          disposition ? RESULT_BLOCK : SSE_BLOCK, dl_read, d,
+                                          dl_free);
     if (!r) {
-        sm_rstream_release(d->rs);   /* finalize frees d once the writer stops */
+        d->st->release(d->st);   /* finalize frees d */
         return MHD_NO;
     }
     MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_TYPE, ctype);
     MHD_add_response_header(r, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
-    if (!disposition) {   /* an event stream */
+    if (!disposition) {
         MHD_add_response_header(r, "X-Accel-Buffering", "no");
-        return queue(rq, status, r);
+        return queue(rq, MHD_HTTP_OK, r);
     }
     snprintf(hdr, sizeof hdr, "%s; filename=\"%s.%s\"", disposition, id, ext);
     MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_DISPOSITION, hdr);
     snprintf(hdr, sizeof hdr, "/jobs/%s", id);
     MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, hdr);
     MHD_add_response_header(r, "X-Job-Id", id);
-    return queue(rq, status, r);
-}
-
-static void download_hooks(download *d, sm_rstream_hooks *hooks)
-{
-    hooks->wake = dl_wake;
-    hooks->finalize = dl_finalize;
-    hooks->ud = d;
-}
-
-static enum MHD_Result send_result(request *rq, sm_job *job, sm_tet_format f, unsigned status)
-{
-    sm_rstream_hooks hooks;
-    enum MHD_Result ok = MHD_NO;
-    download *d;
-    sm_status st;
-    if (!job->result || !job->result->tets)
-        return send_problem(rq, SM_PB_INTERNAL, "job %s succeeded without a mesh", job->id);
-    d = download_new(rq, job, "result", &ok);
-    if (!d)
-        return ok;
-    download_hooks(d, &hooks);
-    /* job->result is immutable once succeeded; the reference keeps it alive. */
-    st = sm_rstream_start(job->result->tets, f, RESULT_RING, &hooks, &d->rs);
-    return download_send(rq, d, st, status, sm_tet_format_mime(f), "attachment",
-                         format_ext(f));
-}
-
-/* The cut view of a succeeded job: rendered and encoded by the writer thread (at most
- * --workers at once), then streamed. */
-static enum MHD_Result send_preview(request *rq, sm_job *job, const sm_preview_opts *o)
-{
-    sm_rstream_hooks hooks;
-    enum MHD_Result ok = MHD_NO;
-    download *d;
-    sm_status st;
-    if (!job->result || (!job->result->surface && !job->result->tets))
-        return send_problem(rq, SM_PB_INTERNAL, "job %s succeeded without a mesh", job->id);
-    d = download_new(rq, job, "preview", &ok);
-    if (!d)
-        return ok;
-    d->pv.surface = job->result->surface;
-    d->pv.tets = job->result->tets;
-    d->pv.opts = *o;
-    d->pv.slots = &rq->h->render_slots;
-    download_hooks(d, &hooks);
-    st = sm_rstream_start_fn(sm_pview_produce, &d->pv, RESULT_RING, &hooks, &d->rs);
-    return download_send(rq, d, st, MHD_HTTP_OK, "image/png", "inline", "png");
-}
-
-/* ---- SSE ------------------------------------------------------------------------------- */
-
-typedef struct sse {
-    sm_http *h;
-    sm_job *job;
-    size_t index, offset;
-    sm_waiter w;
-    struct MHD_Connection *conn;
-} sse;
-
-static void sse_wake(sm_waiter *w)
-{
-    sse *e = w->ud;
-    MHD_resume_connection(e->conn);
-}
-
-static ssize_t sse_read(void *cls, uint64_t pos, char *buf, size_t max)
-{
-    static const char hb[] = ": heartbeat\n\n";
-    sse *e = cls;
-    sm_store *s = e->h->store;
-    size_t n;
-    (void)pos;
-    sm_store_lock(s);
-    n = sm_evlog_read(&e->job->events, &e->index, &e->offset, buf, max);
-    if (n == 0 && e->w.hb_due && max >= sizeof hb - 1) {
-        memcpy(buf, hb, sizeof hb - 1);
-        n = sizeof hb - 1;
-    }
-    if (n > 0) {
-        e->w.hb_due = 0;
-        e->w.last_write = sm_util_mono();
-        sm_store_unlock(s);
-        atomic_fetch_add(&e->h->m->bytes_out, n);
-        return (ssize_t)n;
-    }
-    if (e->job->state >= SM_JOB_SUCCEEDED || s->closing) {
-        sm_store_unlock(s);
-        return MHD_CONTENT_READER_END_OF_STREAM;
-    }
-    e->w.armed = 1;
-    MHD_suspend_connection(e->conn);
-    sm_store_unlock(s);
-    return 0;
-}
-
-static void sse_free(void *cls)
-{
-    sse *e = cls;
-    sm_store_unwatch(e->h->store, &e->w);
-    sm_job_unref(e->h->store, e->job);
-    atomic_fetch_sub(&e->h->sse, 1);
-    sm_free(e);
-}
-
-static enum MHD_Result send_events(request *rq, sm_job *job)
-{
-    sm_http *h = rq->h;
-    const char *last = MHD_lookup_connection_value(rq->conn, MHD_HEADER_KIND, "Last-Event-ID");
-    struct MHD_Response *r;
-    sse *e;
-    if (atomic_fetch_add(&h->sse, 1) >= h->cfg->max_streams) {
-        atomic_fetch_sub(&h->sse, 1);
-        return send_problem(rq, SM_PB_TOO_MANY, "%d event streams are already open "
-                            "(--max-streams); retry shortly", h->cfg->max_streams);
-    }
-    e = sm_calloc_array(1, sizeof *e);
-    if (!e) {
-        atomic_fetch_sub(&h->sse, 1);
-        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
-    }
-    e->h = h;
-    e->job = job;
-    e->conn = rq->conn;
-    e->w.wake = sse_wake;
-    e->w.ud = e;
-    e->w.job = job;
-    e->w.heartbeat = 1;
-    e->w.last_write = sm_util_mono();
-    sm_job_ref(h->store, job);
-    sm_store_lock(h->store);
-    e->index = sm_evlog_resume_index(last, job->events.n);
-    sm_store_unlock(h->store);
-    sm_store_watch(h->store, &e->w);
-    r = MHD_create_response_from_callback(MHD_SIZE_UNKNOWN, SSE_BLOCK, sse_read, e, sse_free);
-    if (!r) {
-        sse_free(e);
-        return MHD_NO;
-    }
-    MHD_add_response_header(r, MHD_HTTP_HEADER_CONTENT_TYPE, "text/event-stream");
-    MHD_add_response_header(r, MHD_HTTP_HEADER_CACHE_CONTROL, "no-store");
-    MHD_add_response_header(r, "X-Accel-Buffering", "no");
     return queue(rq, MHD_HTTP_OK, r);
+}
+
+/* The mesh of a succeeded job (info) in format f. */
+static enum MHD_Result send_result(request *rq, const sm_js_info *info, sm_tet_format f)
+{
+    sm_js_hooks hooks;
+    sm_js_error e;
+    enum MHD_Result ok = MHD_NO;
+    download *d = download_new(rq, "result", &hooks, &ok);
+    sm_js_code rc;
+    if (!d)
+        return ok;
+    rc = sm_jobstore_result(rq->h->js, rq->id, info, f, &hooks, &d->st, &e);
+    return download_send(rq, d, rc, &e, sm_tet_format_mime(f), "attachment", format_ext(f));
+}
+
+/* The cut view of a succeeded job: rendered and encoded by the store's writer, streamed. */
+static enum MHD_Result send_preview(request *rq, const sm_preview_opts *o)
+{
+    sm_js_hooks hooks;
+    sm_js_error e;
+    enum MHD_Result ok = MHD_NO;
+    download *d = download_new(rq, "preview", &hooks, &ok);
+    sm_js_code rc;
+    if (!d)
+        return ok;
+    rc = sm_jobstore_preview(rq->h->js, rq->id, o, &hooks, &d->st, &e);
+    return download_send(rq, d, rc, &e, "image/png", "inline", "png");
+}
+
+/* GET /jobs/{id}/events: the job first (404, 503), then the stream limit (429). */
+static enum MHD_Result send_events(request *rq)
+{
+    const char *last = MHD_lookup_connection_value(rq->conn, MHD_HEADER_KIND, "Last-Event-ID");
+    sm_js_hooks hooks;
+    sm_js_info info;
+    sm_js_error e;
+    enum MHD_Result ok = MHD_NO;
+    sm_js_code rc = sm_jobstore_job_info(rq->h->js, rq->id, &info, &e);
+    download *d;
+    sm_js_info_free(&info);
+    if (rc != SM_JS_OK)
+        return store_answer(rq, rc, &e);
+    d = download_new(rq, "event stream", &hooks, &ok);
+    if (!d)
+        return ok;
+    rc = sm_jobstore_events(rq->h->js, rq->id, last, &hooks, &d->st, &e);
+    return download_send(rq, d, rc, &e, "text/event-stream", NULL, NULL);
 }
 
 /* ---- request parsing helpers ----------------------------------------------------------- */
@@ -655,21 +563,11 @@ static enum MHD_Result get_readyz(request *rq)
 {
     sm_http *h = rq->h;
     char buf[256];
-    size_t queued = 0, running = 0;
+    sm_js_error e;
     if (atomic_load(&h->draining))
         return send_problem(rq, SM_PB_DRAINING, "the server is draining and accepts no jobs");
-    if (h->rb) {
-        if (sm_redis_ping(h->rb) != SM_RB_OK || sm_redis_waiting(h->rb, &queued) != SM_RB_OK)
-            return rb_down(rq);
-        snprintf(buf, sizeof buf, "{\"status\":\"ready\",\"queue\":\"redis\",\"queued\":%zu,"
-                 "\"running\":%zu,\"workers\":%d,\"queue_capacity\":%d}", queued,
-                 sm_redis_running(h->rb), h->cfg->workers, h->cfg->queue);
-        return send_json(rq, MHD_HTTP_OK, buf);
-    }
-    sm_jobq_stats(h->q, &queued, &running);
-    snprintf(buf, sizeof buf, "{\"status\":\"ready\",\"queued\":%zu,\"running\":%zu,"
-             "\"workers\":%d,\"queue_capacity\":%d}", queued, running, h->cfg->workers,
-             h->cfg->queue);
+    if (sm_jobstore_ready(h->js, buf, sizeof buf, &e) != SM_JS_OK)
+        return send_problem(rq, e.kind, "%s", e.detail);
     return send_json(rq, MHD_HTTP_OK, buf);
 }
 
@@ -681,15 +579,7 @@ static enum MHD_Result get_metrics(request *rq)
     char *buf;
     struct MHD_Response *r;
     memset(&g, 0, sizeof g);
-    sm_store_stats(h->store, g.jobs, &g.result_bytes);
-    if (h->q) {
-        sm_jobq_stats(h->q, &g.queue_depth, &g.workers_busy);
-    } else {   /* shared queue: its depth, stored results, this node's busy workers */
-        sm_redis_waiting(h->rb, &g.queue_depth);
-        sm_redis_stored(h->rb, &g.jobs[SM_JOB_SUCCEEDED], &g.result_bytes);
-        g.workers_busy = sm_redis_running(h->rb);
-        g.jobs[SM_JOB_RUNNING] = g.workers_busy;
-    }
+    sm_jobstore_gauges(h->js, &g);
     g.queue_capacity = (size_t)h->cfg->queue;
     g.workers = (size_t)h->cfg->workers;
     g.result_bytes_cap = h->cfg->max_results_bytes;
@@ -711,83 +601,70 @@ static enum MHD_Result get_metrics(request *rq)
     return queue(rq, MHD_HTTP_OK, r);
 }
 
-static sm_job *find_job(request *rq)
+/* The status JSON of rq->id: 200, or 202 (submitted, cancel requested) with Location. */
+static enum MHD_Result get_job(request *rq, unsigned status)
 {
-    return rq->id[0] ? sm_store_get(rq->h->store, rq->id) : NULL;
-}
-
-static enum MHD_Result not_found_job(request *rq)
-{
-    if (!sm_util_is_id(rq->id)) {
-        const char *given = rq->path + 6;   /* after "/jobs/" */
-        int n = (int)strcspn(given, "/");
-        return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.*s%s': job ids are 32 lowercase "
-                            "hexadecimal digits", n > 40 ? 40 : n, given, n > 40 ? "..." : "");
-    }
-    return send_problem(rq, SM_PB_NOT_FOUND, "no job '%.40s': unknown, deleted, evicted or "
-                        "expired (finished jobs are kept %.0f s)", rq->id,
-                        rq->h->cfg->result_ttl);
-}
-
-static enum MHD_Result get_job(request *rq, sm_job *job, unsigned status)
-{
-    char *json = sm_job_json(rq->h->store, job);
-    enum MHD_Result ok;
+    char *json, loc[64];
+    sm_js_error e;
+    sm_js_code rc = sm_jobstore_job_json(rq->h->js, rq->id, &json, &e);
     struct MHD_Response *r;
-    char loc[64];
-    if (!json)
-        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
+    if (rc != SM_JS_OK)
+        return store_answer(rq, rc, &e);
     r = buffer_response(rq->h, "application/json", json, strlen(json));
     sm_free(json);
     if (r && status == MHD_HTTP_ACCEPTED) {
-        snprintf(loc, sizeof loc, "/jobs/%s", job->id);
+        snprintf(loc, sizeof loc, "/jobs/%s", rq->id);
         MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, loc);
     }
-    ok = queue(rq, status, r);
-    return ok;
+    return queue(rq, status, r);
 }
 
-static enum MHD_Result delete_job(request *rq, sm_job *job)
+static enum MHD_Result delete_job(request *rq)
 {
-    sm_http *h = rq->h;
-    sm_job_state st = sm_job_state_get(h->store, job);
-    struct MHD_Response *r;
-    if (st == SM_JOB_QUEUED && sm_jobq_remove(h->q, job)) {
-        SM_LOGI(job->id, "canceled while queued");
-        sm_job_canceled(h->store, job, SM_CANCEL_CLIENT);
-        sm_job_unref(h->store, job);   /* the queue's reference */
-        return get_job(rq, job, MHD_HTTP_OK);
-    }
-    if (st == SM_JOB_QUEUED || st == SM_JOB_RUNNING) {
-        SM_LOGI(job->id, "cancel requested");
-        sm_job_request_cancel(job, SM_CANCEL_CLIENT);
-        return get_job(rq, job, MHD_HTTP_ACCEPTED);
-    }
-    SM_LOGI(job->id, "deleted (%s)", sm_job_state_name(st));
-    sm_store_remove(h->store, job);
-    r = MHD_create_response_from_buffer(0, NULL, MHD_RESPMEM_PERSISTENT);
-    return queue(rq, MHD_HTTP_NO_CONTENT, r);
+    int code = 0;
+    sm_js_error e;
+    sm_js_code rc = sm_jobstore_remove(rq->h->js, rq->id, &code, &e);
+    if (rc != SM_JS_OK)
+        return store_answer(rq, rc, &e);
+    if (code == MHD_HTTP_NO_CONTENT)
+        return queue(rq, MHD_HTTP_NO_CONTENT,
+                     MHD_create_response_from_buffer(0, NULL, MHD_RESPMEM_PERSISTENT));
+    return get_job(rq, (unsigned)code);
 }
 
-static enum MHD_Result get_result(request *rq, sm_job *job)
+/* 409 for a job that has not succeeded (what: "result" or "preview"). */
+static enum MHD_Result not_finished(request *rq, sm_job_state st, const char *what)
 {
-    sm_tet_format f = job->format;
-    sm_job_state st = sm_job_state_get(rq->h->store, job);
+    return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s%s; the %s exists once it has "
+                        "succeeded", rq->id, sm_job_state_name(st),
+                        st == SM_JOB_FAILED || st == SM_JOB_CANCELED
+                            ? " (see GET /jobs/{id} for the error)" : "", what);
+}
+
+/* GET result: the query first (422), then the job (404, 503), then its state (409). */
+static enum MHD_Result get_result(request *rq)
+{
     query_ctx qc;
+    sm_js_info info;
+    sm_js_error e;
+    sm_js_code rc;
+    enum MHD_Result ok;
     memset(&qc, 0, sizeof qc);
     qc.rq = rq;
-    rq->fmt = f;
+    rq->fmt = SM_TET_UNKNOWN;   /* none asked: the job's own */
     sm_params_default(&rq->params);
     MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_query, &qc);
     if (qc.bad)
         return send_problem(rq, SM_PB_PARAMS, "%s", qc.rep.error);
-    f = rq->fmt;
-    if (st != SM_JOB_SUCCEEDED)
-        return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s%s; the result exists once it "
-                            "has succeeded", job->id, sm_job_state_name(st),
-                            st == SM_JOB_FAILED || st == SM_JOB_CANCELED
-                                ? " (see GET /jobs/{id} for the error)" : "");
-    return send_result(rq, job, f, MHD_HTTP_OK);
+    rc = sm_jobstore_job_info(rq->h->js, rq->id, &info, &e);
+    if (rc != SM_JS_OK)
+        ok = store_answer(rq, rc, &e);
+    else if (info.state != SM_JOB_SUCCEEDED)
+        ok = not_finished(rq, info.state, "result");
+    else
+        ok = send_result(rq, &info, rq->fmt == SM_TET_UNKNOWN ? info.format : rq->fmt);
+    sm_js_info_free(&info);
+    return ok;
 }
 
 typedef struct preview_query {
@@ -810,262 +687,26 @@ static enum MHD_Result each_preview_query(void *cls, enum MHD_ValueKind kind, co
     return MHD_YES;
 }
 
-static enum MHD_Result get_preview(request *rq, sm_job *job)
+/* GET preview.png: the query (422), the job (404, 503), its state (409), then the store. */
+static enum MHD_Result get_preview(request *rq)
 {
-    sm_job_state st = sm_job_state_get(rq->h->store, job);
     preview_query pq;
+    sm_js_info info;
+    sm_js_error e;
+    sm_js_code rc;
     memset(&pq, 0, sizeof pq);
     sm_preview_opts_default(&pq.opts);
     sm_report_init(&pq.rep);
     MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_preview_query, &pq);
     if (pq.bad)
         return send_problem(rq, SM_PB_PARAMS, "%s", pq.rep.error);
-    if (st != SM_JOB_SUCCEEDED)
-        return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s%s; the preview exists once "
-                            "it has succeeded", job->id, sm_job_state_name(st),
-                            st == SM_JOB_FAILED || st == SM_JOB_CANCELED
-                                ? " (see GET /jobs/{id} for the error)" : "");
-    return send_preview(rq, job, &pq.opts);
-}
-
-/* ---- shared queue (Redis, backend.h) ----------------------------------------------------- */
-
-static enum MHD_Result rb_down(request *rq)
-{
-    return send_problem(rq, SM_PB_QUEUE_DOWN, "the shared job queue (%s) is unreachable; "
-                        "retry shortly", rq->h->cfg->queue_url);
-}
-
-static enum MHD_Result rb_answer(request *rq, sm_rb_code rc)
-{
-    if (rc == SM_RB_NOTFOUND)
-        return not_found_job(rq);
-    if (rc == SM_RB_NOMEM)
-        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
-    return rb_down(rq);
-}
-
-static enum MHD_Result rb_job(request *rq, unsigned status)
-{
-    char *json = NULL, loc[64];
-    sm_rb_code rc = sm_redis_job_json(rq->h->rb, rq->id, &json);
-    struct MHD_Response *r;
-    if (rc != SM_RB_OK)
-        return rb_answer(rq, rc);
-    r = buffer_response(rq->h, "application/json", json, strlen(json));
-    sm_free(json);
-    if (r && status == MHD_HTTP_ACCEPTED) {
-        snprintf(loc, sizeof loc, "/jobs/%s", rq->id);
-        MHD_add_response_header(r, MHD_HTTP_HEADER_LOCATION, loc);
-    }
-    return queue(rq, status, r);
-}
-
-static enum MHD_Result rb_delete(request *rq)
-{
-    int code = 0;
-    sm_rb_code rc = sm_redis_delete(rq->h->rb, rq->id, &code);
-    if (rc != SM_RB_OK)
-        return rb_answer(rq, rc);
-    SM_LOGI(rq->id, "%s", code == 200 ? "canceled while queued" : code == 202
-            ? "cancel requested (the job's node stops it)" : "deleted");
-    if (code == 200)   /* as the in-process store counts a queued job's cancel */
-        sm_metrics_job_done(rq->h->m, SM_OUT_CANCELED, 0);
-    if (code == 204)
-        return queue(rq, MHD_HTTP_NO_CONTENT,
-                     MHD_create_response_from_buffer(0, NULL, MHD_RESPMEM_PERSISTENT));
-    return rb_job(rq, (unsigned)code);
-}
-
-static enum MHD_Result rb_job_error(request *rq, const sm_rb_info *info)
-{
-    if (!info->error_json)
-        return send_problem(rq, SM_PB_INTERNAL, "the job ended without a result");
-    sm_metrics_reject(rq->h->m, info->error_kind);
-    return queue(rq, (unsigned)sm_problem_status(info->error_kind),
-                 buffer_response(rq->h, "application/problem+json", info->error_json,
-                                 strlen(info->error_json)));
-}
-
-static enum MHD_Result rb_send_result(request *rq, unsigned status)
-{
-    sm_rstream_hooks hooks;
-    enum MHD_Result ok = MHD_NO;
-    download *d = download_new(rq, NULL, "result", &ok);
-    sm_status st;
-    if (!d)
-        return ok;
-    download_hooks(d, &hooks);
-    st = sm_redis_result_start(rq->h->rb, rq->id, &hooks, &d->rs);
-    return download_send(rq, d, st, status, sm_tet_format_mime(rq->fmt), "attachment",
-                         format_ext(rq->fmt));
-}
-
-static enum MHD_Result rb_events(request *rq)
-{
-    sm_http *h = rq->h;
-    const char *last = MHD_lookup_connection_value(rq->conn, MHD_HEADER_KIND, "Last-Event-ID");
-    sm_rstream_hooks hooks;
-    download *d;
-    sm_status st;
-    sm_rb_info info;
-    sm_rb_code rc = sm_redis_job_info(h->rb, rq->id, &info);
-    if (rc != SM_RB_OK)
-        return rb_answer(rq, rc);
-    sm_rb_info_free(&info);
-    if (atomic_fetch_add(&h->sse, 1) >= h->cfg->max_streams) {
-        atomic_fetch_sub(&h->sse, 1);
-        return send_problem(rq, SM_PB_TOO_MANY, "%d event streams are already open "
-                            "(--max-streams); retry shortly", h->cfg->max_streams);
-    }
-    d = sm_calloc_array(1, sizeof *d);
-    if (!d) {
-        atomic_fetch_sub(&h->sse, 1);
-        return send_problem(rq, SM_PB_INTERNAL, "out of memory");
-    }
-    d->h = h;
-    snprintf(d->id, sizeof d->id, "%s", rq->id);
-    d->count = &h->sse;
-    d->conn = rq->conn;
-    d->what = "event stream";
-    sm_report_init(&d->pv.rep);
-    download_hooks(d, &hooks);
-    st = sm_redis_events_start(h->rb, rq->id, sm_evlog_resume_index(last, (size_t)-1), &hooks,
-                               &d->rs);
-    return download_send(rq, d, st, MHD_HTTP_OK, "text/event-stream", NULL, NULL);
-}
-
-/* GET result / preview.png: the query first (422), then the job (404, 503), then its state. */
-static enum MHD_Result rb_result(request *rq)
-{
-    query_ctx qc;
-    sm_rb_info info;
-    sm_rb_code rc = sm_redis_job_info(rq->h->rb, rq->id, &info);
-    sm_tet_format want;
-    sm_job_state st = info.state;
-    memset(&qc, 0, sizeof qc);
-    qc.rq = rq;
-    rq->fmt = SM_TET_UNKNOWN;
-    sm_params_default(&rq->params);
-    MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_query, &qc);
-    sm_rb_info_free(&info);
-    if (qc.bad)
-        return send_problem(rq, SM_PB_PARAMS, "%s", qc.rep.error);
-    if (rc != SM_RB_OK)
-        return rb_answer(rq, rc);
-    want = rq->fmt == SM_TET_UNKNOWN ? info.format : rq->fmt;
-    if (st != SM_JOB_SUCCEEDED)
-        return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s%s; the result exists once it "
-                            "has succeeded", rq->id, sm_job_state_name(st),
-                            st == SM_JOB_FAILED || st == SM_JOB_CANCELED
-                                ? " (see GET /jobs/{id} for the error)" : "");
-    if (want != info.format)
-        return send_problem(rq, SM_PB_NOT_STORED, "the shared result store keeps job %s's mesh "
-                            "in the format it was submitted with (%s), not %s; submit with "
-                            "format=%s", rq->id, sm__tet_format_name(info.format),
-                            sm__tet_format_name(want), sm__tet_format_name(want));
-    rq->fmt = want;   /* rb_send_result: the stored mesh's type */
-    return rb_send_result(rq, MHD_HTTP_OK);
-}
-
-static enum MHD_Result rb_preview(request *rq)
-{
-    preview_query pq;
-    sm_rb_info info;
-    sm_rb_code rc;
-    memset(&pq, 0, sizeof pq);
-    sm_preview_opts_default(&pq.opts);
-    sm_report_init(&pq.rep);
-    MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_preview_query, &pq);
-    if (pq.bad)
-        return send_problem(rq, SM_PB_PARAMS, "%s", pq.rep.error);
-    rc = sm_redis_job_info(rq->h->rb, rq->id, &info);
-    sm_rb_info_free(&info);
-    if (rc != SM_RB_OK)
-        return rb_answer(rq, rc);
+    rc = sm_jobstore_job_info(rq->h->js, rq->id, &info, &e);
+    sm_js_info_free(&info);
+    if (rc != SM_JS_OK)
+        return store_answer(rq, rc, &e);
     if (info.state != SM_JOB_SUCCEEDED)
-        return send_problem(rq, SM_PB_NOT_FINISHED, "job %s is %s; the preview exists once it "
-                            "has succeeded", rq->id, sm_job_state_name(info.state));
-    return send_problem(rq, SM_PB_NOT_STORED, "cut views are rendered from the in-memory shell, "
-                        "which the shared result store (--queue-url) does not keep: it holds "
-                        "the written mesh only; download /jobs/%s/result instead", rq->id);
-}
-
-/* Every job route on the shared queue (method already checked). */
-static enum MHD_Result rb_dispatch(request *rq, int get)
-{
-    if (!sm_util_is_id(rq->id))
-        return not_found_job(rq);
-    switch (rq->route) {
-    case R_JOB: return get ? rb_job(rq, MHD_HTTP_OK) : rb_delete(rq);
-    case R_EVENTS: return rb_events(rq);
-    case R_RESULT: return rb_result(rq);
-    default: return rb_preview(rq);
-    }
-}
-
-static void rb_resume(void *arg)
-{
-    request *rq = arg;
-    MHD_resume_connection(rq->conn);
-}
-
-/* POST ?wait=true on the shared queue, called again once the watching thread resumed us. */
-static enum MHD_Result rb_wait_step(request *rq)
-{
-    sm_rb_info info;
-    sm_rb_code rc;
-    enum MHD_Result ok;
-    sm_redis_wait_end(rq->rwait);
-    rq->rwait = NULL;
-    rc = sm_redis_job_info(rq->h->rb, rq->id, &info);
-    if (rc != SM_RB_OK)
-        return rb_answer(rq, rc);
-    if (info.state == SM_JOB_SUCCEEDED)
-        ok = rb_send_result(rq, MHD_HTTP_OK);
-    else if (info.state == SM_JOB_FAILED || info.state == SM_JOB_CANCELED)
-        ok = rb_job_error(rq, &info);
-    else if (atomic_load(&rq->h->draining))
-        ok = send_problem(rq, SM_PB_DRAINING, "the server shut down before job %s finished "
-                          "(the job goes on in the shared queue: GET /jobs/%s on another node)",
-                          rq->id, rq->id);
-    else
-        ok = rb_down(rq);
-    sm_rb_info_free(&info);
-    return ok;
-}
-
-/* POST /shell on the shared queue, once the mesh passed the checks. */
-static enum MHD_Result rb_submit(request *rq, const unsigned char *mesh, size_t n)
-{
-    sm_http *h = rq->h;
-    size_t pos = 0, waiting = 0;
-    sm_rb_code rc = sm_redis_submit(h->rb, &rq->params, rq->fmt, mesh, n, rq->id, &pos,
-                                    &waiting);
-    sm_free(rq->body);
-    rq->body = NULL;
-    if (rc == SM_RB_FULL)
-        return send_problem(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting in the shared queue "
-                            "(--queue %d); retry later", waiting, h->cfg->queue);
-    if (rc != SM_RB_OK) {
-        rq->id[0] = '\0';
-        return rb_answer(rq, rc);
-    }
-    SM_LOGI(rq->id, "accepted into the shared queue (place %zu): %zu bytes, resolution %d, "
-            "layers %d, format %s%s", pos, n - SM_UPLOAD_TAG_LEN, rq->params.resolution,
-            rq->params.layers,
-            sm__tet_format_name(rq->fmt), rq->wait ? ", wait" : "");
-    atomic_fetch_add(&h->m->submitted, 1);
-    if (!rq->wait)
-        return rb_job(rq, MHD_HTTP_ACCEPTED);
-    if (sm_redis_wait_start(h->rb, rq->id, rb_resume, rq, &rq->rwait) != SM_OK)
-        return send_problem(rq, SM_PB_INTERNAL, "cannot wait for job %s (no thread); poll "
-                            "/jobs/%s", rq->id, rq->id);
-    rq->waiting = 1;
-    atomic_fetch_add(&h->waits, 1);
-    MHD_suspend_connection(rq->conn);
-    sm_redis_wait_arm(rq->rwait);
-    return MHD_YES;
+        return not_finished(rq, info.state, "preview");
+    return send_preview(rq, &pq.opts);
 }
 
 /* POST /shell, after the headers: everything that can be refused without the body. */
@@ -1076,8 +717,9 @@ static enum MHD_Result begin_upload(request *rq)
                                                  MHD_HTTP_HEADER_CONTENT_TYPE);
     sm_framing fr;
     char detail[256];
-    size_t len = 0, queued = 0;
+    size_t len = 0;
     sm_report rep;
+    sm_js_error e;
     query_ctx qc;
     int code;
     if (atomic_load(&h->draining))
@@ -1113,18 +755,8 @@ static enum MHD_Result begin_upload(request *rq)
     MHD_get_connection_values(rq->conn, MHD_GET_ARGUMENT_KIND, each_query, &qc);
     if (qc.bad)
         return refuse(rq, SM_PB_PARAMS, "%s", qc.rep.error);
-    if (h->q)
-        sm_jobq_stats(h->q, &queued, NULL);
-    if (h->q && queued >= (size_t)h->cfg->queue)
-        return refuse(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting (--queue %d); retry "
-                      "later", queued, h->cfg->queue);
-    if (h->rb) {   /* refused before the upload; the submit script checks again */
-        if (sm_redis_waiting(h->rb, &queued) != SM_RB_OK)
-            return rb_down(rq);
-        if (queued >= (size_t)h->cfg->queue)
-            return refuse(rq, SM_PB_QUEUE_FULL, "%zu jobs are waiting in the shared "
-                          "queue (--queue %d); retry later", queued, h->cfg->queue);
-    }
+    if (sm_jobstore_admit(h->js, &e) != SM_JS_OK)   /* queue full, store unreachable */
+        return refuse(rq, e.kind, "%s", e.detail);
     if (atomic_fetch_add(&h->upload_bytes, len) + len > h->upload_cap) {
         atomic_fetch_sub(&h->upload_bytes, len);
         return refuse(rq, SM_PB_QUEUE_FULL, "too many uploads in progress (%zu bytes "
@@ -1140,41 +772,33 @@ static enum MHD_Result begin_upload(request *rq)
     return MHD_YES;
 }
 
-static void wait_wake(sm_waiter *w)
+static void wait_resume(void *arg)
 {
-    request *rq = w->ud;
+    request *rq = arg;
     MHD_resume_connection(rq->conn);
 }
 
-/* POST /shell?wait=true: answer once the job is final (called again after each wake). */
+/* POST /shell?wait=true, called again once the store resumed the connection: the result,
+ * the job's problem, or why the store stopped waiting. */
 static enum MHD_Result wait_step(request *rq)
 {
-    sm_store *s = rq->h->store;
-    sm_job *job = rq->job;
-    sm_job_state st;
-    int closing;
-    if (rq->h->rb)
-        return rb_wait_step(rq);
-    sm_store_lock(s);
-    st = job->state;
-    closing = s->closing;
-    if (st < SM_JOB_SUCCEEDED && !closing) {
-        rq->waiter.armed = 1;
-        MHD_suspend_connection(rq->conn);
-        sm_store_unlock(s);
-        return MHD_YES;
-    }
-    sm_store_unlock(s);
-    if (rq->watching) {
-        sm_store_unwatch(s, &rq->waiter);
-        rq->watching = 0;
-    }
-    if (st == SM_JOB_SUCCEEDED)
-        return send_result(rq, job, job->format, MHD_HTTP_OK);
-    if (st == SM_JOB_FAILED || st == SM_JOB_CANCELED)
-        return send_job_error(rq, job);
-    return send_problem(rq, SM_PB_DRAINING, "the server shut down before job %s finished",
-                        job->id);
+    sm_js_error why, e;
+    sm_js_info info;
+    sm_js_code rc;
+    enum MHD_Result ok;
+    sm_jobstore_wait_end(rq->jwait, &why);
+    rq->jwait = NULL;
+    rc = sm_jobstore_job_info(rq->h->js, rq->id, &info, &e);
+    if (rc != SM_JS_OK)
+        ok = store_answer(rq, rc, &e);
+    else if (info.state == SM_JOB_SUCCEEDED)
+        ok = send_result(rq, &info, info.format);
+    else if (info.state == SM_JOB_FAILED || info.state == SM_JOB_CANCELED)
+        ok = send_job_error(rq, &info);
+    else
+        ok = send_problem(rq, why.kind, "%s", why.detail);
+    sm_js_info_free(&info);
+    return ok;
 }
 
 /* POST /shell after the whole body arrived. */
@@ -1185,7 +809,9 @@ static enum MHD_Result finish_upload(request *rq)
     sm_read_limits lim;
     unsigned char *mesh = rq->body + SM_UPLOAD_TAG_LEN;
     size_t n = rq->len, pos = 0;
-    sm_job *job = NULL;
+    sm_js_submit sub;
+    sm_js_error e;
+    sm_js_code rc;
     sm_status st;
     rq->uploading = 0;
     atomic_fetch_sub(&h->upload_bytes, rq->reserved);
@@ -1254,41 +880,29 @@ static enum MHD_Result finish_upload(request *rq)
                             rep.error[0] ? rep.error : sm_status_str(st),
                             st == SM_ELIMIT ? " (server limit --max-vertices)" : "");
     sm_upload_tag(rq->body, rq->mfmt);
-    if (h->rb)
-        return rb_submit(rq, rq->body, n + SM_UPLOAD_TAG_LEN);
-    st = sm_job_create(&rq->params, rq->fmt, rq->body, n + SM_UPLOAD_TAG_LEN, &job);
-    rq->body = NULL;
-    if (st != SM_OK)
-        return send_problem(rq, SM_PB_INTERNAL, "cannot create the job: %s", sm_status_str(st));
-    SM_LOGI(job->id, "accepted: %zu bytes, resolution %d, layers %d, format %s%s", n,
-            rq->params.resolution, rq->params.layers, sm__tet_format_name(rq->fmt),
-            rq->wait ? ", wait" : "");
-    sm_store_insert(h->store, job);
-    sm_job_ref(h->store, job);   /* the queue's reference */
-    st = sm_jobq_push(h->q, job, &pos);
-    if (st != SM_OK) {
-        SM_LOGI(job->id, "rejected: %s", st == SM_ELIMIT ? "queue full" : "shutting down");
-        sm_store_remove(h->store, job);
-        sm_job_unref(h->store, job);
-        sm_job_unref(h->store, job);
-        if (st == SM_ELIMIT)
-            return send_problem(rq, SM_PB_QUEUE_FULL, "the job queue is full (--queue %d); "
-                                "retry later", h->cfg->queue);
-        return send_problem(rq, SM_PB_DRAINING, "the server is shutting down");
+    sub.params = &rq->params;
+    sub.format = rq->fmt;
+    sub.upload = rq->body;
+    sub.len = n + SM_UPLOAD_TAG_LEN;
+    sub.wait = rq->wait;
+    rq->body = NULL;   /* the store's now */
+    rc = sm_jobstore_submit(h->js, &sub, rq->id, &e);
+    if (rc != SM_JS_OK) {
+        rq->id[0] = '\0';
+        return store_answer(rq, rc, &e);
     }
     atomic_fetch_add(&h->m->submitted, 1);
-    rq->job = job;
-    memcpy(rq->id, job->id, sizeof rq->id);
     if (!rq->wait)
-        return get_job(rq, job, MHD_HTTP_ACCEPTED);
-    rq->waiter.wake = wait_wake;
-    rq->waiter.ud = rq;
-    rq->waiter.job = job;
-    sm_store_watch(h->store, &rq->waiter);
-    rq->watching = 1;
+        return get_job(rq, MHD_HTTP_ACCEPTED);
+    rc = sm_jobstore_wait_start(h->js, rq->id, wait_resume, rq, &rq->jwait, &e);
+    if (rc != SM_JS_OK)
+        return store_answer(rq, rc, &e);
     rq->waiting = 1;
     atomic_fetch_add(&h->waits, 1);
-    return wait_step(rq);
+    /* suspended first: the store may resume us at once (a job already final) */
+    MHD_suspend_connection(rq->conn);
+    sm_jobstore_wait_arm(rq->jwait);
+    return MHD_YES;
 }
 
 /* After the headers. Only POST /shell answers here (a refusal then also skips the upload,
@@ -1325,10 +939,7 @@ static enum MHD_Result first_call(request *rq, const char *url, const char *meth
 /* Every route but POST /shell, once the request is complete. */
 static enum MHD_Result dispatch(request *rq, const char *url, const char *method)
 {
-    sm_http *h = rq->h;
     int get = strcmp(method, "GET") == 0 || strcmp(method, "HEAD") == 0;
-    sm_job *job;
-    enum MHD_Result ok;
     rq->deferred = 0;
     if (rq->route == R_NONE)
         return send_problem(rq, SM_PB_NOT_FOUND, "no route %.64s (see GET / or openapi.yaml)",
@@ -1346,21 +957,14 @@ static enum MHD_Result dispatch(request *rq, const char *url, const char *method
     case R_METRICS: return get_metrics(rq);
     default: break;
     }
-    if (h->rb)
-        return rb_dispatch(rq, get);
-    job = find_job(rq);
-    if (!job)
+    if (!sm_util_is_id(rq->id))   /* before any query check: no such job can exist */
         return not_found_job(rq);
-    if (rq->route == R_JOB)
-        ok = get ? get_job(rq, job, MHD_HTTP_OK) : delete_job(rq, job);
-    else if (rq->route == R_EVENTS)
-        ok = send_events(rq, job);
-    else if (rq->route == R_PREVIEW)
-        ok = get_preview(rq, job);
-    else
-        ok = get_result(rq, job);
-    sm_job_unref(h->store, job);
-    return ok;
+    switch (rq->route) {
+    case R_JOB: return get ? get_job(rq, MHD_HTTP_OK) : delete_job(rq);
+    case R_EVENTS: return send_events(rq);
+    case R_RESULT: return get_result(rq);
+    default: return get_preview(rq);
+    }
 }
 
 static enum MHD_Result on_request(void *cls, struct MHD_Connection *c, const char *url,
@@ -1431,12 +1035,12 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls,
     sm_conn_idle(h->conns, rq->ck, sm_util_mono());   /* the next request header is due */
     if (rq->reserved)
         atomic_fetch_sub(&h->upload_bytes, rq->reserved);
-    if (rq->watching)
-        sm_store_unwatch(h->store, &rq->waiter);
     if (rq->waiting)
         atomic_fetch_sub(&h->waits, 1);
-    sm_redis_wait_end(rq->rwait);
-    sm_job_unref(h->store, rq->job);
+    if (rq->jwait) {   /* the request ended before the store resumed it */
+        sm_js_error why;
+        sm_jobstore_wait_end(rq->jwait, &why);
+    }
     sm_free(rq->body);
     sm_free(rq);
     *con_cls = NULL;
@@ -1515,8 +1119,8 @@ static void free_secret(char *s)
     }
 }
 
-sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_redis *rb,
-                        sm_metrics *m, sm_http **out, int *port, char *err, size_t errn)
+sm_status sm_http_start(const sm_config *cfg, sm_jobstore *js, sm_metrics *m, sm_http **out,
+                        int *port, char *err, size_t errn)
 {
     struct MHD_OptionItem tls[3];
     struct addrinfo hints, *ai = NULL;
@@ -1555,11 +1159,6 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_re
     h = sm_calloc_array(1, sizeof *h);
     if (!h)
         return SM_ENOMEM;
-    if (sem_init(&h->render_slots, 0, cfg->workers > 0 ? (unsigned)cfg->workers : 1) != 0) {
-        snprintf(err, errn, "cannot create the preview semaphore");
-        sm_free(h);
-        return SM_EINTERNAL;
-    }
     memset(tls, 0, sizeof tls);
     tls[0].option = tls[1].option = tls[2].option = MHD_OPTION_END;
     if (cfg->tls_cert[0]) {
@@ -1567,7 +1166,6 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_re
         h->tls_key = h->tls_cert ? read_pem(cfg->tls_key, "--tls-key", err, errn) : NULL;
         if (!h->tls_key) {
             sm_free(h->tls_cert);
-            sem_destroy(&h->render_slots);
             sm_free(h);
             return SM_EIO;
         }
@@ -1580,15 +1178,12 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_re
     h->cfg = cfg;
     /* Bodies in flight: as many as the queue and the workers can hold. */
     h->upload_cap = cfg->max_upload * (size_t)(cfg->queue + cfg->workers);
-    h->store = store;
-    h->q = q;
-    h->rb = rb;
+    h->js = js;
     h->m = m;
     if (sm_conns_create(cfg, m, 1, &h->conns) != SM_OK) {
         snprintf(err, errn, "cannot start the connection sweeper");
         free_secret(h->tls_key);
         sm_free(h->tls_cert);
-        sem_destroy(&h->render_slots);
         sm_free(h);
         return SM_EINTERNAL;
     }
@@ -1614,7 +1209,6 @@ sm_status sm_http_start(const sm_config *cfg, sm_store *store, sm_jobq *q, sm_re
         sm_conns_destroy(h->conns);
         free_secret(h->tls_key);
         sm_free(h->tls_cert);
-        sem_destroy(&h->render_slots);
         sm_free(h);
         return SM_EIO;
     }
@@ -1649,7 +1243,7 @@ void sm_http_stop(sm_http *h)
         return;
     MHD_stop_daemon(h->d);
     /* Closing the connections released their result streams; their writer threads stop at
-     * the next write and then finalize (which uses h): wait for them. (On the shared queue
+     * the next write and then finalize (which uses h): wait for them. (The Redis store's
      * event streams have writer threads too, counted in sse.) */
     until = sm_util_mono() + 5.0;
     while (atomic_load(&h->downloads) + atomic_load(&h->sse) > 0 && sm_util_mono() < until) {
@@ -1662,7 +1256,6 @@ void sm_http_stop(sm_http *h)
         return;   /* leave h allocated: the writers still reference it */
     }
     sm_conns_destroy(h->conns);
-    sem_destroy(&h->render_slots);
     free_secret(h->tls_key);
     sm_free(h->tls_cert);
     sm_free(h);

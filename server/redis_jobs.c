@@ -181,7 +181,7 @@ sm_rb_code sm_redis_job_json(sm_redis *b, const char *id, char **json)
     return *json ? SM_RB_OK : SM_RB_NOMEM;
 }
 
-sm_rb_code sm_redis_job_info(sm_redis *b, const char *id, sm_rb_info *info)
+sm_rb_code sm_redis_job_info(sm_redis *b, const char *id, sm_js_info *info)
 {
     jfields f;
     sm_rb_code rc = load_job(b, id, &f);
@@ -204,12 +204,6 @@ sm_rb_code sm_redis_job_info(sm_redis *b, const char *id, sm_rb_info *info)
     }
     freeReplyObject(f.r);
     return SM_RB_OK;
-}
-
-void sm_rb_info_free(sm_rb_info *info)
-{
-    sm_free(info->error_json);
-    info->error_json = NULL;
 }
 
 sm_rb_code sm_redis_delete(sm_redis *b, const char *id, int *http)

@@ -20,20 +20,16 @@
 #include "../../proto/draco.h"
 #include "../../server/config.h"
 #include "../../server/http.h"
-#include "../../server/jobq.h"
-#include "../../server/jobs.h"
 #include "../../server/log.h"
 #include "../../server/metrics.h"
+#include "../../server/store.h"
 #include "../../server/util.h"
-#include "../../server/worker.h"
 #include "fuzz.h"
 
 typedef struct daemon_ {
     sm_config cfg;
     sm_metrics metrics;
-    sm_store store;
-    sm_worker_ctx wctx;
-    sm_jobq *q;
+    sm_jobstore *js;
     sm_http *http;
     int port;
 } daemon_;
@@ -51,7 +47,7 @@ static void *ticker(void *arg)
         struct timespec ts = {0, 200 * 1000 * 1000};
         nanosleep(&ts, NULL);
         for (int i = 0; i < 2; i++)
-            sm_store_tick(&D[i].store, sm_util_mono(), D[i].cfg.heartbeat);
+            sm_jobstore_tick(D[i].js, sm_util_mono());
     }
     return NULL;
 }
@@ -77,16 +73,12 @@ static void start(daemon_ *d, const char *token)
     d->cfg.threads = 1;
     snprintf(d->cfg.token, sizeof d->cfg.token, "%s", token);
     sm_metrics_init(&d->metrics);
-    if (sm_store_init(&d->store, d->cfg.max_results_bytes, d->cfg.result_ttl,
-                      d->cfg.job_timeout, &d->metrics) != SM_OK)
+    if (sm_jobstore_create(&d->cfg, &d->metrics, 1, &d->js, err, sizeof err) != SM_OK) {
+        fprintf(stderr, "fuzz_http: %s\n", err);
         abort();
-    d->wctx.store = &d->store;
-    d->wctx.cfg = &d->cfg;
-    d->wctx.threads = 1;
-    if (sm_jobq_create(1, 2, sm_worker_run, &d->wctx, &d->q) != SM_OK)
-        abort();
-    if (sm_http_start(&d->cfg, &d->store, d->q, NULL, &d->metrics, &d->http, &d->port, err,
-                      sizeof err) != SM_OK) {
+    }
+    if (sm_http_start(&d->cfg, d->js, &d->metrics, &d->http, &d->port, err, sizeof err) !=
+        SM_OK) {
         fprintf(stderr, "fuzz_http: %s\n", err);
         abort();
     }
