@@ -316,11 +316,10 @@ static const char *format_ext(sm_tet_format f)
 
 /* Counts a stream against --max-streams (event streams and downloads apart) and allocates
  * it; hooks are set for the store. NULL when refused: *ok then holds the answer queued. */
-static download *download_new(request *rq, const char *what, sm_js_hooks *hooks,
+static download *download_new(request *rq, const char *what, int events, sm_js_hooks *hooks,
                               enum MHD_Result *ok)
 {
     sm_http *h = rq->h;
-    int events = strcmp(what, "event stream") == 0;
     atomic_int *count = events ? &h->sse : &h->downloads;
     download *d;
     if (atomic_fetch_add(count, 1) >= h->cfg->max_streams) {
@@ -388,7 +387,7 @@ static enum MHD_Result send_result(request *rq, const sm_js_info *info, sm_tet_f
     sm_js_hooks hooks;
     sm_js_error e;
     enum MHD_Result ok = MHD_NO;
-    download *d = download_new(rq, "result", &hooks, &ok);
+    download *d = download_new(rq, "result", 0, &hooks, &ok);
     sm_js_code rc;
     if (!d)
         return ok;
@@ -402,7 +401,7 @@ static enum MHD_Result send_preview(request *rq, const sm_preview_opts *o)
     sm_js_hooks hooks;
     sm_js_error e;
     enum MHD_Result ok = MHD_NO;
-    download *d = download_new(rq, "preview", &hooks, &ok);
+    download *d = download_new(rq, "preview", 0, &hooks, &ok);
     sm_js_code rc;
     if (!d)
         return ok;
@@ -423,7 +422,7 @@ static enum MHD_Result send_events(request *rq)
     sm_js_info_free(&info);
     if (rc != SM_JS_OK)
         return store_answer(rq, rc, &e);
-    d = download_new(rq, "event stream", &hooks, &ok);
+    d = download_new(rq, "event stream", 1, &hooks, &ok);
     if (!d)
         return ok;
     rc = sm_jobstore_events(rq->h->js, rq->id, last, &hooks, &d->st, &e);

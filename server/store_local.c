@@ -261,7 +261,7 @@ static sm_js_code dl_open(local *l, const char *id, int need_tets, local_dl **ou
     if (!job)
         return SM_JS_NOTFOUND;
     r = job->result;
-    if (!r || (need_tets ? !r->tets : !r->surface && !r->tets)) {
+    if (!r || (need_tets ? !r->tets : (!r->surface && !r->tets))) {
         sm_job_unref(&l->store, job);
         return sm__js_fail(e, SM_PB_INTERNAL, "job %s succeeded without a mesh", id);
     }
