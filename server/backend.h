@@ -51,7 +51,7 @@ sm_rb_code sm_redis_submit(sm_redis *b, const sm_params *p, sm_tet_format fmt,
 /* GET /jobs/{id}: the status JSON (the in-process shape plus "node" and "attempts"),
  * malloc'ed (sm_free()). */
 sm_rb_code sm_redis_job_json(sm_redis *b, const char *id, char **json);
-/* State, format and error of a job; sm_js_info_free() afterwards. */
+/* State, format and error of a job (error_json: sm_free() it; pin stays NULL). */
 sm_rb_code sm_redis_job_info(sm_redis *b, const char *id, sm_js_info *info);
 /* DELETE /jobs/{id}: *http = 200 (queued job canceled), 202 (cancel of the running job
  * requested; its node stops it within a heartbeat), 204 (finished job deleted). */

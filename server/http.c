@@ -391,12 +391,13 @@ static enum MHD_Result send_result(request *rq, const sm_js_info *info, sm_tet_f
     sm_js_code rc;
     if (!d)
         return ok;
-    rc = sm_jobstore_result(rq->h->js, rq->id, info, f, &hooks, &d->st, &e);
+    rc = sm_jobstore_result(rq->h->js, info, f, &hooks, &d->st, &e);
     return download_send(rq, d, rc, &e, sm_tet_format_mime(f), "attachment", format_ext(f));
 }
 
 /* The cut view of a succeeded job: rendered and encoded by the store's writer, streamed. */
-static enum MHD_Result send_preview(request *rq, const sm_preview_opts *o)
+static enum MHD_Result send_preview(request *rq, const sm_js_info *info,
+                                    const sm_preview_opts *o)
 {
     sm_js_hooks hooks;
     sm_js_error e;
@@ -405,7 +406,7 @@ static enum MHD_Result send_preview(request *rq, const sm_preview_opts *o)
     sm_js_code rc;
     if (!d)
         return ok;
-    rc = sm_jobstore_preview(rq->h->js, rq->id, o, &hooks, &d->st, &e);
+    rc = sm_jobstore_preview(rq->h->js, info, o, &hooks, &d->st, &e);
     return download_send(rq, d, rc, &e, "image/png", "inline", "png");
 }
 
@@ -418,15 +419,17 @@ static enum MHD_Result send_events(request *rq)
     sm_js_error e;
     enum MHD_Result ok = MHD_NO;
     sm_js_code rc = sm_jobstore_job_info(rq->h->js, rq->id, &info, &e);
-    download *d;
-    sm_js_info_free(&info);
+    download *d = NULL;
     if (rc != SM_JS_OK)
-        return store_answer(rq, rc, &e);
-    d = download_new(rq, "event stream", 1, &hooks, &ok);
-    if (!d)
-        return ok;
-    rc = sm_jobstore_events(rq->h->js, rq->id, last, &hooks, &d->st, &e);
-    return download_send(rq, d, rc, &e, "text/event-stream", NULL, NULL);
+        ok = store_answer(rq, rc, &e);
+    else
+        d = download_new(rq, "event stream", 1, &hooks, &ok);
+    if (d) {
+        rc = sm_jobstore_events(rq->h->js, &info, last, &hooks, &d->st, &e);
+        ok = download_send(rq, d, rc, &e, "text/event-stream", NULL, NULL);
+    }
+    sm_jobstore_info_free(rq->h->js, &info);
+    return ok;
 }
 
 /* ---- request parsing helpers ----------------------------------------------------------- */
@@ -662,7 +665,7 @@ static enum MHD_Result get_result(request *rq)
         ok = not_finished(rq, info.state, "result");
     else
         ok = send_result(rq, &info, rq->fmt == SM_TET_UNKNOWN ? info.format : rq->fmt);
-    sm_js_info_free(&info);
+    sm_jobstore_info_free(rq->h->js, &info);
     return ok;
 }
 
@@ -693,6 +696,7 @@ static enum MHD_Result get_preview(request *rq)
     sm_js_info info;
     sm_js_error e;
     sm_js_code rc;
+    enum MHD_Result ok;
     memset(&pq, 0, sizeof pq);
     sm_preview_opts_default(&pq.opts);
     sm_report_init(&pq.rep);
@@ -700,12 +704,14 @@ static enum MHD_Result get_preview(request *rq)
     if (pq.bad)
         return send_problem(rq, SM_PB_PARAMS, "%s", pq.rep.error);
     rc = sm_jobstore_job_info(rq->h->js, rq->id, &info, &e);
-    sm_js_info_free(&info);
     if (rc != SM_JS_OK)
-        return store_answer(rq, rc, &e);
-    if (info.state != SM_JOB_SUCCEEDED)
-        return not_finished(rq, info.state, "preview");
-    return send_preview(rq, &pq.opts);
+        ok = store_answer(rq, rc, &e);
+    else if (info.state != SM_JOB_SUCCEEDED)
+        ok = not_finished(rq, info.state, "preview");
+    else
+        ok = send_preview(rq, &info, &pq.opts);
+    sm_jobstore_info_free(rq->h->js, &info);
+    return ok;
 }
 
 /* POST /shell, after the headers: everything that can be refused without the body. */
@@ -781,13 +787,11 @@ static void wait_resume(void *arg)
  * the job's problem, or why the store stopped waiting. */
 static enum MHD_Result wait_step(request *rq)
 {
-    sm_js_error why, e;
+    sm_js_error e;
     sm_js_info info;
-    sm_js_code rc;
+    sm_js_code rc = sm_jobstore_wait_end(rq->jwait, &info, &e);
     enum MHD_Result ok;
-    sm_jobstore_wait_end(rq->jwait, &why);
     rq->jwait = NULL;
-    rc = sm_jobstore_job_info(rq->h->js, rq->id, &info, &e);
     if (rc != SM_JS_OK)
         ok = store_answer(rq, rc, &e);
     else if (info.state == SM_JOB_SUCCEEDED)
@@ -795,8 +799,8 @@ static enum MHD_Result wait_step(request *rq)
     else if (info.state == SM_JOB_FAILED || info.state == SM_JOB_CANCELED)
         ok = send_job_error(rq, &info);
     else
-        ok = send_problem(rq, why.kind, "%s", why.detail);
-    sm_js_info_free(&info);
+        ok = send_problem(rq, e.kind, "%s", e.detail);
+    sm_jobstore_info_free(rq->h->js, &info);
     return ok;
 }
 
@@ -1037,8 +1041,8 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls,
     if (rq->waiting)
         atomic_fetch_sub(&h->waits, 1);
     if (rq->jwait) {   /* the request ended before the store resumed it */
-        sm_js_error why;
-        sm_jobstore_wait_end(rq->jwait, &why);
+        sm_js_error e;
+        sm_jobstore_wait_end(rq->jwait, NULL, &e);
     }
     sm_free(rq->body);
     sm_free(rq);

@@ -69,16 +69,19 @@ sm_js_code sm_jobstore_job_json(sm_jobstore *s, const char *id, char **json, sm_
 sm_js_code sm_jobstore_job_info(sm_jobstore *s, const char *id, sm_js_info *info,
                                 sm_js_error *e)
 {
+    sm_js_code rc;
     memset(info, 0, sizeof *info);
     if (!sm_util_is_id(id))
         return SM_JS_NOTFOUND;
-    return s->ops->job_info(s, id, info, e);
+    rc = s->ops->job_info(s, id, info, e);
+    snprintf(info->id, sizeof info->id, "%s", id);
+    return rc;
 }
 
-void sm_js_info_free(sm_js_info *info)
+void sm_jobstore_info_free(sm_jobstore *s, sm_js_info *info)
 {
-    sm_free(info->error_json);
-    info->error_json = NULL;
+    if (info)
+        s->ops->info_free(s, info);
 }
 
 sm_js_code sm_jobstore_remove(sm_jobstore *s, const char *id, int *http, sm_js_error *e)
@@ -88,32 +91,27 @@ sm_js_code sm_jobstore_remove(sm_jobstore *s, const char *id, int *http, sm_js_e
     return s->ops->remove(s, id, http, e);
 }
 
-sm_js_code sm_jobstore_events(sm_jobstore *s, const char *id, const char *last_event_id,
+sm_js_code sm_jobstore_events(sm_jobstore *s, const sm_js_info *info,
+                              const char *last_event_id, const sm_js_hooks *hooks,
+                              sm_js_stream **out, sm_js_error *e)
+{
+    *out = NULL;
+    return s->ops->events(s, info, last_event_id, hooks, out, e);
+}
+
+sm_js_code sm_jobstore_result(sm_jobstore *s, const sm_js_info *info, sm_tet_format f,
                               const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
     *out = NULL;
-    if (!sm_util_is_id(id))
-        return SM_JS_NOTFOUND;
-    return s->ops->events(s, id, last_event_id, hooks, out, e);
+    return s->ops->result(s, info, f, hooks, out, e);
 }
 
-sm_js_code sm_jobstore_result(sm_jobstore *s, const char *id, const sm_js_info *info,
-                              sm_tet_format f, const sm_js_hooks *hooks, sm_js_stream **out,
-                              sm_js_error *e)
+sm_js_code sm_jobstore_preview(sm_jobstore *s, const sm_js_info *info,
+                               const sm_preview_opts *o, const sm_js_hooks *hooks,
+                               sm_js_stream **out, sm_js_error *e)
 {
     *out = NULL;
-    if (!sm_util_is_id(id))
-        return SM_JS_NOTFOUND;
-    return s->ops->result(s, id, info, f, hooks, out, e);
-}
-
-sm_js_code sm_jobstore_preview(sm_jobstore *s, const char *id, const sm_preview_opts *o,
-                               const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
-{
-    *out = NULL;
-    if (!sm_util_is_id(id))
-        return SM_JS_NOTFOUND;
-    return s->ops->preview(s, id, o, hooks, out, e);
+    return s->ops->preview(s, info, o, hooks, out, e);
 }
 
 sm_js_code sm_jobstore_wait_start(sm_jobstore *s, const char *id, void (*resume)(void *arg),
@@ -128,10 +126,13 @@ void sm_jobstore_wait_arm(sm_js_wait *w)
     w->store->ops->wait_arm(w);
 }
 
-void sm_jobstore_wait_end(sm_js_wait *w, sm_js_error *e)
+sm_js_code sm_jobstore_wait_end(sm_js_wait *w, sm_js_info *info, sm_js_error *e)
 {
-    if (w)
-        w->store->ops->wait_end(w, e);
+    if (info)
+        memset(info, 0, sizeof *info);
+    if (!w)
+        return sm__js_fail(e, SM_PB_INTERNAL, "no job is waited for");
+    return w->store->ops->wait_end(w, info, e);
 }
 
 sm_js_code sm_jobstore_ready(sm_jobstore *s, char *json, size_t n, sm_js_error *e)

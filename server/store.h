@@ -41,12 +41,16 @@ typedef struct sm_js_error {
     char detail[512];
 } sm_js_error;
 
-/* What the HTTP side needs to know about a job to pick its answer. */
+/* What the HTTP side needs to know about a job to pick its answer, and the job itself for
+ * the streams: the in-process store pins it (a reference), so a job evicted meanwhile is
+ * still sent whole. sm_jobstore_info_free() releases both. */
 typedef struct sm_js_info {
+    char id[SM_ID_LEN + 1];
     sm_job_state state;
     sm_tet_format format;    /* the job's own format (its default download) */
     sm_problem error_kind;   /* failed or canceled */
     char *error_json;        /* failed or canceled: the stored problem (sm_free()), else NULL */
+    void *pin;               /* the store's hold on the job, or NULL */
 } sm_js_info;
 
 /* POST /shell, once the upload passed the checks. */
@@ -93,18 +97,18 @@ typedef struct sm_jobstore_ops {
                          sm_js_error *e);
     sm_js_code (*job_json)(sm_jobstore *s, const char *id, char **json, sm_js_error *e);
     sm_js_code (*job_info)(sm_jobstore *s, const char *id, sm_js_info *info, sm_js_error *e);
+    void (*info_free)(sm_jobstore *s, sm_js_info *info);
     sm_js_code (*remove)(sm_jobstore *s, const char *id, int *http, sm_js_error *e);
-    sm_js_code (*events)(sm_jobstore *s, const char *id, const char *last_event_id,
+    sm_js_code (*events)(sm_jobstore *s, const sm_js_info *info, const char *last_event_id,
                          const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e);
-    sm_js_code (*result)(sm_jobstore *s, const char *id, const sm_js_info *info,
-                         sm_tet_format f, const sm_js_hooks *hooks, sm_js_stream **out,
-                         sm_js_error *e);
-    sm_js_code (*preview)(sm_jobstore *s, const char *id, const sm_preview_opts *o,
+    sm_js_code (*result)(sm_jobstore *s, const sm_js_info *info, sm_tet_format f,
+                         const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e);
+    sm_js_code (*preview)(sm_jobstore *s, const sm_js_info *info, const sm_preview_opts *o,
                           const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e);
     sm_js_code (*wait_start)(sm_jobstore *s, const char *id, void (*resume)(void *arg),
                              void *arg, sm_js_wait **out, sm_js_error *e);
     void (*wait_arm)(sm_js_wait *w);
-    void (*wait_end)(sm_js_wait *w, sm_js_error *e);
+    sm_js_code (*wait_end)(sm_js_wait *w, sm_js_info *info, sm_js_error *e);
     sm_js_code (*ready)(sm_jobstore *s, char *json, size_t n, sm_js_error *e);
     void (*gauges)(sm_jobstore *s, sm_metrics_gauges *g);
     void (*tick)(sm_jobstore *s, double now);
@@ -152,38 +156,42 @@ sm_js_code sm_jobstore_submit(sm_jobstore *s, const sm_js_submit *sub, char id[S
                               sm_js_error *e);
 /* GET /jobs/{id}: the status JSON, malloc'ed (sm_free()). */
 sm_js_code sm_jobstore_job_json(sm_jobstore *s, const char *id, char **json, sm_js_error *e);
-/* State, format and error of a job; sm_js_info_free() afterwards (also after a failure). */
+/* State, format and error of a job; sm_jobstore_info_free() afterwards (also after a
+ * failure; NULL info is a no-op). */
 sm_js_code sm_jobstore_job_info(sm_jobstore *s, const char *id, sm_js_info *info,
                                 sm_js_error *e);
-void sm_js_info_free(sm_js_info *info);
+void sm_jobstore_info_free(sm_jobstore *s, sm_js_info *info);
 /* DELETE /jobs/{id} (logged, counted): *http = 200 (a queued job canceled), 202 (cancel of a
  * running job requested), 204 (a finished job deleted). */
 sm_js_code sm_jobstore_remove(sm_jobstore *s, const char *id, int *http, sm_js_error *e);
 
-/* Streams. *out is set only with OK; hooks->finalize is then called once, after release.
+/* Streams of the job info describes (from sm_jobstore_job_info or _wait_end, still held).
+ * *out is set only with OK; hooks->finalize is then called once, after release.
  * events: the job's SSE frames after the one named by last_event_id (a Last-Event-ID header
  * value, or NULL: from the first), live until the job ends or the store closes, with
  * ": heartbeat" comments every --heartbeat seconds while nothing else is sent.
- * result: the mesh of a succeeded job (info from sm_jobstore_job_info) in format f;
- * NOT_STORED when the store does not keep it in f.
+ * result: the mesh of a succeeded job in format f; NOT_STORED when the store does not keep
+ * it in f.
  * preview: the cut view PNG of a succeeded job, rendered at most --workers at once;
  * NOT_STORED when the store keeps no shell to render. */
-sm_js_code sm_jobstore_events(sm_jobstore *s, const char *id, const char *last_event_id,
+sm_js_code sm_jobstore_events(sm_jobstore *s, const sm_js_info *info,
+                              const char *last_event_id, const sm_js_hooks *hooks,
+                              sm_js_stream **out, sm_js_error *e);
+sm_js_code sm_jobstore_result(sm_jobstore *s, const sm_js_info *info, sm_tet_format f,
                               const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e);
-sm_js_code sm_jobstore_result(sm_jobstore *s, const char *id, const sm_js_info *info,
-                              sm_tet_format f, const sm_js_hooks *hooks, sm_js_stream **out,
-                              sm_js_error *e);
-sm_js_code sm_jobstore_preview(sm_jobstore *s, const char *id, const sm_preview_opts *o,
-                               const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e);
+sm_js_code sm_jobstore_preview(sm_jobstore *s, const sm_js_info *info,
+                               const sm_preview_opts *o, const sm_js_hooks *hooks,
+                               sm_js_stream **out, sm_js_error *e);
 
 /* POST ?wait=true: start watching job id (see sm_js_wait), arm once the connection is
- * suspended, end (always, once resumed or when the request goes away; NULL is a no-op).
- * end fills e with the answer for a job that is still not final (the server shut down, the
- * store became unreachable). */
+ * suspended, end (always: once resumed, or when the request goes away; NULL w is a no-op).
+ * end with info (NULL: only end) gives what sm_jobstore_job_info would, for the job the
+ * wait held (free it likewise); with OK and a job still not final, e holds the answer (the
+ * server shut down, the store became unreachable). */
 sm_js_code sm_jobstore_wait_start(sm_jobstore *s, const char *id, void (*resume)(void *arg),
                                   void *arg, sm_js_wait **out, sm_js_error *e);
 void sm_jobstore_wait_arm(sm_js_wait *w);
-void sm_jobstore_wait_end(sm_js_wait *w, sm_js_error *e);
+sm_js_code sm_jobstore_wait_end(sm_js_wait *w, sm_js_info *info, sm_js_error *e);
 
 /* GET /readyz: the body of a 200 answer (NUL-terminated in json[n]), or why not ready. */
 sm_js_code sm_jobstore_ready(sm_jobstore *s, char *json, size_t n, sm_js_error *e);

@@ -86,16 +86,12 @@ static sm_js_code l_job_json(sm_jobstore *js, const char *id, char **json, sm_js
     return *json ? SM_JS_OK : out_of_memory(e);
 }
 
-static sm_js_code l_job_info(sm_jobstore *js, const char *id, sm_js_info *info,
-                             sm_js_error *e)
+/* Fills info from job, whose reference info takes (as its pin). */
+static void fill_info(local *l, sm_job *job, sm_js_info *info)
 {
-    local *l = (local *)js;
-    sm_job *job = sm_store_get(&l->store, id);
     size_t n;
-    (void)e;
-    if (!job)
-        return SM_JS_NOTFOUND;
     sm_store_lock(&l->store);
+    snprintf(info->id, sizeof info->id, "%s", job->id);
     info->state = job->state;
     info->format = job->format;
     info->error_kind = job->error_kind;
@@ -105,8 +101,36 @@ static sm_js_code l_job_info(sm_jobstore *js, const char *id, sm_js_info *info,
     if (info->error_json)
         memcpy(info->error_json, job->error_json, n);
     sm_store_unlock(&l->store);
-    sm_job_unref(&l->store, job);
+    info->pin = job;
+}
+
+static sm_js_code l_job_info(sm_jobstore *js, const char *id, sm_js_info *info,
+                             sm_js_error *e)
+{
+    local *l = (local *)js;
+    sm_job *job = sm_store_get(&l->store, id);
+    (void)e;
+    if (!job)
+        return SM_JS_NOTFOUND;
+    fill_info(l, job, info);
     return SM_JS_OK;
+}
+
+static void l_info_free(sm_jobstore *js, sm_js_info *info)
+{
+    local *l = (local *)js;
+    sm_free(info->error_json);
+    info->error_json = NULL;
+    sm_job_unref(&l->store, info->pin);
+    info->pin = NULL;
+}
+
+/* The job info pins, with a reference of its own. */
+static sm_job *pinned(local *l, const sm_js_info *info)
+{
+    sm_job *job = info->pin;
+    sm_job_ref(&l->store, job);
+    return job;
 }
 
 static sm_js_code l_remove(sm_jobstore *js, const char *id, int *http, sm_js_error *e)
@@ -197,15 +221,12 @@ static void sse_release(sm_js_stream *st)
     hooks.finalize(hooks.ud, sent, SM_OK, "");
 }
 
-static sm_js_code l_events(sm_jobstore *js, const char *id, const char *last_event_id,
+static sm_js_code l_events(sm_jobstore *js, const sm_js_info *info, const char *last_event_id,
                            const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
     local *l = (local *)js;
-    sm_job *job = sm_store_get(&l->store, id);
-    local_sse *ev;
-    if (!job)
-        return SM_JS_NOTFOUND;
-    ev = sm_calloc_array(1, sizeof *ev);
+    sm_job *job = pinned(l, info);
+    local_sse *ev = sm_calloc_array(1, sizeof *ev);
     if (!ev) {
         sm_job_unref(&l->store, job);
         return out_of_memory(e);
@@ -251,19 +272,16 @@ static void dl_done(void *ctx)
 }
 
 /* The job (succeeded, as the caller checked) with its meshes, in a new download context. */
-static sm_js_code dl_open(local *l, const char *id, int need_tets, local_dl **out,
+static sm_js_code dl_open(local *l, const sm_js_info *info, int need_tets, local_dl **out,
                           sm_js_error *e)
 {
-    sm_job *job = sm_store_get(&l->store, id);
-    const sm_result *r;
+    sm_job *job = pinned(l, info);
+    const sm_result *r = job->result;
     local_dl *c;
     *out = NULL;
-    if (!job)
-        return SM_JS_NOTFOUND;
-    r = job->result;
     if (!r || (need_tets ? !r->tets : (!r->surface && !r->tets))) {
         sm_job_unref(&l->store, job);
-        return sm__js_fail(e, SM_PB_INTERNAL, "job %s succeeded without a mesh", id);
+        return sm__js_fail(e, SM_PB_INTERNAL, "job %s succeeded without a mesh", job->id);
     }
     c = sm_calloc_array(1, sizeof *c);
     if (!c) {
@@ -301,24 +319,23 @@ static sm_js_code dl_start(local_dl *c, const char *what, sm_rstream_produce_fn 
     return SM_JS_OK;
 }
 
-static sm_js_code l_result(sm_jobstore *js, const char *id, const sm_js_info *info,
-                           sm_tet_format f, const sm_js_hooks *hooks, sm_js_stream **out,
-                           sm_js_error *e)
+/* Any format: each download writes the mesh anew. */
+static sm_js_code l_result(sm_jobstore *js, const sm_js_info *info, sm_tet_format f,
+                           const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
     local_dl *c;
-    sm_js_code rc = dl_open((local *)js, id, 1, &c, e);
-    (void)info;   /* any format: each download writes the mesh anew */
+    sm_js_code rc = dl_open((local *)js, info, 1, &c, e);
     if (rc != SM_JS_OK)
         return rc;
     return dl_start(c, "result", NULL, f, hooks, out, e);
 }
 
-static sm_js_code l_preview(sm_jobstore *js, const char *id, const sm_preview_opts *o,
+static sm_js_code l_preview(sm_jobstore *js, const sm_js_info *info, const sm_preview_opts *o,
                             const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
     local *l = (local *)js;
     local_dl *c;
-    sm_js_code rc = dl_open(l, id, 0, &c, e);
+    sm_js_code rc = dl_open(l, info, 0, &c, e);
     if (rc != SM_JS_OK)
         return rc;
     c->pv.surface = c->job->result->surface;
@@ -390,13 +407,18 @@ static void l_wait_arm(sm_js_wait *w)
     wait_check((local_wait *)w);
 }
 
-static void l_wait_end(sm_js_wait *w, sm_js_error *e)
+/* The job held all along: answered even if it was evicted since it finished. */
+static sm_js_code l_wait_end(sm_js_wait *w, sm_js_info *info, sm_js_error *e)
 {
     local_wait *lw = (local_wait *)w;
     sm__js_fail(e, SM_PB_DRAINING, "the server shut down before job %s finished", lw->job->id);
     sm_store_unwatch(&lw->l->store, &lw->w);
-    sm_job_unref(&lw->l->store, lw->job);
+    if (info)
+        fill_info(lw->l, lw->job, info);   /* the wait's reference goes to info */
+    else
+        sm_job_unref(&lw->l->store, lw->job);
     sm_free(lw);
+    return SM_JS_OK;
 }
 
 /* ---- /readyz, /metrics, life cycle ---------------------------------------------------------- */
@@ -463,9 +485,10 @@ static void l_destroy(sm_jobstore *js)
 }
 
 static const sm_jobstore_ops local_ops = {
-    l_admit,      l_submit,    l_job_json, l_job_info,   l_remove,   l_events, l_result,
-    l_preview,    l_wait_start, l_wait_arm, l_wait_end,  l_ready,    l_gauges, l_tick,
-    l_drain,      l_wait_idle, l_stop_running, l_close,  l_destroy
+    l_admit,     l_submit,   l_job_json, l_job_info,     l_info_free, l_remove,
+    l_events,    l_result,   l_preview,  l_wait_start,   l_wait_arm,  l_wait_end,
+    l_ready,     l_gauges,   l_tick,     l_drain,        l_wait_idle, l_stop_running,
+    l_close,     l_destroy
 };
 
 sm_status sm__jobstore_local_create(const sm_config *cfg, sm_metrics *m, int threads,

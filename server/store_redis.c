@@ -87,6 +87,13 @@ static sm_js_code r_job_info(sm_jobstore *js, const char *id, sm_js_info *info,
     return answer(r, sm_redis_job_info(r->b, id, info), e);
 }
 
+static void r_info_free(sm_jobstore *js, sm_js_info *info)
+{
+    (void)js;
+    sm_free(info->error_json);
+    info->error_json = NULL;
+}
+
 static sm_js_code r_remove(sm_jobstore *js, const char *id, int *http, sm_js_error *e)
 {
     shared *r = (shared *)js;
@@ -114,7 +121,7 @@ static sm_js_code started(sm__js_rs *w, sm_status st, const char *what, sm_js_st
     return SM_JS_OK;
 }
 
-static sm_js_code r_events(sm_jobstore *js, const char *id, const char *last_event_id,
+static sm_js_code r_events(sm_jobstore *js, const sm_js_info *info, const char *last_event_id,
                            const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
     shared *r = (shared *)js;
@@ -122,15 +129,14 @@ static sm_js_code r_events(sm_jobstore *js, const char *id, const char *last_eve
     sm__js_rs *w = sm__js_rs_new(hooks, NULL, NULL, NULL, &rh);
     if (!w)
         return sm__js_fail(e, SM_PB_INTERNAL, "out of memory");
-    return started(w, sm_redis_events_start(r->b, id,
+    return started(w, sm_redis_events_start(r->b, info->id,
                                             sm_evlog_resume_index(last_event_id, (size_t)-1),
                                             &rh, &w->rs),
                    "event stream", out, e);
 }
 
-static sm_js_code r_result(sm_jobstore *js, const char *id, const sm_js_info *info,
-                           sm_tet_format f, const sm_js_hooks *hooks, sm_js_stream **out,
-                           sm_js_error *e)
+static sm_js_code r_result(sm_jobstore *js, const sm_js_info *info, sm_tet_format f,
+                           const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
     shared *r = (shared *)js;
     sm_rstream_hooks rh;
@@ -138,15 +144,15 @@ static sm_js_code r_result(sm_jobstore *js, const char *id, const sm_js_info *in
     if (f != info->format)
         return sm__js_fail(e, SM_PB_NOT_STORED, "the shared result store keeps job %s's mesh "
                            "in the format it was submitted with (%s), not %s; submit with "
-                           "format=%s", id, sm__tet_format_name(info->format),
+                           "format=%s", info->id, sm__tet_format_name(info->format),
                            sm__tet_format_name(f), sm__tet_format_name(f));
     w = sm__js_rs_new(hooks, NULL, NULL, NULL, &rh);
     if (!w)
         return sm__js_fail(e, SM_PB_INTERNAL, "out of memory");
-    return started(w, sm_redis_result_start(r->b, id, &rh, &w->rs), "result", out, e);
+    return started(w, sm_redis_result_start(r->b, info->id, &rh, &w->rs), "result", out, e);
 }
 
-static sm_js_code r_preview(sm_jobstore *js, const char *id, const sm_preview_opts *o,
+static sm_js_code r_preview(sm_jobstore *js, const sm_js_info *info, const sm_preview_opts *o,
                             const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
     (void)js;
@@ -155,7 +161,7 @@ static sm_js_code r_preview(sm_jobstore *js, const char *id, const sm_preview_op
     (void)out;
     return sm__js_fail(e, SM_PB_NOT_STORED, "cut views are rendered from the in-memory shell, "
                        "which the shared result store (--queue-url) does not keep: it holds "
-                       "the written mesh only; download /jobs/%s/result instead", id);
+                       "the written mesh only; download /jobs/%s/result instead", info->id);
 }
 
 /* ---- POST ?wait=true: a thread watching the job in Redis -------------------------------------- */
@@ -190,18 +196,24 @@ static void r_wait_arm(sm_js_wait *w)
 }
 
 /* The watcher ends at a final state, at shutdown, or when Redis stayed away. */
-static void r_wait_end(sm_js_wait *w, sm_js_error *e)
+static sm_js_code r_wait_end(sm_js_wait *w, sm_js_info *info, sm_js_error *e)
 {
     shared_wait *sw = (shared_wait *)w;
     shared *r = (shared *)w->store;
+    sm_js_code rc = SM_JS_OK;
     sm_redis_wait_end(sw->rw);
-    if (atomic_load(&r->draining))
+    if (info) {
+        rc = r_job_info(w->store, sw->id, info, e);
+        snprintf(info->id, sizeof info->id, "%s", sw->id);
+    }
+    if (rc == SM_JS_OK && atomic_load(&r->draining))
         sm__js_fail(e, SM_PB_DRAINING, "the server shut down before job %s finished (the job "
                     "goes on in the shared queue: GET /jobs/%s on another node)", sw->id,
                     sw->id);
-    else
+    else if (rc == SM_JS_OK)
         down(r, e);
     sm_free(sw);
+    return rc;
 }
 
 /* ---- /readyz, /metrics, life cycle ---------------------------------------------------------- */
@@ -270,9 +282,10 @@ static void r_destroy(sm_jobstore *js)
 }
 
 static const sm_jobstore_ops shared_ops = {
-    r_admit,      r_submit,    r_job_json, r_job_info,   r_remove,   r_events, r_result,
-    r_preview,    r_wait_start, r_wait_arm, r_wait_end,  r_ready,    r_gauges, r_tick,
-    r_drain,      r_wait_idle, r_stop_running, r_close,  r_destroy
+    r_admit,     r_submit,   r_job_json, r_job_info,     r_info_free, r_remove,
+    r_events,    r_result,   r_preview,  r_wait_start,   r_wait_arm,  r_wait_end,
+    r_ready,     r_gauges,   r_tick,     r_drain,        r_wait_idle, r_stop_running,
+    r_close,     r_destroy
 };
 
 sm_status sm__jobstore_redis_create(const sm_config *cfg, sm_metrics *m, int threads,
