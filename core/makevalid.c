@@ -4,8 +4,12 @@
  *   shrink: vertices of offending elements are shortened (x 0.9) until the shell validates;
  *   grow:   every shortened vertex then tries the midpoint between its last valid length
  *           and the shortest length known to fail; the tried vertices flagged by a failing
- *           check (or, if none is, within SM__MV_RINGS rings of a flagged vertex) revert and
- *           the shell is checked again, until it validates; successes stay.
+ *           check (or the tried vertices it was welded with in the last valid shell, or
+ *           those within SM__MV_RINGS rings of a flagged vertex, or near a flagged point in
+ *           space) revert and the shell is checked again, until it validates; successes stay.
+ *           A valid step whose tried vertices made new tets below grow_min_deg degrees
+ *           reverts those vertices the same way (SM__MV_QTAIL times per step, then the
+ *           slivers stay).
  * Every round after the first re-checks only what changed (sm_validator, on a view of the
  * shell whose points are labels and whose tets are prism slots, stable from round to round),
  * so a round costs about what its moved vertices touch, plus one rebuild of the shell.
@@ -40,6 +44,9 @@
                                   a quarter fewer rounds than at 0.1 % for at most 0.5
                                   points of fill (2 % cost the tube 1.2 points) */
 #define SM__MV_RINGS 2         /* rings searched for a tried vertex behind a failure */
+#define SM__MV_QTAIL 2        /* sliver checks of one growth step; after them slivers pass */
+#define SM__MV_TAIL 8         /* failed checks of one growth step before reverts widen */
+#define SM__MV_NEAR_MAX 256   /* flagged points searched for tried points near them */
 #define SM__MV_MAX_ROUNDS 160 /* hard bound on build/validate rounds */
 
 /* 1 if the validator found nothing: the shell is valid. */
@@ -535,6 +542,96 @@ out:
     return st;
 }
 
+/* The smallest dihedral angle of the tets around each vertex's inner points (q[v], 180 if
+ * none); only vertices with only[v] set when only is not NULL (the others get 180). */
+static sm_status sm__vertex_quality(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+                                    const uint32_t *lp, const unsigned char *only, double *q)
+{
+    const size_t nv = m->nv, nl = ((size_t)o->layers + 1) * nv;
+    uint32_t *pv = sm_malloc_array(tm->np ? tm->np : 1, sizeof(uint32_t));
+    if (!pv)
+        return SM_ENOMEM;
+    for (size_t v = 0; v < nv; v++)
+        q[v] = 180.0;
+    for (size_t p = 0; p < tm->np; p++)
+        pv[p] = UINT32_MAX;
+    for (size_t l = nv; l < nl; l++)
+        if (lp[l] != UINT32_MAX && lp[l] < tm->np && (!only || only[l % nv]))
+            pv[lp[l]] = (uint32_t)(l % nv);
+    for (size_t t = 0; t < tm->ntet; t++) {
+        const uint32_t *tv = tm->tet + 4 * t;
+        double d;
+        int any = 0;
+        for (int k = 0; k < 4; k++)
+            any |= pv[tv[k]] != UINT32_MAX;
+        if (!any)
+            continue;
+        d = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
+        for (int k = 0; k < 4; k++)
+            if (pv[tv[k]] != UINT32_MAX && d < q[pv[tv[k]]])
+                q[pv[tv[k]]] = d;
+    }
+    sm_free(pv);
+    return SM_OK;
+}
+
+/* After a valid growth step: flag[v] = 1 (flag cleared first) for the tried vertices whose
+ * worst tet is below min_deg and worse than in the last valid shell (qbest: a sliver that
+ * was there before is no reason to revert); *n = how many. qnow: nv scratch. */
+static sm_status sm__grow_slivers(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+                                  const uint32_t *lp, const unsigned char *tried,
+                                  const double *qbest, double min_deg, double *qnow,
+                                  unsigned char *flag, int *n)
+{
+    sm_status st = sm__vertex_quality(m, o, tm, lp, tried, qnow);
+    *n = 0;
+    if (st != SM_OK)
+        return st;
+    memset(flag, 0, m->nv);
+    for (size_t v = 0; v < m->nv; v++)
+        if (tried[v] && qnow[v] < min_deg && qnow[v] < qbest[v]) {
+            flag[v] = 1;
+            (*n)++;
+        }
+    return SM_OK;
+}
+
+/* The inner labels of every point of a shell (CSR over points: labels of point q are
+ * lab[off[q] .. off[q + 1])), from its label -> point map lp; the arrays grow as needed
+ * (*cap: points the offsets have room for). */
+static sm_status sm__weld_groups(const uint32_t *lp, size_t nl, size_t nv, size_t np,
+                                 size_t **off, uint32_t **lab, size_t *cap)
+{
+    size_t *o;
+    if (np + 1 > *cap) {
+        size_t *no = sm_realloc_array(*off, np + 1, sizeof(size_t));
+        uint32_t *nlb;
+        if (!no)
+            return SM_ENOMEM;
+        *off = no;
+        nlb = sm_realloc_array(*lab, nl, sizeof(uint32_t));
+        if (!nlb)
+            return SM_ENOMEM;
+        *lab = nlb;
+        *cap = np + 1;
+    }
+    o = *off;
+    memset(o, 0, (np + 1) * sizeof(size_t));
+    for (size_t l = nv; l < nl; l++)
+        if (lp[l] != UINT32_MAX && lp[l] < np)
+            o[lp[l] + 1]++;
+    for (size_t q = 0; q < np; q++)
+        o[q + 1] += o[q];
+    for (size_t l = nv; l < nl; l++)
+        if (lp[l] != UINT32_MAX && lp[l] < np)
+            (*lab)[o[lp[l]]++] = (uint32_t)l;
+    for (size_t q = np; q > 0; q--)
+        o[q] = o[q - 1];
+    o[0] = 0;
+    return SM_OK;
+}
+
 sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
                                int repair, const sm_progress *p, sm_tetmesh **out,
                                sm_shell_stats *sst, sm_makevalid_stats *vst, sm_report *r)
@@ -552,8 +649,12 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     sm_validate_result vr;
     size_t pairs[2 * SM_DIAG_MAX_OVERLAPS];
     int have_good = 0, grow_steps = 0, shrink_rounds = 0;
+    int sub_rounds = 0, q_rounds = 0; /* failed and sliver checks of this growth step */
     sm_validator *val = NULL;
     sm__slots S;
+    size_t *wgoff = NULL, wgcap = 0;
+    double *qbest = NULL, *qnow = NULL;
+    uint32_t *wglab = NULL;
 
     *out = NULL;
     memset(vst, 0, sizeof *vst);
@@ -571,10 +672,13 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     fail = sm_malloc_array(nv, sizeof(double));
     thin = sm_malloc_array(nv ? nv : 1, sizeof(double));
     pinned = sm_malloc_array(nv ? nv : 1, 1);
+    qbest = sm_malloc_array(nv ? nv : 1, sizeof(double));
+    qnow = sm_malloc_array(nv ? nv : 1, sizeof(double));
     scratch = sm_malloc_array(nv, 1);
     voff = sm_calloc_array(nv + 1, sizeof(size_t));
     vadj = sm_malloc_array(m->nt, 6 * sizeof(uint32_t));
-    if (!label_point || !best_lp || !vbad || !ever || !tried || !len0 || !good || !fail || !S.p || !thin ||
+    if (!label_point || !best_lp || !qbest || !qnow || !vbad || !ever || !tried || !len0 ||
+        !good || !fail || !S.p || !thin ||
         !pinned ||
         !S.lab_of || !bad || !scratch || !voff || !vadj || sm_validator_create(&val) != SM_OK) {
         st = SM_ENOMEM;
@@ -612,7 +716,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         fail[v] = INFINITY;
     for (int round = 0; round < SM__MV_MAX_ROUNDS; round++) {
         sm_shell_stats tmp;
-        int valid, any_untried = 0;
+        int valid, any_untried = 0, qfail;
         memset(&tmp, 0, sizeof tmp);
         sm_tetmesh_destroy(tm);
         tm = NULL;
@@ -680,6 +784,20 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             goto done;
         }
         sm_progress_update(p, "validate", fmin(1.0, (double)(round + 1) / (SM__MV_SHRINK + SM__MV_GROW)));
+        qfail = 0;
+        if (valid && have_good && o->grow_min_deg > 0 && q_rounds < SM__MV_QTAIL) {
+            /* growth must not make slivers: a tried vertex with a moved point in a tet
+             * whose smallest dihedral angle is below grow_min_deg fails like an invalid
+             * one (it reverts below and the shell is checked again) */
+            st = sm__grow_slivers(m, o, tm, label_point, tried, qbest, o->grow_min_deg, qnow,
+                                  vbad, &qfail);
+            if (st != SM_OK)
+                goto done;
+            if (qfail) {
+                q_rounds++;
+                valid = 0;
+            }
+        }
         if (valid) {
             /* the current lengths are valid: keep the shell, then try to grow back */
             memcpy(good, e->len, nv * sizeof(double));
@@ -688,28 +806,50 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             best = tm;
             tm = NULL;
             memcpy(best_lp, label_point, nl * sizeof(uint32_t));
+            st = sm__weld_groups(best_lp, nl, nv, best->np, &wgoff, &wglab, &wgcap);
+            if (st == SM_OK && o->grow_min_deg > 0)
+                st = sm__vertex_quality(m, o, best, best_lp, NULL, qbest);
+            if (st != SM_OK)
+                goto done;
             if (grow_steps >= SM__MV_GROW)
                 break;
             grow_steps++;
+            sub_rounds = q_rounds = 0;
             if (!sm__grow_step(nv, e->len, fail, len0, o->grow_tol, tried))
                 break;
             continue;
         }
-        /* offending vertices: any inner label of theirs maps to a flagged point */
-        memset(vbad, 0, nv);
-        for (size_t l = 1; l <= (size_t)o->layers; l++)
-            for (size_t v = 0; v < nv; v++) {
-                uint32_t pt = label_point[l * nv + v];
-                if (pt != UINT32_MAX && bad[S.lab_of[pt]] && e->len[v] > 0)
-                    vbad[v] = 1;
-            }
+        /* offending vertices: any inner label of theirs maps to a flagged point (or, after
+         * a valid growth step, the tried vertices that made slivers: vbad is set) */
+        if (!qfail) {
+            memset(vbad, 0, nv);
+            for (size_t l = 1; l <= (size_t)o->layers; l++)
+                for (size_t v = 0; v < nv; v++) {
+                    uint32_t pt = label_point[l * nv + v];
+                    if (pt != UINT32_MAX && bad[S.lab_of[pt]] && e->len[v] > 0)
+                        vbad[v] = 1;
+                }
+        }
         if (have_good) {
             /* a growth step failed. Every failing element has moved (the last shell was
              * valid), and all its points are flagged: flagged tried vertices revert to their
              * last valid length and remember the failing one, the other tried vertices stay
              * grown and the shell is checked again (only the reverted region changes). If no
              * tried vertex is flagged, every tried vertex reverts (the last valid shell). */
-            int any_tried_bad = 0;
+            int any_tried_bad = qfail; /* the sliver vertices are tried ones */
+            /* a flagged point that was welded in the last valid shell: the vertices it was
+             * welded with are behind the failure too (a tried vertex that moved out of a
+             * weld leaves its partner's point where it is: across a thin wall that partner
+             * is far away on the surface, out of reach of the rings below) */
+            for (size_t l = nv; l < nl && !qfail; l++) {
+                uint32_t pt = label_point[l], q;
+                if (pt == UINT32_MAX || !bad[S.lab_of[pt]] || (q = best_lp[l]) == UINT32_MAX ||
+                    q < nv)
+                    continue;
+                for (size_t j = wgoff[q]; j < wgoff[q + 1]; j++)
+                    if (tried[wglab[j] % nv])
+                        vbad[wglab[j] % nv] = 1;
+            }
             for (int ring = 0; ring <= SM__MV_RINGS && !any_tried_bad; ring++) {
                 /* a failing element can also be one that a weld change gave other points
                  * (a tried point moved away from or onto it): look one ring further */
@@ -719,7 +859,42 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                     if (vbad[v] && tried[v])
                         any_tried_bad = 1;
             }
+            if (!any_tried_bad && o->weld_tol > 0) {
+                /* welds are spatial (a chain of them can pass a change on): tried vertices
+                 * with an inner point within 4 weld distances of a flagged point may have
+                 * taken or left its weld */
+                const double R = 4.0 * o->weld_tol, R2 = R * R;
+                uint32_t near[SM__MV_NEAR_MAX];
+                size_t nflag = 0;
+                for (size_t q = nv; q < tm->np && nflag <= SM__MV_NEAR_MAX; q++)
+                    if (S.lab_of[q] != UINT32_MAX && bad[S.lab_of[q]]) {
+                        if (nflag < SM__MV_NEAR_MAX)
+                            near[nflag] = (uint32_t)q;
+                        nflag++;
+                    }
+                if (nflag <= SM__MV_NEAR_MAX)
+                    for (size_t l = nv; l < nl; l++) {
+                        uint32_t pt = label_point[l];
+                        const double *x;
+                        if (!tried[l % nv] || pt == UINT32_MAX || pt < nv)
+                            continue;
+                        x = tm->p + 3 * (size_t)pt;
+                        for (size_t i = 0; i < nflag; i++) {
+                            const double *y = tm->p + 3 * (size_t)near[i];
+                            if ((x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]) +
+                                    (x[2] - y[2]) * (x[2] - y[2]) <= R2) {
+                                vbad[l % nv] = 1;
+                                any_tried_bad = 1;
+                                break;
+                            }
+                        }
+                    }
+            }
             any_untried = !any_tried_bad;
+            if (any_tried_bad && ++sub_rounds > SM__MV_TAIL)
+                /* a long tail (each revert exposing one more failure next to it): the
+                 * flagged vertices' tried neighbours revert too */
+                sm__dilate(nv, voff, vadj, vbad, scratch);
             for (size_t v = 0; v < nv; v++) {
                 if (!tried[v])
                     continue;
@@ -735,6 +910,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 if (grow_steps >= SM__MV_GROW)
                     break;
                 grow_steps++;
+                sub_rounds = q_rounds = 0;
                 if (!sm__grow_step(nv, e->len, fail, len0, o->grow_tol, tried))
                     break;
             }
@@ -850,6 +1026,10 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     *out = tm;
     tm = NULL;
 done:
+    sm_free(qbest);
+    sm_free(qnow);
+    sm_free(wgoff);
+    sm_free(wglab);
     sm_validator_destroy(val);
     sm_free(S.p);
     sm_free(S.tet);

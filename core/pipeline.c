@@ -642,6 +642,12 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
      * half a cell): 10-25 % fewer repair rounds on the larger meshes, fill within 0.4
      * points on 10 meshes x 5 methods (a quarter cell cost the tube 0.8) */
     sho.grow_tol = 0.1 * h;
+    /* layers auto (the quality mode): growth back may not make new tets below 1 degree.
+     * Auto on 10 meshes: below 1 degree lower on every one (bunny 0.12 -> 0.04 %, box 5.5 ->
+     * 0.9 %), fill -0.4 .. +1.6 points. At one layer it halves the share on the small meshes
+     * (bunny 4.5 -> 1.7 %) but costs the bunny subdivided to 59k triangles 30-70 % more shell
+     * time (7.7 -> 6.6-6.8 % there): off (docs/RESULTS.md) */
+    sho.grow_min_deg = p->layers == 0 ? 1.0 : 0.0;
     len_method = sm_malloc_array(ex->nv, sizeof(double));
     if (!len_method) {
         st = SM_ENOMEM;

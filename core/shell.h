@@ -27,6 +27,9 @@ typedef struct sm_shell_opts {
     double grow_tol;       /* sm_shell_build_valid: a shortened extrusion stops growing back
                               within this length of its failing one (besides 1 % of it);
                               0 = only the 1 % */
+    double grow_min_deg;   /* sm_shell_build_valid: a growth step may not make a tet whose
+                              smallest dihedral angle is below this (degrees; the vertices
+                              that would revert, as if invalid); 0 = any valid tet */
 } sm_shell_opts;
 
 typedef struct sm_shell_stats {

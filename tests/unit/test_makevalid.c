@@ -159,7 +159,8 @@ static size_t check_invariant(const sm_mesh *s, const sm_tetmesh *tm)
 }
 
 /* Random extrusions: directions anywhere from the inward normal to fully random (some
- * outward), lengths up to half the diagonal, a few zero; layers 1 and 3; welding on. */
+ * outward), lengths up to half the diagonal, a few zero; layers 1 and 3; welding on; the
+ * growth's sliver gate on in two trials of three. */
 static void random_extrusions(const char *name, int trials)
 {
     sm_mesh *s = load(name);
@@ -170,7 +171,8 @@ static void random_extrusions(const char *name, int trials)
         sm_extrusion *e = NULL;
         sm_tetmesh *tm = NULL;
         sm_makevalid_stats vs;
-        sm_shell_opts o = {trial % 2 ? 3 : 1, SM_SPACING_UNIFORM, 1.0, 0.01 * dg, NULL, NULL, 0.0, NULL, 0, 0.0};
+        sm_shell_opts o = {trial % 2 ? 3 : 1, SM_SPACING_UNIFORM, 1.0, 0.01 * dg, NULL, NULL, 0.0,
+                           NULL, 0, 0.0, trial % 3 ? 1.0 : 0.0};
         double wild = (double)trial / (trials > 1 ? trials - 1 : 1); /* 0 .. 1 */
         REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
         for (size_t v = 0; v < s->nv; v++) {
@@ -208,7 +210,7 @@ static void test_near_touching_sheets(void)
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
     double *n;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
     for (size_t v = 0; v < s->nv; v++)
         s->v[3 * v + 2] *= 0.01;
     n = sm_malloc_array(s->nv, 3 * sizeof(double));
@@ -240,7 +242,7 @@ static void test_needle_cone(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0};
+    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
     size_t nv = (size_t)nseg + 2, nt = 2 * (size_t)nseg;
     REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
     s->v[0] = 0; s->v[1] = 0; s->v[2] = 1;      /* apex */
@@ -280,7 +282,7 @@ static void test_zero_lengths_lifted(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t v = 0; v < s->nv; v++) {
         for (int k = 0; k < 3; k++)
@@ -303,7 +305,7 @@ static void test_prism_order_keeps_triangle(void)
     sm_mesh *s = load("sphere.obj");
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t v = 0; v < s->nv; v++) {
         for (int k = 0; k < 3; k++)
@@ -371,7 +373,7 @@ static void test_empty_cone_rim(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
     double *n;
     REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
     /* vertex 0: top pole, 1: bottom pole; ring i (1..nr-1) of the top, then the rim (shared),
@@ -548,6 +550,52 @@ static void test_cap_slivers(void)
     sm_mesh_destroy(s);
 }
 
+/* Growth back must not make slivers (grow_min_deg): the bunny along its inward normals at a
+ * fifth of its diagonal (the traces cross: shrink, then growth), with the gate off and at 1
+ * degree. Both valid; with the gate fewer tets below 1 degree than without. */
+static size_t below_deg(const sm_tetmesh *tm, double deg)
+{
+    size_t n = 0;
+    for (size_t t = 0; t < tm->ntet; t++) {
+        const uint32_t *tv = tm->tet + 4 * t;
+        n += sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                 tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]) < deg;
+    }
+    return n;
+}
+
+static void test_growth_sliver_gate(void)
+{
+    sm_mesh *s = load("bunny.obj");
+    double dg = diag_of(s), *n = sm_malloc_array(s->nv, 3 * sizeof(double));
+    size_t slivers[2];
+    REQUIRE(n);
+    inward_normals(s, n);
+    for (int gate = 0; gate < 2; gate++) {
+        sm_extrusion *e = NULL;
+        sm_tetmesh *tm = NULL;
+        sm_makevalid_stats vs;
+        sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.005 * dg, NULL, NULL, 0.0, NULL, 0,
+                           0.0, gate ? 1.0 : 0.0};
+        REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
+        memcpy(e->dir, n, 3 * s->nv * sizeof(double));
+        for (size_t v = 0; v < s->nv; v++)
+            e->len[v] = 0.2 * dg;
+        REQUIRE(sm_shell_build_valid(s, e, &o, 1, NULL, &tm, NULL, &vs, NULL) == SM_OK);
+        CHECK_EQ(vs.valid, 1);
+        CHECK(vs.shortened_vertices > 0);
+        CHECK_EQ(check_invariant(s, tm), 0);
+        slivers[gate] = below_deg(tm, 1.0);
+        sm_tetmesh_destroy(tm);
+        sm_extrusion_destroy(e);
+    }
+    CHECK(slivers[1] < slivers[0]);
+    if (!(slivers[1] < slivers[0]))
+        fprintf(stderr, "  tets below 1 degree: gate off %zu, on %zu\n", slivers[0], slivers[1]);
+    sm_free(n);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
@@ -556,4 +604,5 @@ TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"self_intersecting_fails", test_self_intersecting_fails},
           {"converging_welds", test_converging_welds}, {"layers_auto", test_layers_auto},
           {"layers_auto_welded", test_layers_auto_welded},
-          {"empty_cone_rim", test_empty_cone_rim}, {"cap_slivers", test_cap_slivers})
+          {"empty_cone_rim", test_empty_cone_rim}, {"cap_slivers", test_cap_slivers},
+          {"growth_sliver_gate", test_growth_sliver_gate})
