@@ -117,7 +117,11 @@ int main(int argc, char **argv)
     sm_http_drain(http);
     sm_jobstore_drain(js);
     t = sm_util_mono() + cfg.drain_timeout;
-    while (!sm_jobstore_wait_idle(js, 1.0)) {
+    for (;;) {
+        /* never past the deadline: --drain-timeout 0 hands running jobs back at once */
+        double left = t - sm_util_mono();
+        if (sm_jobstore_wait_idle(js, left > 1.0 ? 1.0 : left > 0 ? left : 0.0))
+            break;
         sm_jobstore_tick(js, sm_util_mono());
         if (sm_util_mono() >= t) {
             sm_jobstore_stop_running(js);
