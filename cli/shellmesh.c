@@ -95,18 +95,19 @@ static void usage(FILE *f)
         "                         (report 5.1-5.2; accepts meshes with holes, with a warning)\n"
         "                         (force)\n"
         "  -r, --resolution N     distance field cells along the longest side, 8..512 (128)\n"
-        "      --rho R            normal test threshold, cos of accepted angle (0.9)\n"
+        "      --rho R            normal test threshold, cos of accepted angle, (-1, 1) (0.9)\n"
         "  -l, --layers L         prism layers, 1..64, or auto: per vertex, each layer about\n"
         "                         as high as the local edge length (1)\n"
         "      --spacing S        layer spacing: uniform or geometric (uniform)\n"
-        "      --ratio R          geometric spacing ratio (1.5)\n"
-        "      --max-length F     longest extrusion, fraction of the bbox diagonal (0.5)\n"
-        "      --weld-tol C       weld distance in grid cells, 0 = off (1.0)\n"
+        "      --ratio R          geometric spacing ratio, (0.01, 100) (1.5)\n"
+        "      --max-length F     longest extrusion, fraction of the bbox diagonal, (0, 1] (0.5)\n"
+        "      --weld-tol C       weld distance in grid cells, [0, 4], 0 = off (1.0)\n"
         "      --weld-converge K  also weld inner points closer than K times their depth,\n"
         "                         [0, 0.5]: fewer slivers, a little less fill (0 = off)\n"
         "      --slope S          max extrusion length change per unit of surface distance,\n"
-        "                         0 = unlimited (2)\n"
-        "      --diag-samples N   fill/overlap sampling cells along the longest side (128)\n"
+        "                         [0, 100], 0 = unlimited (2)\n"
+        "      --diag-samples N   fill/overlap sampling cells along the longest side, 16..1024\n"
+        "                         (128)\n"
         "      --delta D          aof: medial threshold on the flux, (0, 1) (0.1)\n"
         "      --jump J           aof: stop a medial trace at a flux change of J times its\n"
         "                         start value, (0, 100] (1)\n"
@@ -118,7 +119,8 @@ static void usage(FILE *f)
         "      --no-unfold        aof: keep folded inner triangles (they are untangled by\n"
         "                         moving their vertices toward the neighbours' end points)\n"
         "      --smooth N         force: curvature-flow iterations on the SDF, 0..400 (50)\n"
-        "      --stop-grad F      force: stop where |grad phi| < F times its start value (0.001)\n"
+        "      --stop-grad F      force: stop where |grad phi| < F times its start value,\n"
+        "                         (0, 1) (0.001)\n"
         "      --no-junction-stop force: end at the trace's end, not at the first junction\n"
         "                         the trace meets\n"
         "      --merge-tol S      force: traces meet within S steps, (0, 8] (0.5)\n"
@@ -139,7 +141,8 @@ static void usage(FILE *f)
         "                         planar edges, --preprocess-rounds times (report 2.1)\n"
         "      --split-area A     preprocess: area threshold, fraction of the squared bbox\n"
         "                         diagonal, (0, 1] (0.001)\n"
-        "      --flip-angle D     preprocess: edges flatter than D degrees may flip (0.001)\n"
+        "      --flip-angle D     preprocess: edges flatter than D degrees may flip, [0, 10]\n"
+        "                         (0.001)\n"
         "      --preprocess-rounds N  preprocess: split rounds, 1..8 (2)\n"
         "      --allow-open       accept meshes with holes (warning instead of error; potential\n"
         "                         always does)\n"
@@ -158,9 +161,12 @@ static void usage(FILE *f)
         "                         for three cuts side by side (z:0.5)\n"
         "      --preview-size N   preview pixels on the long side, 64..4096 (800)\n"
         "      --ascii            ASCII variant of the output format where there is one\n"
-        "  -t, --threads T        worker threads (default: all cores)\n"
+        "  -t, --threads T        worker threads, 0..256, 0 = all cores (0)\n"
         "  -q, --quiet            no progress output\n"
         "  -h, --help             this text\n"
+        "      --params-json      print the parameter table (name, kind, range, accepted words,\n"
+        "                         default of every parameter) as JSON and exit; for tools\n"
+        "                         and tests\n"
         "\n"
         "on a shelld server (the same options; --inner, --surface, --traces are local only):\n"
         "      --server URL       run the job on shelld at URL (http:// or https://): the\n"
@@ -410,6 +416,7 @@ int main(int argc, char **argv)
         {"server", required_argument, 0, 40},    {"token", required_argument, 0, 41},
         {"token-file", required_argument, 0, 42}, {"jobs", required_argument, 0, 43},
         {"output-format", required_argument, 0, 44}, {"cacert", required_argument, 0, 45},
+        {"params-json", no_argument, 0, 46},
         {0, 0, 0, 0}};
     const char *server = NULL, *token = NULL, *token_file = NULL, *cut = NULL, *cacert = NULL;
     const char *out_format = NULL;
@@ -512,6 +519,15 @@ int main(int argc, char **argv)
         case 't': name = "threads"; threads_set = 1; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;
+        case 46:
+            if (sm_params_table_json(&json) != SM_OK) {
+                fprintf(stderr, "shellmesh: --params-json: cannot build the parameter table\n");
+                return EXIT_INTERNAL;
+            }
+            fputs(json, stdout);
+            fputc('\n', stdout);
+            sm_free(json);
+            return EXIT_OK;
         default: usage(stderr); return EXIT_USAGE;
         }
         if (name && sm_params_set(&params, NULL, name, optarg, &rep) != SM_OK) {

@@ -118,41 +118,59 @@ static const pdef *find_def(const char *name)
     return NULL;
 }
 
+/* The words of the word-valued kinds (NULL-terminated); what set_word() accepts, checked by
+ * sm_params_table_json(). */
+static const char *const w_method[] = {"sdf", "aof", "junctions", "force", "potential", NULL};
+static const char *const w_medial[] = {"fill", "trace", "ignore", NULL};
+static const char *const w_correction[] = {"binary", "linear", "none", NULL};
+static const char *const w_trace_end[] = {"junction", "critical", NULL};
+static const char *const w_spacing[] = {"uniform", "geometric", NULL};
+static const char *const w_format[] = {"msh", "msh-ascii", "vtu", "vtk", "mesh", "node", "ele",
+                                       NULL};
+static const char *const w_layers[] = {"auto", NULL};
+
+static const char *const *kind_words(kind k)
+{
+    switch (k) {
+    case K_METHOD: return w_method;
+    case K_MEDIAL: return w_medial;
+    case K_CORRECTION: return w_correction;
+    case K_TRACE_END: return w_trace_end;
+    case K_SPACING: return w_spacing;
+    case K_FORMAT: return w_format;
+    case K_LAYERS: return w_layers;
+    default: return NULL;
+    }
+}
+
 static void range_text(const pdef *d, char *buf, size_t n)
 {
+    const char *const *w = kind_words(d->k);
+    size_t used;
     switch (d->k) {
     case K_INT:
         snprintf(buf, n, "an integer in %g..%g", d->lo, d->hi);
-        break;
+        return;
     case K_LAYERS:
-        snprintf(buf, n, "an integer in %g..%g or \"auto\"", d->lo, d->hi);
-        break;
+        snprintf(buf, n, "an integer in %g..%g or \"%s\"", d->lo, d->hi, w[0]);
+        return;
     case K_NUM:
         snprintf(buf, n, "a number in %s%g, %g%s", d->lo_open ? "(" : "[", d->lo, d->hi,
                  d->hi_open ? ")" : "]");
-        break;
+        return;
     case K_BOOL:
         snprintf(buf, n, "true or false");
+        return;
+    default:
         break;
-    case K_METHOD:
-        snprintf(buf, n, "one of \"sdf\", \"aof\", \"junctions\", \"force\", \"potential\"");
-        break;
-    case K_MEDIAL:
-        snprintf(buf, n, "one of \"fill\", \"trace\", \"ignore\"");
-        break;
-    case K_CORRECTION:
-        snprintf(buf, n, "one of \"binary\", \"linear\", \"none\"");
-        break;
-    case K_TRACE_END:
-        snprintf(buf, n, "one of \"junction\", \"critical\"");
-        break;
-    case K_SPACING:
-        snprintf(buf, n, "one of \"uniform\", \"geometric\"");
-        break;
-    case K_FORMAT:
-        snprintf(buf, n, "one of \"msh\", \"msh-ascii\", \"vtu\", \"vtk\", \"mesh\", \"node\", "
-                         "\"ele\"");
-        break;
+    }
+    snprintf(buf, n, "one of");
+    used = strlen(buf);
+    for (size_t i = 0; w && w[i] && used + 1 < n; i++) {
+        int k = snprintf(buf + used, n - used, "%s \"%s\"", i ? "," : "", w[i]);
+        if (k < 0)
+            break;
+        used += (size_t)k;
     }
 }
 
@@ -557,6 +575,104 @@ sm_status sm_params_to_json(const sm_params *p, sm_tet_format fmt, char **out)
     size_t n;
     *out = NULL;
     cJSON_Delete(o);
+    if (!s)
+        return SM_ENOMEM;
+    n = strlen(s) + 1;
+    *out = sm_malloc_array(n, 1);
+    if (*out)
+        memcpy(*out, s, n);
+    cJSON_free(s);
+    return *out ? SM_OK : SM_ENOMEM;
+}
+
+static const char *kind_name(kind k)
+{
+    switch (k) {
+    case K_INT: case K_LAYERS: return "integer";
+    case K_NUM: return "number";
+    case K_BOOL: return "boolean";
+    default: return "enum";
+    }
+}
+
+/* 1 if the parser takes every word the table lists for d (the table describes the parser). */
+static int words_parse(const pdef *d, const sm_params *p)
+{
+    const char *const *words = kind_words(d->k);
+    for (size_t i = 0; words && words[i]; i++) {
+        sm_params q = *p;
+        sm_tet_format f = SM_TET_MSH;
+        sm_report r;
+        sm_report_init(&r);
+        if (sm_params_set(&q, &f, d->name, words[i], &r) != SM_OK)
+            return 0;
+    }
+    return 1;
+}
+
+/* One entry of the table: name, kind, range, words, default (taken from defaults, the
+ * parameters' JSON object, or from *p for the CLI-only "threads"). */
+static cJSON *table_entry(const pdef *d, const cJSON *defaults, const sm_params *p)
+{
+    cJSON *e = cJSON_CreateObject(), *it;
+    const char *const *words = kind_words(d->k);
+    const cJSON *src = cJSON_GetObjectItemCaseSensitive(defaults, d->name);
+    int ok = e && cJSON_AddStringToObject(e, "name", d->name) &&
+             cJSON_AddStringToObject(e, "kind", kind_name(d->k));
+    if (ok && (d->k == K_INT || d->k == K_NUM || d->k == K_LAYERS))
+        ok = add_number(e, d->lo_open ? "exclusiveMinimum" : "minimum", d->lo) &&
+             add_number(e, d->hi_open ? "exclusiveMaximum" : "maximum", d->hi);
+    if (ok && words) {
+        int nw = 0;
+        while (words[nw])
+            nw++;
+        it = cJSON_CreateStringArray(words, nw);
+        ok = it && cJSON_AddItemToObject(e, "enum", it);
+        if (!ok)
+            cJSON_Delete(it);
+    }
+    if (ok && d->text_only)
+        ok = cJSON_AddBoolToObject(e, "json", 0) != NULL;
+    if (ok) {
+        it = src ? cJSON_Duplicate(src, 1) : sm__json_number(field_value(p, d));
+        ok = it && cJSON_AddItemToObject(e, "default", it);
+        if (!ok)
+            cJSON_Delete(it);
+    }
+    if (!ok) {
+        cJSON_Delete(e);
+        return NULL;
+    }
+    return e;
+}
+
+sm_status sm_params_table_json(char **out)
+{
+    sm_params p;
+    cJSON *defaults, *arr;
+    char *s = NULL;
+    size_t n;
+    int ok;
+    *out = NULL;
+    sm_params_default(&p);
+    defaults = sm__params_cjson(&p, SM_TET_MSH);
+    arr = cJSON_CreateArray();
+    ok = defaults && arr;
+    for (size_t i = 0; ok && i < NDEFS; i++) {
+        if (!words_parse(&defs[i], &p)) {
+            cJSON_Delete(arr);
+            cJSON_Delete(defaults);
+            return SM_EINTERNAL;
+        }
+        cJSON *e = table_entry(&defs[i], defaults, &p);
+        ok = e && cJSON_AddItemToArray(arr, e);
+        if (!ok)
+            cJSON_Delete(e);
+    }
+    if (ok)
+        s = cJSON_Print(arr);
+    cJSON_Delete(arr);
+    cJSON_Delete(defaults);
     if (!s)
         return SM_ENOMEM;
     n = strlen(s) + 1;

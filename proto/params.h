@@ -36,6 +36,15 @@ const char *sm_params_help(void);
  * malloc'ed string the caller frees with sm_free(). SM_ENOMEM on failure. */
 sm_status sm_params_to_json(const sm_params *p, sm_tet_format fmt, char **out);
 
+/* The parameter table itself, for tooling and the docs test (tests/integration/param_docs.sh):
+ * a JSON array, one object per parameter in the table's order, with "name", "kind" ("integer",
+ * "number", "boolean" or "enum"), for numbers "minimum"/"exclusiveMinimum" and
+ * "maximum"/"exclusiveMaximum" (OpenAPI's names), "enum" (the accepted words; for "layers"
+ * the word accepted besides the integers), "json": false for CLI-only ones ("threads") and
+ * "default" (sm_params_default(), format msh). Malloc'ed; free with sm_free(). SM_ENOMEM;
+ * SM_EINTERNAL if a listed word is one the parser refuses. */
+sm_status sm_params_table_json(char **out);
+
 /* Internal, shared with diag_json.c and the daemon: the same object as a cJSON tree (NULL on
  * allocation failure), and cJSON parsing serialised behind one process-wide mutex (cJSON
  * 1.7.15 writes a global error pointer while parsing; see NOTES.md). */
