@@ -246,6 +246,44 @@ static void help_lists_every_json_name(void)
         CHECK(strstr(h, names[i]) != NULL);
 }
 
+/* The table as JSON (shellmesh --params-json): every parameter, ranges as the checks apply
+ * them, defaults as sm_params_default() sets them. */
+static void table_json_describes_the_checks(void)
+{
+    char *js = NULL;
+    cJSON *t, *e;
+    int n = 0, seen = 0;
+    CHECK_EQ(sm_params_table_json(&js), SM_OK);
+    t = js ? cJSON_Parse(js) : NULL;
+    CHECK(cJSON_IsArray(t));
+    cJSON_ArrayForEach(e, t) {
+        const char *name = cJSON_GetStringValue(cJSON_GetObjectItem(e, "name"));
+        n++;
+        if (name && strcmp(name, "rho") == 0) {
+            seen++;
+            CHECK_NEAR(cJSON_GetNumberValue(cJSON_GetObjectItem(e, "exclusiveMinimum")), -1, 0);
+            CHECK_NEAR(cJSON_GetNumberValue(cJSON_GetObjectItem(e, "exclusiveMaximum")), 1, 0);
+            CHECK_NEAR(cJSON_GetNumberValue(cJSON_GetObjectItem(e, "default")), 0.9, 0);
+        } else if (name && strcmp(name, "layers") == 0) {
+            seen++;
+            CHECK_NEAR(cJSON_GetNumberValue(cJSON_GetObjectItem(e, "maximum")), 64, 0);
+            CHECK_STR(cJSON_GetStringValue(cJSON_GetArrayItem(cJSON_GetObjectItem(e, "enum"), 0)),
+                      "auto");
+        } else if (name && strcmp(name, "threads") == 0) {
+            seen++;
+            CHECK(cJSON_IsFalse(cJSON_GetObjectItem(e, "json")));
+        } else if (name && strcmp(name, "trace_end") == 0) {
+            seen++;
+            CHECK_STR(cJSON_GetStringValue(cJSON_GetObjectItem(e, "default")), "critical");
+            CHECK_EQ(cJSON_GetArraySize(cJSON_GetObjectItem(e, "enum")), 2);
+        }
+    }
+    CHECK_EQ(seen, 4);
+    CHECK_EQ(n, 37);
+    cJSON_Delete(t);
+    sm_free(js);
+}
+
 /* The AOF method's parameters (core/aof.h): JSON and text forms, ranges, words. */
 static void aof_parameters(void)
 {
@@ -418,5 +456,6 @@ TEST_MAIN("params", T(json_sets_every_field), T(empty_object_keeps_defaults),
           T(unknown_duplicate_and_cli_only_keys), T(malformed_json_is_eparse_with_offset),
           T(text_form), T(json_round_trip), T(check_catches_bad_structs),
           T(format_names_agree_with_writers), T(help_lists_every_json_name),
+          T(table_json_describes_the_checks),
           T(aof_parameters), T(preprocess_parameters), T(force_parameters),
           T(potential_parameters))
