@@ -130,8 +130,9 @@ readme_seen = set()
 for i, m in enumerate(items):
     name = m.group(1)
     end = items[i + 1].start() if i + 1 < len(items) else len(para)
-    inner = para[m.end():end].rstrip(" ,\n")
-    inner = inner[:-1] if inner.endswith(")") else inner
+    inner = para[m.end():end]
+    # up to the item's closing parenthesis (words after it, like "; force", are prose)
+    inner = inner[:inner.rindex(")")] if ")" in inner else inner.rstrip(" ,\n")
     readme_seen.add(name)
     e = table[name]
     if numeric(e):
