@@ -568,13 +568,11 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     return o;
 }
 
-sm_status sm_params_to_json(const sm_params *p, sm_tet_format fmt, char **out)
+/* *out = an sm_malloc'ed copy of cJSON's string s (freed here; NULL s: out of memory). */
+static sm_status own_json(char *s, char **out)
 {
-    cJSON *o = sm__params_cjson(p, fmt);
-    char *s = o ? cJSON_PrintUnformatted(o) : NULL;
     size_t n;
     *out = NULL;
-    cJSON_Delete(o);
     if (!s)
         return SM_ENOMEM;
     n = strlen(s) + 1;
@@ -583,6 +581,14 @@ sm_status sm_params_to_json(const sm_params *p, sm_tet_format fmt, char **out)
         memcpy(*out, s, n);
     cJSON_free(s);
     return *out ? SM_OK : SM_ENOMEM;
+}
+
+sm_status sm_params_to_json(const sm_params *p, sm_tet_format fmt, char **out)
+{
+    cJSON *o = sm__params_cjson(p, fmt);
+    char *s = o ? cJSON_PrintUnformatted(o) : NULL;
+    cJSON_Delete(o);
+    return own_json(s, out);
 }
 
 static const char *kind_name(kind k)
@@ -651,7 +657,6 @@ sm_status sm_params_table_json(char **out)
     sm_params p;
     cJSON *defaults, *arr;
     char *s = NULL;
-    size_t n;
     int ok;
     *out = NULL;
     sm_params_default(&p);
@@ -673,12 +678,5 @@ sm_status sm_params_table_json(char **out)
         s = cJSON_Print(arr);
     cJSON_Delete(arr);
     cJSON_Delete(defaults);
-    if (!s)
-        return SM_ENOMEM;
-    n = strlen(s) + 1;
-    *out = sm_malloc_array(n, 1);
-    if (*out)
-        memcpy(*out, s, n);
-    cJSON_free(s);
-    return *out ? SM_OK : SM_ENOMEM;
+    return own_json(s, out);
 }
