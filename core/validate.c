@@ -979,7 +979,7 @@ static sm__hkey sm__key2(uint32_t a, uint32_t b)
     return k;
 }
 
-#define SM__LEVELS 64        /* grid levels; cell size grows 8x per level */
+#define SM__LEVELS 64        /* grid levels; cell size doubles per level */
 #define SM__CLAMP 1073741824LL /* cell coordinates are clamped to +-2^30 */
 #define SM__WIND_CACHE 4     /* components whose per-face solid angles are kept */
 
@@ -1781,7 +1781,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
     }
     if (!(V->cell[0] > 0)) {
         /* first check: level-0 cell = the median of the faces' largest bounding-box
-         * extents (larger faces go to the levels above, 8x larger each) */
+         * extents (larger faces go to the levels above, each twice the one below) */
         double *ext = sm_malloc_array(ndr ? ndr : 1, sizeof(double));
         if (!ext)
             goto done;
@@ -1796,7 +1796,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
         if (!(V->cell[0] > 0) || !isfinite(V->cell[0]))
             V->cell[0] = 1.0;
         for (int l = 1; l < SM__LEVELS; l++)
-            V->cell[l] = V->cell[l - 1] * 8.0;
+            V->cell[l] = V->cell[l - 1] * 2.0;
         V->cell[SM__LEVELS - 1] = INFINITY;
         for (size_t i = 0; i < ndr; i++)
             if (sm__grid_add(V, drec[i]))
