@@ -650,6 +650,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     size_t pairs[2 * SM_DIAG_MAX_OVERLAPS];
     int have_good = 0, grow_steps = 0, shrink_rounds = 0;
     int sub_rounds = 0, q_rounds = 0; /* failed and sliver checks of this growth step */
+    size_t prev_local = SIZE_MAX; /* local failures at the last check (see below) */
     sm_validator *val = NULL;
     sm__slots S;
     size_t *wgoff = NULL, wgcap = 0;
@@ -745,6 +746,24 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         }
         vst->rounds = round + 1;
         valid = sm__passed(&vr);
+        {
+            /* the points of a wrapped component that no local failure flagged (flag 2) wait
+             * while the local failures (crossings, folds, inverted or flat tets) become
+             * fewer from check to check: those make the winding number jump inside the
+             * component, so it is judged again once they are gone. Only when they stall (a
+             * surface turned inside out folds at a few points and stays so), or when none
+             * of them can move, does the whole component shorten. */
+            size_t local = vr.crossing_pairs + vr.inverted_tets + vr.flat_tets +
+                           vr.folded_edges + vr.folded_points, ones = 0;
+            if (vr.wrapped_components && local > 0 && local < prev_local) {
+                for (size_t l = 0; l < nl; l++)
+                    ones += bad[l] == 1;
+                for (size_t l = 0; l < nl && ones; l++)
+                    if (bad[l] == 2)
+                        bad[l] = 0;
+            }
+            prev_local = valid ? SIZE_MAX : local;
+        }
         if (round == 0) {
             vst->nsites = vr.crossing_pairs < SM_DIAG_MAX_OVERLAPS ? vr.crossing_pairs
                                                                    : SM_DIAG_MAX_OVERLAPS;

@@ -261,7 +261,12 @@ static double sm__solid_angle(const double *q, const double *a, const double *b,
 /* Positive tets cover a point as often as the boundary winds around it. With boundary faces
  * that do not cross, the winding number just outside every face of one boundary component
  * is the same; it must be 0, or that component is wrapped inside the shell (e.g. an inner
- * surface turned inside out, covering the core twice). Checks one point per component. */
+ * surface turned inside out, covering the core twice). Checks one point per component.
+ * The points of a wrapped component that no local check flagged get flag 2, not 1: where
+ * faces also cross or fold, the winding number jumps inside the component, so one point no
+ * longer speaks for all of it, and a caller may rather fix the local failures first than
+ * shorten every point of the component (on a 53k-triangle surface a whole inner surface,
+ * 16k points, for a fold at a few). */
 static sm_status sm__check_winding(const sm_tetmesh *m, const sm__vface *f, const uint32_t *bf,
                                    size_t nb, unsigned char *bad_point, sm_validate_result *res)
 {
@@ -292,34 +297,34 @@ static sm_status sm__check_winding(const sm_tetmesh *m, const sm__vface *f, cons
     for (size_t i = 0; i < nb; i++) {
         uint32_t root = sm__find(parent, (uint32_t)i);
         const sm__vface *x = &f[bf[i]];
-        double c[3], n[3], u[3], w[3], q[3], len, size, wind = 0;
+        double n[3], u[3], w[3], q[3], wind = 0;
         if (done_comp[root])
             continue;
         done_comp[root] = 1;
         res->boundary_components++;
-        /* a point just outside the face, off its centroid along the outward normal */
+        /* the winding number just outside the face: at its centroid, the face itself left
+         * out of the sum and counted as the -1/2 it has on its outer side (a point off the
+         * face would land inside another sheet of the shell closer than the offset) */
         for (int k = 0; k < 3; k++) {
             const double *p0 = m->p + 3 * (size_t)x->v[0], *p1 = m->p + 3 * (size_t)x->v[1],
                          *p2 = m->p + 3 * (size_t)x->v[2];
-            c[k] = (p0[k] + p1[k] + p2[k]) / 3.0;
+            q[k] = (p0[k] + p1[k] + p2[k]) / 3.0;
             u[k] = p1[k] - p0[k];
             w[k] = p2[k] - p0[k];
         }
         n[0] = u[1] * w[2] - u[2] * w[1];
         n[1] = u[2] * w[0] - u[0] * w[2];
         n[2] = u[0] * w[1] - u[1] * w[0];
-        len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-        size = sqrt(len);
-        if (!(len > 0))
+        if (!(n[0] * n[0] + n[1] * n[1] + n[2] * n[2] > 0))
             continue;
-        for (int k = 0; k < 3; k++)
-            q[k] = c[k] + 1e-3 * size * n[k] / len;
         for (size_t j = 0; j < nb; j++) {
             const sm__vface *y = &f[bf[j]];
+            if (j == i)
+                continue;
             wind += sm__solid_angle(q, m->p + 3 * (size_t)y->v[0], m->p + 3 * (size_t)y->v[1],
                                     m->p + 3 * (size_t)y->v[2]);
         }
-        wind /= 4.0 * M_PI;
+        wind = wind / (4.0 * M_PI) - 0.5;
         if (fabs(wind) < 0.5)
             continue;
         res->wrapped_components++;
@@ -327,8 +332,8 @@ static sm_status sm__check_winding(const sm_tetmesh *m, const sm__vface *f, cons
             for (size_t j = 0; j < nb; j++)
                 if (sm__find(parent, (uint32_t)j) == root)
                     for (int k = 0; k < 3; k++)
-                        if (f[bf[j]].v[k] >= m->nsurf)
-                            bad_point[f[bf[j]].v[k]] = 1;
+                        if (f[bf[j]].v[k] >= m->nsurf && !bad_point[f[bf[j]].v[k]])
+                            bad_point[f[bf[j]].v[k]] = 2;
     }
 out:
     sm_free(parent);
@@ -808,9 +813,9 @@ sm_status sm_validate_shell(const sm_tetmesh *m, unsigned char *bad_point,
             }
     }
     res->crossing_pairs = pairs;
-    st = sm__check_winding(m, f, bf, nb, bad_point, res);
-    if (st == SM_OK)
-        st = sm__check_links(m, bad_point, res);
+    st = sm__check_links(m, bad_point, res);
+    if (st == SM_OK) /* after the local checks: wrapped points not flagged by them get 2 */
+        st = sm__check_winding(m, f, bf, nb, bad_point, res);
 done:
     sm_free(f);
     sm_free(bf);
@@ -1477,28 +1482,25 @@ static uint32_t sm__find32(uint32_t *parent, uint32_t x)
     return x;
 }
 
-/* the point just outside boundary face r where its component's winding number is taken
- * (as in sm__check_winding); 0 if the face has no area */
+/* The point where boundary face r's component's winding number is taken (as in
+ * sm__check_winding): the face's centroid, the face itself left out of the sum and counted
+ * as the -1/2 it has just outside. A point off the face by some distance would land inside
+ * another part of the shell wherever two sheets are closer than that distance, and call the
+ * component wrapped. 0 if the face has no area. */
 static int sm__wind_point(const sm_tetmesh *m, const sm__frec *x, double q[3])
 {
-    double c[3], n[3], u[3], w[3], len, size;
+    double n[3], u[3], w[3];
     for (int k = 0; k < 3; k++) {
         const double *p0 = m->p + 3 * (size_t)x->v[0], *p1 = m->p + 3 * (size_t)x->v[1],
                      *p2 = m->p + 3 * (size_t)x->v[2];
-        c[k] = (p0[k] + p1[k] + p2[k]) / 3.0;
+        q[k] = (p0[k] + p1[k] + p2[k]) / 3.0;
         u[k] = p1[k] - p0[k];
         w[k] = p2[k] - p0[k];
     }
     n[0] = u[1] * w[2] - u[2] * w[1];
     n[1] = u[2] * w[0] - u[0] * w[2];
     n[2] = u[0] * w[1] - u[1] * w[0];
-    len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-    size = sqrt(len);
-    if (!(len > 0))
-        return 0;
-    for (int k = 0; k < 3; k++)
-        q[k] = c[k] + 1e-3 * size * n[k] / len;
-    return 1;
+    return n[0] * n[0] + n[1] * n[1] + n[2] * n[2] > 0;
 }
 
 /* How many tets of V have sorted face s (out[0]), and the last of them (out[1]) with the
@@ -2027,7 +2029,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
             }
             for (size_t r = 0; r < V->nf; r++) {
                 const sm__frec *F = &V->f[r];
-                if (!F->alive)
+                if (!F->alive || r == sd)
                     continue;
                 if (W) {
                     if (W->cver[r] != F->ver) {
@@ -2042,16 +2044,17 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
                                             m->p + 3 * (size_t)F->v[1], m->p + 3 * (size_t)F->v[2]);
                 }
             }
-            wind /= 4.0 * M_PI;
+            wind = wind / (4.0 * M_PI) - 0.5;
             if (fabs(wind) < 0.5)
                 continue;
             res->wrapped_components++;
+            /* flag 2 where no local check flagged (see sm__check_winding) */
             if (bad_point)
                 for (size_t r = 0; r < V->nf; r++)
                     if (V->f[r].alive && sm__find32(V->parent, (uint32_t)r) == root)
                         for (int k = 0; k < 3; k++)
-                            if (V->f[r].v[k] >= m->nsurf)
-                                bad_point[V->f[r].v[k]] = 1;
+                            if (V->f[r].v[k] >= m->nsurf && !bad_point[V->f[r].v[k]])
+                                bad_point[V->f[r].v[k]] = 2;
         }
         sm_free(seed);
     }

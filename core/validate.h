@@ -23,8 +23,9 @@ typedef struct sm_validate_result {
 } sm_validate_result;
 
 /* Checks m. bad_point (may be NULL) is an array of m->np flags set to 1 for every point of a
- * crossing face, a wrapped boundary component, or an inverted or flat tet (points of the input surface are never flagged since
- * they cannot move). pairs_out (may be NULL): up to max_pairs (face, face) crossing pairs as
+ * crossing face, a folded edge or point, or an inverted or flat tet, and to 2 for the other
+ * points of a wrapped boundary component (points of the input surface are never flagged
+ * since they cannot move). pairs_out (may be NULL): up to max_pairs (face, face) crossing pairs as
  * indices of tets (tet of face A, tet of face B). */
 /* Pairs of triangles of the surface s that cross or touch away from their common points (the
  * exact tests of the shell's boundary faces), found through a uniform grid of their boxes.

@@ -201,6 +201,40 @@ static void test_validate_two_tets(void)
     sm_tetmesh_destroy(m);
 }
 
+/* Two tets a hair apart (1e-6, the face sizes 1 and 2.5): a valid shell of two components.
+ * The winding number just outside each seed face must not be taken at a point off the face
+ * by more than the gap, which would lie inside the other tet and call both wrapped. */
+static void test_validate_close_sheets(void)
+{
+    sm_tetmesh *m = NULL;
+    sm_validator *val = NULL;
+    sm_validate_result vr;
+    unsigned char bad[8] = {0};
+    const double g = 1e-6;
+    const double p[8][3] = {{0, 0, 0},       {1, 0, 0},       {0, 1, 0},       {0, 0, 1},
+                            {-0.5, -0.5, -g}, {-0.5, 2, -g}, {2, -0.5, -g}, {0.3, 0.3, -1}};
+    REQUIRE(sm_tetmesh_create(8, 2, &m) == SM_OK);
+    memcpy(m->p, p, sizeof p);
+    for (int k = 0; k < 8; k++)
+        m->tet[k] = (uint32_t)k;
+    m->nsurf = 0;
+    REQUIRE(sm_orient3d(p[0], p[1], p[2], p[3]) > 0);
+    REQUIRE(sm_orient3d(p[4], p[5], p[6], p[7]) > 0);
+    REQUIRE(sm_validate_shell(m, bad, &vr, NULL, 0) == SM_OK);
+    CHECK_EQ(vr.boundary_components, 2);
+    CHECK_EQ(vr.crossing_pairs, 0);
+    CHECK_EQ(vr.wrapped_components, 0);
+    for (int k = 0; k < 8; k++)
+        CHECK_EQ(bad[k], 0);
+    REQUIRE(sm_validator_create(&val) == SM_OK);
+    REQUIRE(sm_validator_check(val, m, bad, &vr, NULL, 0) == SM_OK);
+    CHECK_EQ(vr.wrapped_components, 0);
+    for (int k = 0; k < 8; k++)
+        CHECK_EQ(bad[k], 0);
+    sm_validator_destroy(val);
+    sm_tetmesh_destroy(m);
+}
+
 /* Two tets sharing an edge and folding over each other (one's wedge inside the other's):
  * no faces cross, the winding check of one face per component may miss it, the wedge test
  * around the shared edge finds it. */
@@ -475,6 +509,7 @@ static void test_validator_oom(void)
 TEST_MAIN("validate", T(test_orient3d_signs), T(test_orient3d_exact_fallback),
           T(test_orient3d_expansion_matches_gmp),
           T(test_segment_crossing), T(test_segment_meets_triangle), T(test_validate_two_tets),
+          T(test_validate_close_sheets),
           T(test_mesh_self_crossings),
           T(test_validate_folded_edge), T(test_makevalid_octahedron),
           T(test_validator_incremental), T(test_validator_oom))
