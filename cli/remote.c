@@ -696,7 +696,8 @@ int sm_remote_run(const sm_remote_opts *o, const sm_params *p, sm_tet_format fmt
         fprintf(stderr, "shellmesh: cannot initialise libcurl\n");
         return EXIT_INTERNAL;
     }
-    /* every parameter, and the format: the job's own (a shared result store keeps only it) */
+    /* every parameter, and the format as the job's own (recorded with the job; each
+     * download below names its format anyway) */
     if (sm_params_to_json(p, fmt == SM_TET_ELE ? SM_TET_NODE : fmt, &params_json) != SM_OK) {
         curl_global_cleanup();
         return EXIT_INTERNAL;

@@ -2,9 +2,9 @@
  * store_redis.c adapts to the store interface of store.h (http.c and main.c use only that).
  * server/redis_*.c implement it (redis_int.h lists them). Jobs go onto a Redis stream read
  * by a consumer group; every node's workers take jobs from it, store status, progress
- * events and the written mesh in Redis, so any node answers for any job. A job held by a
- * node that stopped heartbeating is claimed by another node (XAUTOCLAIM) after
- * --claim-timeout, at most --max-attempts starts.
+ * events and the finished shell (proto/shellbin.h) in Redis, so any node answers for any
+ * job, in any format. A job held by a node that stopped heartbeating is claimed by another
+ * node (XAUTOCLAIM) after --claim-timeout, at most --max-attempts starts.
  *
  * Every function here may be called from any thread; each Redis connection is used by one
  * thread at a time (a small pool for the HTTP threads, one connection per worker, per stream
@@ -19,6 +19,7 @@
 #include "jobs.h"
 #include "metrics.h"
 #include "problem.h"
+#include "pview.h"
 #include "rstream.h"
 #include "store.h"
 
@@ -59,12 +60,15 @@ sm_rb_code sm_redis_delete(sm_redis *b, const char *id, int *http);
 
 /* Streams from Redis through an sm_rstream (see rstream.h; the writer thread has its own
  * Redis connection). events: the job's SSE frames after Last-Event-ID `after`, live until
- * the job ends, ": heartbeat" comments every heartbeat seconds. result: the stored mesh
- * (the job's format), chunk by chunk. The caller checked the job exists (and succeeded). */
+ * the job ends, ": heartbeat" comments every heartbeat seconds. shell: result and preview,
+ * the stored shell binary (proto/shellbin.h) read back and decoded, then written by
+ * sm_pview_produce(v) (pview.h: the tets in v->format, or the cut view); v must stay valid
+ * until finalize, and v->rep then says why a failed stream failed (a chunk gone, a corrupt
+ * binary, the renderer). The caller checked the job exists (and succeeded). */
 sm_status sm_redis_events_start(sm_redis *b, const char *id, unsigned long long after,
                                 const sm_rstream_hooks *hooks, sm_rstream **out);
-sm_status sm_redis_result_start(sm_redis *b, const char *id, const sm_rstream_hooks *hooks,
-                                sm_rstream **out);
+sm_status sm_redis_shell_start(sm_redis *b, const char *id, sm_pview *v,
+                               const sm_rstream_hooks *hooks, sm_rstream **out);
 
 /* POST ?wait=true: a thread that calls resume(arg) once the job is final, the node closes,
  * or Redis stayed unreachable for a few seconds, but not before sm_redis_wait_arm() (call

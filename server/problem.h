@@ -13,7 +13,6 @@
     X(SM_PB_METHOD, 405, "method-not-allowed", "Method not allowed")                      \
     X(SM_PB_NOT_FINISHED, 409, "not-finished", "Job has not succeeded")                   \
     X(SM_PB_CANCELED, 409, "job-canceled", "Job was canceled")                            \
-    X(SM_PB_NOT_STORED, 409, "not-stored", "Not kept by the shared result store")         \
     X(SM_PB_LENGTH, 411, "length-required", "Content-Length required")                    \
     X(SM_PB_TOO_LARGE, 413, "too-large", "Request body too large")                        \
     X(SM_PB_MEDIA, 415, "unsupported-media-type", "Unsupported media type")               \

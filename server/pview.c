@@ -1,4 +1,4 @@
-/* shelld: preview query and PNG producer (see pview.h). */
+/* shelld: preview query and the producer of a shell's downloads (see pview.h). */
 #include "pview.h"
 #include <errno.h>
 #include <string.h>
@@ -81,6 +81,13 @@ sm_status sm_pview_produce(void *ctx, const sm_sink *sink)
     sm_sink mem = {mem_write, &mb};
     sm_status st;
     int held = 0;
+    if (v->format != SM_TET_UNKNOWN) {
+        if (!v->tets) {
+            sm_report_error(&v->rep, "no tets to write");
+            return SM_EINVAL;
+        }
+        return sm_write_tets(v->tets, v->format, sink);
+    }
     if (v->slots) {
         int rc;
         while ((rc = sem_wait(v->slots)) != 0 && errno == EINTR)

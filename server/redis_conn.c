@@ -9,7 +9,8 @@
  *                         result_attempt
  *   P ev:ID               stream of SSE events, entry id 0-N for event N (type t, data d)
  *   P up:ID               the Draco upload, deleted when the job ends
- *   P res:ID:A:K          chunk K of the mesh written by attempt A (CHUNK bytes each)
+ *   P res:ID:A:K          chunk K of the shell binary (proto/shellbin.h) written by
+ *                         attempt A (CHUNK bytes each; result_bytes in all)
  *   P results, rsize, rbytes   succeeded jobs by finish time, their bytes, the total
  *
  * Every state change is one Lua script, so a change and its SSE event are atomic and two

@@ -1,9 +1,12 @@
-/* shelld: the Redis store's result bytes (see redis_int.h): the mesh of attempt A in chunks
- * P res:ID:A:K of CHUNK bytes, written while the runner writes the mesh; downloads read
- * them back chunk by chunk; the tick drops results past --result-ttl and evicts the oldest
- * while the store holds more than --max-results-bytes. */
+/* shelld: the Redis store's result bytes (see redis_int.h): the shell binary
+ * (proto/shellbin.h) of attempt A in chunks P res:ID:A:K of CHUNK bytes, written while the
+ * runner writes it; a download reads them back, decodes the shell and writes the asked
+ * format or renders the cut view from it, as the in-process store does from its result; the
+ * tick drops results past --result-ttl and evicts the oldest while the store holds more
+ * than --max-results-bytes. */
 #include "redis_int.h"
 #include "../core/alloc.h"
+#include "../proto/shellbin.h"
 #include "log.h"
 
 /* KEYS results rsize rbytes queue; ARGV now ttl cap prefix keep group sweep: drops results
@@ -35,48 +38,120 @@ static const char lua_tick[] = LUA_DROP
     "end\n"
     "return out\n";
 
-static sm_status result_produce(void *ctx, const sm_sink *sink)
+/* The job's shell binary read back from its chunks into one buffer (*buf, sm_free()), each
+ * step checked against the job's record: a chunk evicted or expired meanwhile, or chunks
+ * that do not add up to result_bytes, fail with the reason in rep. */
+static sm_status shell_load(sm_redis *b, redisContext **c, const char *id, unsigned char **buf,
+                            size_t *n, sm_report *rep)
 {
-    stream_ctx *sc = ctx;
-    sm_redis *b = sc->b;
-    char kj[KEYLEN], kc[KEYLEN + 64];
-    long long chunks = 0;
-    char attempt[24] = "";
+    char kj[KEYLEN], kc[KEYLEN + 64], attempt[24] = "";
+    long long chunks = 0, bytes = 0;
+    size_t got = 0;
     args a = {0};
     redisReply *r;
-    redisContext *c = sm__redis_pool_live(b);
     sm_status st = SM_OK;
-    key(b, kj, "job:", sc->id);
+    *buf = NULL;
+    *n = 0;
+    key(b, kj, "job:", id);
     a_str(&a, "HMGET");
     a_str(&a, kj);
     a_str(&a, "result_chunks");
     a_str(&a, "result_attempt");
-    r = sm__redis_ccmd(&c, &a);
-    if (is_err(r) || r->type != REDIS_REPLY_ARRAY || r->elements != 2 ||
+    a_str(&a, "result_bytes");
+    r = sm__redis_ccmd(c, &a);
+    if (is_err(r) || r->type != REDIS_REPLY_ARRAY || r->elements != 3 ||
         r->element[1]->type != REDIS_REPLY_STRING) {
+        sm_report_error(rep, "the job's result record could not be read from redis");
         st = SM_EIO;
     } else {
         chunks = r_int(r->element[0]);
+        bytes = r_int(r->element[2]);
         snprintf(attempt, sizeof attempt, "%s", r->element[1]->str);
+        if (chunks < 0 || bytes < 0 || (unsigned long long)bytes > SIZE_MAX - 1) {
+            sm_report_error(rep, "the job's result record says %lld bytes in %lld chunks",
+                            bytes, chunks);
+            st = SM_EPARSE;
+        }
     }
     if (r)
         freeReplyObject(r);
+    if (st == SM_OK && !(*buf = sm_malloc_array((size_t)bytes + 1, 1))) {
+        sm_report_error(rep, "out of memory for the %lld-byte result", bytes);
+        st = SM_ENOMEM;
+    }
     for (long long k = 0; st == SM_OK && k < chunks; k++) {
-        snprintf(kc, sizeof kc, "%sres:%s:%s:%lld", b->cfg->queue_prefix, sc->id, attempt, k);
+        snprintf(kc, sizeof kc, "%sres:%s:%s:%lld", b->cfg->queue_prefix, id, attempt, k);
         a.n = 0;
         a_str(&a, "GET");
         a_str(&a, kc);
-        r = sm__redis_ccmd(&c, &a);
-        if (is_err(r) || r->type != REDIS_REPLY_STRING)
-            st = SM_EIO;   /* evicted or expired meanwhile */
-        else if (sink->write(sink->ud, r->str, r->len) != 0)
+        r = sm__redis_ccmd(c, &a);
+        if (is_err(r) || r->type != REDIS_REPLY_STRING) {
+            sm_report_error(rep, "chunk %lld of %lld is gone (the result was evicted or "
+                            "expired meanwhile, or redis is unreachable)", k, chunks);
             st = SM_EIO;
+        } else if (r->len > (size_t)bytes - got) {
+            sm_report_error(rep, "the chunks hold more than the %lld bytes recorded", bytes);
+            st = SM_EPARSE;
+        } else {
+            memcpy(*buf + got, r->str, r->len);
+            got += r->len;
+        }
         if (r)
             freeReplyObject(r);
     }
-    if (c)
-        sm__redis_pool_put(b, c);
-    sm_free(sc);
+    if (st == SM_OK && got != (size_t)bytes) {
+        sm_report_error(rep, "the chunks hold %zu of the %lld bytes recorded", got, bytes);
+        st = SM_EPARSE;
+    }
+    if (st != SM_OK) {
+        sm_free(*buf);
+        *buf = NULL;
+        return st;
+    }
+    *n = got;
+    return SM_OK;
+}
+
+typedef struct shell_ctx {
+    sm_redis *b;
+    char id[SM_ID_LEN + 1];
+    sm_pview *v;
+} shell_ctx;
+
+/* Load, decode, then the producer the in-process store runs on its result (pview.h). The
+ * connection goes back to the pool before the first byte is written, so a slow client holds
+ * none; the binary is freed before the writing, the shell right after it. */
+static sm_status shell_produce(void *ctx, const sm_sink *sink)
+{
+    shell_ctx *x = ctx;
+    sm_pview *v = x->v;
+    redisContext *c = sm__redis_pool_live(x->b);
+    unsigned char *buf = NULL;
+    size_t n = 0;
+    sm_mesh *surface = NULL;
+    sm_tetmesh *tets = NULL;
+    sm_status st;
+    if (!c) {
+        sm_report_error(&v->rep, "redis is unreachable");
+        st = SM_EIO;
+    } else {
+        st = shell_load(x->b, &c, x->id, &buf, &n, &v->rep);
+        if (c)
+            sm__redis_pool_put(x->b, c);
+    }
+    if (st == SM_OK)
+        st = sm_shellbin_read(buf, n, &surface, &tets, &v->rep);
+    sm_free(buf);
+    if (st == SM_OK) {
+        v->surface = surface;
+        v->tets = tets;
+        st = sm_pview_produce(v, sink);
+        v->surface = NULL;
+        v->tets = NULL;
+    }
+    sm_mesh_destroy(surface);
+    sm_tetmesh_destroy(tets);
+    sm_free(x);
     return st;
 }
 
@@ -98,10 +173,21 @@ sm_status sm__redis_stream_start(sm_redis *b, const char *id, unsigned long long
     return st;
 }
 
-sm_status sm_redis_result_start(sm_redis *b, const char *id, const sm_rstream_hooks *hooks,
-                                sm_rstream **out)
+sm_status sm_redis_shell_start(sm_redis *b, const char *id, sm_pview *v,
+                               const sm_rstream_hooks *hooks, sm_rstream **out)
 {
-    return sm__redis_stream_start(b, id, 0, result_produce, hooks, out);
+    shell_ctx *x = sm_calloc_array(1, sizeof *x);
+    sm_status st;
+    *out = NULL;
+    if (!x)
+        return SM_ENOMEM;
+    x->b = b;
+    snprintf(x->id, sizeof x->id, "%s", id);
+    x->v = v;
+    st = sm_rstream_start_fn(shell_produce, x, 256 * 1024, hooks, out);
+    if (st != SM_OK)
+        sm_free(x);
+    return st;
 }
 
 int sm__redis_chunks_flush(sm__redis_chunks *cs)

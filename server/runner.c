@@ -5,6 +5,7 @@
 #include "../core/alloc.h"
 #include "../proto/diag_json.h"
 #include "../proto/draco.h"
+#include "../proto/shellbin.h"
 #include "../proto/upload.h"
 #include "log.h"
 #include "util.h"
@@ -107,7 +108,10 @@ void sm_runner_run(const sm_config *cfg, int threads, const sm_run_job *job,
         sm_problem kind = SM_PB_INTERNAL;
         char detail[400] = "";
         int end;
-        st = sm_write_tets(res->tets, job->format, sink);
+        /* the shell, not one format of it: the store then serves every format and the
+         * preview from it, as the in-process store does from res */
+        sm_report_init(&rep);
+        st = sm_shellbin_write(res->surface, res->tets, sink, &rep);
         end = ops->result_end(ud, st, &kind, detail, sizeof detail);
         if (end == 2)
             goto done;
@@ -117,7 +121,6 @@ void sm_runner_run(const sm_config *cfg, int threads, const sm_run_job *job,
             goto done;
         }
         if (st != SM_OK) {
-            sm_report_init(&rep);
             fail_status(job, ops, ud, "the result could not be written", st, &rep);
             goto done;
         }

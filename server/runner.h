@@ -1,6 +1,7 @@
 /* shelld: the one life of a job, for both stores: decode the untrusted Draco upload in a
  * sandboxed child, run the core pipeline with progress and cancellation, build the
- * diagnostics, write the result bytes (when the store keeps bytes) and publish the outcome.
+ * diagnostics, write the result bytes (the shell binary of proto/shellbin.h, when the store
+ * keeps bytes) and publish the outcome.
  * The store (in-process: worker.c; Redis: redis_run.c) supplies the callbacks below; the
  * runner never touches a store's data itself. */
 #ifndef SM_RUNNER_H
@@ -41,8 +42,9 @@ typedef struct sm_run_ops {
     void (*fail)(void *ud, sm_problem kind, const char *detail);
     /* the job stopped on its cancel flag for why (not SM_CANCEL_TIMEOUT: that is a failure) */
     void (*stopped)(void *ud, int why);
-    /* result bytes: a sink taking the mesh in the job's format, or NULL when the store keeps
-     * the result object (then result_end is not called). May be NULL itself. */
+    /* result bytes: a sink taking the shell binary (proto/shellbin.h: tets and surface,
+     * every format and the preview can be made from it), or NULL when the store keeps the
+     * result object (then result_end is not called). May be NULL itself. */
     const sm_sink *(*result_sink)(void *ud);
     /* after the write into result_sink: wst is the writer's status. Returns 0 to publish;
      * 1 to fail the job with *kind and detail (set by the store, e.g. over its byte cap);

@@ -10,8 +10,9 @@
  * the store, once. What a store cannot do it says with its answer: every call that can fail
  * returns SM_JS_NOTFOUND (no such job: the caller answers 404) or SM_JS_ERROR with the
  * problem to answer in an sm_js_error (queue full, store unreachable, shutting down, out of
- * memory, and SM_PB_NOT_STORED for what the store does not keep: the Redis store holds the
- * mesh in the job's own format only, and no in-memory shell to render previews from).
+ * memory). Both serve every format and the preview of a succeeded job, written from a shell
+ * in memory by the same producer (pview.h): the in-process store's result, or the shell
+ * binary (proto/shellbin.h) the Redis store keeps, decoded per download.
  *
  * Every function may be called from any thread (the HTTP pool threads, main). */
 #ifndef SM_STORE_H
@@ -170,10 +171,9 @@ sm_js_code sm_jobstore_remove(sm_jobstore *s, const char *id, int *http, sm_js_e
  * events: the job's SSE frames after the one named by last_event_id (a Last-Event-ID header
  * value, or NULL: from the first), live until the job ends or the store closes, with
  * ": heartbeat" comments every --heartbeat seconds while nothing else is sent.
- * result: the mesh of a succeeded job in format f; NOT_STORED when the store does not keep
- * it in f.
- * preview: the cut view PNG of a succeeded job, rendered at most --workers at once;
- * NOT_STORED when the store keeps no shell to render. */
+ * result: the mesh of a succeeded job in format f (any format).
+ * preview: the cut view PNG of a succeeded job, rendered at most --workers at once (per
+ * node). */
 sm_js_code sm_jobstore_events(sm_jobstore *s, const sm_js_info *info,
                               const char *last_event_id, const sm_js_hooks *hooks,
                               sm_js_stream **out, sm_js_error *e);

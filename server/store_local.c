@@ -295,10 +295,10 @@ static sm_js_code dl_open(local *l, const sm_js_info *info, int need_tets, local
     return SM_JS_OK;
 }
 
-/* Starts the writer: produce(c) when set, else the job's tets in format f. */
-static sm_js_code dl_start(local_dl *c, const char *what, sm_rstream_produce_fn produce,
-                           sm_tet_format f, const sm_js_hooks *hooks, sm_js_stream **out,
-                           sm_js_error *e)
+/* Starts the writer of c->pv (pview.h: the same producer the Redis store runs on the shell
+ * it decodes, so both stores write the same bytes). */
+static sm_js_code dl_start(local_dl *c, const char *what, const sm_js_hooks *hooks,
+                           sm_js_stream **out, sm_js_error *e)
 {
     sm_rstream_hooks rh;
     sm__js_rs *w = sm__js_rs_new(hooks, dl_why, dl_done, c, &rh);
@@ -307,8 +307,7 @@ static sm_js_code dl_start(local_dl *c, const char *what, sm_rstream_produce_fn 
         dl_done(c);
         return out_of_memory(e);
     }
-    st = produce ? sm_rstream_start_fn(produce, &c->pv, RESULT_RING, &rh, &w->rs)
-                 : sm_rstream_start(c->job->result->tets, f, RESULT_RING, &rh, &w->rs);
+    st = sm_rstream_start_fn(sm_pview_produce, &c->pv, RESULT_RING, &rh, &w->rs);
     if (st != SM_OK) {
         sm__js_rs_free(w);
         dl_done(c);
@@ -327,7 +326,9 @@ static sm_js_code l_result(sm_jobstore *js, const sm_js_info *info, sm_tet_forma
     sm_js_code rc = dl_open((local *)js, info, 1, &c, e);
     if (rc != SM_JS_OK)
         return rc;
-    return dl_start(c, "result", NULL, f, hooks, out, e);
+    c->pv.tets = c->job->result->tets;
+    c->pv.format = f;
+    return dl_start(c, "result", hooks, out, e);
 }
 
 static sm_js_code l_preview(sm_jobstore *js, const sm_js_info *info, const sm_preview_opts *o,
@@ -342,7 +343,7 @@ static sm_js_code l_preview(sm_jobstore *js, const sm_js_info *info, const sm_pr
     c->pv.tets = c->job->result->tets;
     c->pv.opts = *o;
     c->pv.slots = &l->render_slots;
-    return dl_start(c, "preview", sm_pview_produce, SM_TET_UNKNOWN, hooks, out, e);
+    return dl_start(c, "preview", hooks, out, e);
 }
 
 /* ---- POST ?wait=true: a store waiter that re-arms until the job is final ------------------- */

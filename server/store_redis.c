@@ -1,7 +1,10 @@
 /* shelld: the shared job store on Redis (backend.h, server/redis_*.c) behind store.h. It
- * keeps a job's mesh as written in the job's format, and no shell in memory: a download in
- * another format and a preview are NOT_STORED. Redis unreachable is 503 queue-unavailable. */
+ * keeps a job's shell as bytes (proto/shellbin.h); each download decodes it and writes the
+ * asked format or renders the cut view with the producer the in-process store uses
+ * (pview.h), so both answer with the same bytes. Redis unreachable is 503
+ * queue-unavailable. */
 #include "store.h"
+#include <semaphore.h>
 #include <stdatomic.h>
 #include <stdio.h>
 #include <string.h>
@@ -17,6 +20,7 @@ typedef struct shared {
     sm_metrics *m;
     sm_redis *b;
     atomic_int draining;   /* the node shuts down: an unfinished wait says so */
+    sem_t render_slots;    /* previews rendering at once on this node: --workers */
 } shared;
 
 static sm_js_code down(shared *r, sm_js_error *e)
@@ -135,33 +139,63 @@ static sm_js_code r_events(sm_jobstore *js, const sm_js_info *info, const char *
                    "event stream", out, e);
 }
 
+/* result and preview: the sm_pview the writer thread fills with the decoded shell, holding
+ * why it failed until the stream ends. */
+static const char *dl_why(void *ctx)
+{
+    return ((sm_pview *)ctx)->rep.error;
+}
+
+static void dl_done(void *ctx)
+{
+    sm_free(ctx);
+}
+
+static sm_pview *dl_new(void)
+{
+    sm_pview *v = sm_calloc_array(1, sizeof *v);
+    if (v)
+        sm_report_init(&v->rep);
+    return v;
+}
+
+static sm_js_code dl_start(shared *r, const sm_js_info *info, sm_pview *v, const char *what,
+                           const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
+{
+    sm_rstream_hooks rh;
+    sm__js_rs *w = sm__js_rs_new(hooks, dl_why, dl_done, v, &rh);
+    sm_status st;
+    if (!w) {
+        sm_free(v);
+        return sm__js_fail(e, SM_PB_INTERNAL, "out of memory");
+    }
+    st = sm_redis_shell_start(r->b, info->id, v, &rh, &w->rs);
+    if (st != SM_OK)
+        sm_free(v);   /* the stream did not start: done is not called */
+    return started(w, st, what, out, e);
+}
+
+/* Any format, written from the decoded shell per download. */
 static sm_js_code r_result(sm_jobstore *js, const sm_js_info *info, sm_tet_format f,
                            const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
-    shared *r = (shared *)js;
-    sm_rstream_hooks rh;
-    sm__js_rs *w;
-    if (f != info->format)
-        return sm__js_fail(e, SM_PB_NOT_STORED, "the shared result store keeps job %s's mesh "
-                           "in the format it was submitted with (%s), not %s; submit with "
-                           "format=%s", info->id, sm__tet_format_name(info->format),
-                           sm__tet_format_name(f), sm__tet_format_name(f));
-    w = sm__js_rs_new(hooks, NULL, NULL, NULL, &rh);
-    if (!w)
+    sm_pview *v = dl_new();
+    if (!v)
         return sm__js_fail(e, SM_PB_INTERNAL, "out of memory");
-    return started(w, sm_redis_result_start(r->b, info->id, &rh, &w->rs), "result", out, e);
+    v->format = f;
+    return dl_start((shared *)js, info, v, "result", hooks, out, e);
 }
 
 static sm_js_code r_preview(sm_jobstore *js, const sm_js_info *info, const sm_preview_opts *o,
                             const sm_js_hooks *hooks, sm_js_stream **out, sm_js_error *e)
 {
-    (void)js;
-    (void)o;
-    (void)hooks;
-    (void)out;
-    return sm__js_fail(e, SM_PB_NOT_STORED, "cut views are rendered from the in-memory shell, "
-                       "which the shared result store (--queue-url) does not keep: it holds "
-                       "the written mesh only; download /jobs/%s/result instead", info->id);
+    shared *r = (shared *)js;
+    sm_pview *v = dl_new();
+    if (!v)
+        return sm__js_fail(e, SM_PB_INTERNAL, "out of memory");
+    v->opts = *o;
+    v->slots = &r->render_slots;
+    return dl_start(r, info, v, "preview", hooks, out, e);
 }
 
 /* ---- POST ?wait=true: a thread watching the job in Redis -------------------------------------- */
@@ -278,6 +312,7 @@ static void r_destroy(sm_jobstore *js)
 {
     shared *r = (shared *)js;
     sm_redis_destroy(r->b);
+    sem_destroy(&r->render_slots);
     sm_free(r);
 }
 
@@ -302,8 +337,14 @@ sm_status sm__jobstore_redis_create(const sm_config *cfg, sm_metrics *m, int thr
     r->cfg = cfg;
     r->m = m;
     atomic_init(&r->draining, 0);
+    if (sem_init(&r->render_slots, 0, cfg->workers > 0 ? (unsigned)cfg->workers : 1) != 0) {
+        snprintf(err, errn, "cannot create the preview semaphore");
+        sm_free(r);
+        return SM_EINTERNAL;
+    }
     st = sm_redis_create(cfg, m, threads, &r->b, err, errn);
     if (st != SM_OK) {
+        sem_destroy(&r->render_slots);
         sm_free(r);
         return st;
     }

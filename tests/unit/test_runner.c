@@ -1,13 +1,14 @@
 /* Tests of the job runner shared by both stores (server/runner.c) with a fake store: the
  * order of the callbacks, the failure mapping (sm_problem_for_status), the cancel flag
- * (client, the time limit, a store's own reason) and the result bytes (written into the
- * store's sink, refused by the store, given up by the store). Input: tests/data/cube_uv.drc
+ * (client, the time limit, a store's own reason) and the result bytes (the shell binary
+ * written into the store's sink, refused by the store, given up by the store). Input: tests/data/cube_uv.drc
  * (a unit cube, 24 points, 12 triangles). The stores themselves: the tests/api scripts, run on
  * both (SM_STORE=local|redis). */
 #include <stdio.h>
 #include <string.h>
 #include "check.h"
 #include "core/alloc.h"
+#include "proto/shellbin.h"
 #include "server/runner.h"
 
 typedef struct fake {
@@ -18,6 +19,7 @@ typedef struct fake {
     int end;                   /* what result_end returns */
     sm_problem end_kind;
     size_t bytes;              /* written into the sink */
+    unsigned char *buf;        /* what was written (malloc'ed; free() it) */
     int cancel_at_progress;    /* set the cancel flag at this progress call (0: never) */
     int reason;
     atomic_int *cancel, *cancel_reason;
@@ -67,7 +69,10 @@ static void on_stopped(void *ud, int why)
 static int count_bytes(void *ud, const void *p, size_t n)
 {
     fake *f = ud;
-    (void)p;
+    unsigned char *b = realloc(f->buf, f->bytes + n);
+    REQUIRE(b != NULL);
+    memcpy(b + f->bytes, p, n);
+    f->buf = b;
     f->bytes += n;
     return 0;
 }
@@ -102,6 +107,13 @@ static void on_publish(void *ud, sm_result *res, char *diag, double seconds)
     f->tets = res->tets ? res->tets->ntet : 0;
     sm_free(diag);
     sm_result_destroy(res);
+}
+
+/* Frees what the last run wrote and clears f for the next. */
+static void reset(fake *f)
+{
+    free(f->buf);
+    memset(f, 0, sizeof *f);
 }
 
 static const sm_run_ops keeps_result = {
@@ -163,74 +175,86 @@ static void small(sm_params *p)
 
 static void success(void)
 {
-    fake f;
+    fake f = {0};
     sm_params p;
     size_t n;
     unsigned char *up = cube(&n);
     small(&p);
-    memset(&f, 0, sizeof f);
+    reset(&f);
     run(&f, &keeps_result, up, n, &p);
     CHECK_STR(f.calls, "pdpP");   /* no sink: the store keeps the result object */
     CHECK(f.tets > 0);
-    memset(&f, 0, sizeof f);
+    reset(&f);
     run(&f, &writes_bytes, up, n, &p);
     CHECK_STR(f.calls, "pdpkeP");
-    CHECK(f.bytes > 1000);   /* the MSH mesh went into the sink */
+    {
+        /* the shell went into the sink: the tets and the cube's 12 surface triangles */
+        sm_mesh *s = NULL;
+        sm_tetmesh *t = NULL;
+        CHECK_EQ(sm_shellbin_read(f.buf, f.bytes, &s, &t, NULL), SM_OK);
+        CHECK(t && t->ntet == f.tets && f.tets > 0);
+        CHECK(s && s->nt == 12);
+        sm_mesh_destroy(s);
+        sm_tetmesh_destroy(t);
+    }
+    reset(&f);
     free(up);
 }
 
 static void failures(void)
 {
-    fake f;
+    fake f = {0};
     sm_params p;
     size_t n;
     unsigned char *up = cube(&n);
     small(&p);
-    memset(&f, 0, sizeof f);   /* not Draco: decode fails, 422 invalid-mesh */
+    reset(&f);   /* not Draco: decode fails, 422 invalid-mesh */
     run(&f, &writes_bytes, (const unsigned char *)"not a mesh", 10, &p);
     CHECK_STR(f.calls, "pdf");
     CHECK_EQ(f.kind, SM_PB_MESH);
     CHECK(strstr(f.detail, "the mesh could not be decoded: ") == f.detail);
-    memset(&f, 0, sizeof f);   /* the store refuses the bytes: its problem */
+    reset(&f);   /* the store refuses the bytes: its problem */
     f.end = 1;
     f.end_kind = SM_PB_RESULT_LIMIT;
     run(&f, &writes_bytes, up, n, &p);
     CHECK_STR(f.calls, "pdpkef");
     CHECK_EQ(f.kind, SM_PB_RESULT_LIMIT);
     CHECK_STR(f.detail, "the fake store is full");
-    memset(&f, 0, sizeof f);   /* the store gives the job up: nothing more */
+    reset(&f);   /* the store gives the job up: nothing more */
     f.end = 2;
     run(&f, &writes_bytes, up, n, &p);
     CHECK_STR(f.calls, "pdpke");
+    reset(&f);
     free(up);
 }
 
 static void cancel(void)
 {
-    fake f;
+    fake f = {0};
     sm_params p;
     size_t n;
     unsigned char *up = cube(&n);
     small(&p);
-    memset(&f, 0, sizeof f);   /* a client's DELETE while the core runs */
+    reset(&f);   /* a client's DELETE while the core runs */
     f.cancel_at_progress = 3;
     f.reason = SM_CANCEL_CLIENT;
     run(&f, &writes_bytes, up, n, &p);
     CHECK_STR(f.calls, "pdps");
     CHECK_EQ(f.why, SM_CANCEL_CLIENT);
-    memset(&f, 0, sizeof f);   /* the time limit: a failure, 422 time-limit */
+    reset(&f);   /* the time limit: a failure, 422 time-limit */
     f.cancel_at_progress = 3;
     f.reason = SM_CANCEL_TIMEOUT;
     run(&f, &keeps_result, up, n, &p);
     CHECK_STR(f.calls, "pdpf");
     CHECK_EQ(f.kind, SM_PB_TIME_LIMIT);
     CHECK(strstr(f.detail, "limit of 42 s (--job-timeout)") != NULL);
-    memset(&f, 0, sizeof f);   /* a store's own reason is passed on */
+    reset(&f);   /* a store's own reason is passed on */
     f.cancel_at_progress = 1;
     f.reason = SM_CANCEL_STORE;
     run(&f, &writes_bytes, up, n, &p);
     CHECK_EQ(f.why, SM_CANCEL_STORE);
     CHECK(strchr(f.calls, 'P') == NULL && strchr(f.calls, 'k') == NULL);
+    reset(&f);
     free(up);
 }
 
