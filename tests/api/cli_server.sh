@@ -5,7 +5,6 @@
 # after Retry-After; Ctrl-C cancels the remote job (DELETE); an unreachable server fails
 # at once; a bearer token from a file.
 . "$(dirname "$0")/lib/common.sh"
-store_only local "downloads one job in several formats and its preview (the Redis store keeps the submitted format only: 409 not-stored, shell_flow.sh)"
 CLI="$ROOT/$BUILD/shellmesh"
 DATA="$ROOT/tests/data"
 D="$TMP/in"
@@ -40,9 +39,10 @@ for m in $MESHES; do
     fi
 done
 [ "$(grep -c '^shellmesh: \[[0-9]*/12\]' "$TMP/batch.err")" = 12 ] || fail "batch progress lines"
-# 4 in flight: jobs accepted and not yet deleted (the client deletes each when done)
-inflight=$(awk '/ accepted: /{n++; if (n > m) m = n} / deleted \(/{n--} END{print m + 0}' "$LOG")
-[ "$(grep -c ' accepted: ' "$LOG")" = 12 ] || fail "not 12 jobs reached the daemon"
+# 4 in flight: jobs accepted and not yet deleted (the client deletes each when done); the
+# stores word their log lines apart ("accepted: ..." or "accepted into the shared queue")
+inflight=$(awk '/ accepted(:| into)/{n++; if (n > m) m = n} / deleted( \(|$)/{n--} END{print m + 0}' "$LOG")
+[ "$(grep -cE ' accepted(:| into)' "$LOG")" = 12 ] || fail "not 12 jobs reached the daemon"
 [ "$inflight" = 4 ] || fail "at most $inflight jobs in flight, expected 4"
 note "batch of 12 meshes, --jobs 4 (4 in flight), $((t1 - t0)) s: $same byte-identical to the local runs, teapot and bunny_holes refused alike"
 
@@ -107,7 +107,9 @@ note "503 queue-full: retried after Retry-After (5 s), then meshed"
 "$CLI" --server "$URL" "$DATA/box.obj" -o "$TMP/int.msh" -r 400 -l 3 2>"$TMP/int.err" &
 CPID=$!
 i=0
-while ! grep -q '^progress: extrude' "$TMP/int.err" && [ $i -lt 300 ]; do sleep 0.1; i=$((i + 1)); done
+# the first stage after the repair: the job has seconds left (the default method spends
+# them smoothing after sdf), and the Redis store's node hears of a cancel within a heartbeat
+while ! grep -q '^progress: sdf' "$TMP/int.err" && [ $i -lt 300 ]; do sleep 0.1; i=$((i + 1)); done
 JID=$(grep -o 'job=[0-9a-f]* accepted' "$LOG" | tail -n 1 | sed 's/job=//; s/ accepted//')
 kill -INT "$CPID"
 wait "$CPID"

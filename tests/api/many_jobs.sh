@@ -17,23 +17,20 @@ port=${URL##*:}
 n=$(sed -n 's/^accepted jobs \([0-9]*\).*/\1/p' "$TMP/load.out")
 [ "${n:-0}" -ge 20 ] || fail "only ${n:-0} jobs accepted: $(cat "$TMP/load.out")"
 note "$(grep -E '^(accepted|drained|lost)' "$TMP/load.out" | tr '\n' ' ')"
-# the Redis store keeps the mesh in the job's format only, and no preview (409 not-stored)
 formats="msh msh-ascii vtu vtk mesh node ele"
-preview=200
-[ "$SM_STORE" = redis ] && { formats=msh; preview=409; }
 k=0
 # the ids of succeeded jobs, from the log; every third one exercised in full
 for id in $(sed -n 's/.*job=\([0-9a-f]\{32\}\) succeeded: .*/\1/p' "$LOG" | awk 'NR % 3 == 0' | head -n 30); do
     for f in $formats; do
         [ "$(req "$TMP/r" "$URL/jobs/$id/result?format=$f")" = 200 ] || fail "result $id $f"
     done
-    [ "$(req "$TMP/p" "$URL/jobs/$id/preview.png?size=64&cut=xyz")" = $preview ] || fail "preview $id"
+    [ "$(req "$TMP/p" "$URL/jobs/$id/preview.png?size=64&cut=xyz")" = 200 ] || fail "preview $id"
     curl -s -m 10 "$URL/jobs/$id/events" | grep -q '^event: succeeded' || fail "events $id"
     [ "$(req "$TMP/d" -X DELETE "$URL/jobs/$id")" = 204 ] || fail "delete $id"
     k=$((k + 1))
 done
 [ "$k" -ge 5 ] || fail "only $k jobs exercised"
-note "$k jobs downloaded ($formats), preview $preview, streamed and deleted"
+note "$k jobs downloaded ($formats), previewed, streamed and deleted"
 stop_shelld
 [ "$RC" = 0 ] || fail "exit status $RC (a LeakSanitizer report exits non-zero)"
 grep -q "LeakSanitizer\|==$PID==" "$LOG" && fail "sanitizer report: $(grep -A5 'ERROR' "$LOG" | head -20)"

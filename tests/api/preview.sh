@@ -5,7 +5,6 @@
 # (previews take turns on --workers 1), 404 unknown job, 405, 422 for bad cut/size/unknown
 # names (detail naming the parameter and range), 401 without or with a wrong token.
 . "$(dirname "$0")/lib/common.sh"
-store_only local "cut views are rendered from the in-memory result (Redis: 409 not-stored, redis_nodes.sh)"
 bunny_drc
 start_shelld --workers 1
 

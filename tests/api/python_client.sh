@@ -5,7 +5,6 @@
 # 503 retried after Retry-After; Ctrl-C cancels the remote job; unreachable server fails
 # fast; bearer token from a file).
 . "$(dirname "$0")/lib/common.sh"
-store_only local "downloads one job in several formats and its preview (the Redis store keeps the submitted format only: 409 not-stored, shell_flow.sh)"
 CLI="$ROOT/$BUILD/shellmesh"
 PC="$ROOT/clients/python/shellmesh_client.py"
 D="$TMP/in"
@@ -147,7 +146,9 @@ $PY "$PC" --server "$URL" "$TMP/box.obj" -o "$TMP/int.msh" --param resolution=40
     2>"$TMP/int.err" &
 CPID=$!
 i=0
-while ! grep -q '^progress: extrude' "$TMP/int.err" && [ $i -lt 300 ]; do sleep 0.1; i=$((i + 1)); done
+# the first stage after the repair: the job has seconds left (the default method spends
+# them smoothing after sdf), and the Redis store's node hears of a cancel within a heartbeat
+while ! grep -q '^progress: sdf' "$TMP/int.err" && [ $i -lt 300 ]; do sleep 0.1; i=$((i + 1)); done
 JID=$(grep -o 'job=[0-9a-f]* accepted' "$LOG" | tail -n 1 | sed 's/job=//; s/ accepted//')
 kill -INT "$CPID"
 wait "$CPID"

@@ -4,7 +4,6 @@
 # daemon's URL), from a directory that looks like the repository root, and its outputs are
 # checked.
 . "$(dirname "$0")/lib/common.sh"
-store_only local "downloads one job in several formats and its preview (the Redis store keeps the submitted format only: 409 not-stored, shell_flow.sh)"
 W="$TMP/work"
 mkdir -p "$W" "$TMP/bin"
 ln -s "$ROOT/tests" "$W/tests"

@@ -3,8 +3,7 @@
 # visible from every node, its events stream from another node (whole history, live, resumed
 # with Last-Event-ID), its result downloads from a third, byte-identical everywhere;
 # ?wait=true; heartbeats on a quiet stream; DELETE from any node cancels a queued job at once
-# and a running job on the node that runs it; what the shared store does not keep gives 409
-# not-stored.
+# and a running job on the node that runs it; every format and the preview from any node.
 . "$(dirname "$0")/lib/common.sh"
 . "$(dirname "$0")/lib/redis.sh"
 bunny_drc
@@ -80,13 +79,19 @@ code=$(req "$TMP/xk" -F "mesh=@$TMP/in/self_intersecting.drc" \
 [ "$code" = 200 ] || failn "allow_invalid on redis: $code $(cat "$TMP/xk.body")"
 note "self-intersecting input: 422 invalid-shell through the shared store; 200 with allow_invalid"
 
-# what the shared store does not keep, unknown jobs
-code=$(req "$TMP/f" "$A_URL/jobs/$ID/result?format=vtu")
-expect_problem "$TMP/f" 409 "$code"
-jq -e '.type == "urn:shellmesh:problem:not-stored" and (.detail | test("msh"))' "$TMP/f.body" \
-    >/dev/null || failn "other format: $(cat "$TMP/f.body")"
-code=$(req "$TMP/p" "$B_URL/jobs/$ID/preview.png")
-expect_problem "$TMP/p" 409 "$code"
+# another format and the preview, from any node: decoded from the one stored shell, the
+# same bytes everywhere; unknown jobs
+for node in A C; do
+    eval "u=\$${node}_URL"
+    [ "$(req "$TMP/f$node" "$u/jobs/$ID/result?format=vtu")" = 200 ] || failn "vtu from $node: $(cat "$TMP/f$node.body")"
+    [ "$(req "$TMP/p$node" "$u/jobs/$ID/preview.png?cut=y:0.4&size=256")" = 200 ] ||
+        failn "preview from $node: $(cat "$TMP/p$node.body")"
+done
+cmp -s "$TMP/fA.body" "$TMP/fC.body" && cmp -s "$TMP/pA.body" "$TMP/pC.body" ||
+    failn "vtu or preview differ between nodes"
+$PY -c "import meshio,sys; m=meshio.read(sys.argv[1], file_format='vtu'); assert sum(len(c.data) for c in m.cells)==$TETS" "$TMP/fC.body" ||
+    failn "vtu from C unreadable or not $TETS tets"
+[ "$(head -c 8 "$TMP/pA.body" | od -An -tx1 | tr -d ' \n')" = 89504e470d0a1a0a ] || failn "preview is not a PNG"
 code=$(req "$TMP/ps" "$B_URL/jobs/$ID/preview.png?size=9999")
 expect_problem "$TMP/ps" 422 "$code"
 code=$(req "$TMP/fs" "$B_URL/jobs/$ID/result?format=stl")
@@ -97,7 +102,7 @@ for u in "$A_URL" "$C_URL"; do
     code=$(req "$TMP/nf" "$u/jobs/0123456789abcdef0123456789abcdef/events")
     expect_problem "$TMP/nf" 404 "$code"
 done
-note "other format and preview: 409 not-stored; bad query 422; unknown job 404 on every node"
+note "vtu and preview from A and C: 200, the same bytes; bad query 422; unknown job 404 on every node"
 
 # DELETE from any node: two long jobs occupy two nodes' workers... all three: then a queued
 # one is canceled at once from another node, a running one on the node that runs it.

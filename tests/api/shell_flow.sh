@@ -1,7 +1,9 @@
 #!/bin/sh
 # shelld end to end: the bunny (Draco) in as multipart, 202 + Location, status polling, the
 # SSE history in order (also for a late client and with Last-Event-ID), the .msh out read by
-# meshio and gmsh, other formats, raw application/x-draco with ?wait=true, index/health/metrics.
+# meshio and gmsh, every other format and the preview (SM_STORE=redis: the same bytes as the
+# in-process store's for the same job), raw application/x-draco with ?wait=true,
+# index/health/metrics.
 . "$(dirname "$0")/lib/common.sh"
 bunny_drc
 start_shelld --workers 2 --heartbeat 1
@@ -78,19 +80,24 @@ gmsh -check "$TMP/bunny.msh" >"$TMP/gmsh.out" 2>&1 || fail "gmsh -check failed: 
 grep -q "Error" "$TMP/gmsh.out" && fail "gmsh reported an error: $(grep Error "$TMP/gmsh.out")"
 note "result .msh ($(wc -c <"$TMP/bunny.msh") bytes) read by meshio and gmsh"
 
-for f in vtu vtk msh-ascii mesh; do
+cp "$TMP/bunny.msh" "$TMP/dl.msh"
+for f in vtu vtk msh-ascii mesh node ele; do
     code=$(req "$TMP/f" "$URL/jobs/$ID/result?format=$f")
-    if [ "$SM_STORE" = redis ]; then   # only the job's format is stored
-        expect_problem "$TMP/f" 409 "$code"
-        continue
-    fi
-    [ "$code" = 200 ] || fail "result?format=$f: $code"
+    [ "$code" = 200 ] || fail "result?format=$f: $code $(head -c 300 "$TMP/f.body")"
+    cp "$TMP/f.body" "$TMP/dl.$f"
+    case $f in node|ele) continue ;; esac
     ext=$f; [ "$f" = msh-ascii ] && ext=msh
     mv "$TMP/f.body" "$TMP/out.$ext"
     $PY -c "import meshio,sys; m=meshio.read(sys.argv[1]); assert sum(len(c.data) for c in m.cells if c.type=='tetra')==$TETS" "$TMP/out.$ext" ||
         fail "meshio could not read format $f"
 done
-note "vtu, vtk, msh-ascii, mesh read by meshio (SM_STORE=redis: 409 not-stored)"
+[ "$(grep -v '^#' "$TMP/dl.ele" | head -n 1 | awk '{print $1}')" = "$TETS" ] ||
+    fail "format ele: $(head -n 2 "$TMP/dl.ele")"
+code=$(req "$TMP/pv" "$URL/jobs/$ID/preview.png?cut=xyz:0.4&size=400")
+[ "$code" = 200 ] && [ "$(header Content-Type "$TMP/pv.headers")" = image/png ] ||
+    fail "preview: $code $(head -c 300 "$TMP/pv.body")"
+mv "$TMP/pv.body" "$TMP/dl.png"
+note "vtu, vtk, msh-ascii, mesh read by meshio; node, ele and the preview served ($SM_STORE store)"
 
 # Raw application/x-draco with query parameters, one request, one answer.
 code=$(req "$TMP/raw" -H 'Content-Type: application/x-draco' --data-binary "@$DRC" "$URL/shell?wait=true&resolution=64&layers=2&format=vtu")
@@ -126,4 +133,25 @@ note "DELETE of a finished job -> 204, then 404"
 stop_shelld
 [ "$RC" = 0 ] || fail "shelld exit status $RC"
 grep -q "job=$ID succeeded" "$LOG" || fail "log has no line for the job"
+
+# The same job on the in-process store: the Redis store serves its bytes, every format and
+# the preview (they are written from the same shell by the same code).
+if [ "$SM_STORE" = redis ]; then
+    SM_STORE=local
+    start_shelld --workers 2
+    code=$(req "$TMP/lp" -F "mesh=@$DRC" -F 'params={"method":"sdf","resolution":96};type=application/json' "$URL/shell")
+    [ "$code" = 202 ] || fail "POST /shell (in-process): $code"
+    LID=$(jq -r .id "$TMP/lp.body")
+    wait_state "$LID" succeeded 60
+    for f in msh vtu vtk msh-ascii mesh node ele; do
+        [ "$(req "$TMP/l" "$URL/jobs/$LID/result?format=$f")" = 200 ] || fail "in-process result $f"
+        cmp -s "$TMP/l.body" "$TMP/dl.$f" ||
+            fail "format $f: the Redis store's $(wc -c <"$TMP/dl.$f") bytes differ from the in-process store's $(wc -c <"$TMP/l.body")"
+    done
+    [ "$(req "$TMP/l" "$URL/jobs/$LID/preview.png?cut=xyz:0.4&size=400")" = 200 ] || fail "in-process preview"
+    cmp -s "$TMP/l.body" "$TMP/dl.png" || fail "the Redis store's preview differs from the in-process store's"
+    stop_shelld
+    [ "$RC" = 0 ] || fail "shelld (in-process) exit status $RC"
+    note "7 formats and the preview from the Redis store byte for byte the in-process store's"
+fi
 echo "PASS"
