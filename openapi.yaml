@@ -39,11 +39,10 @@ info:
 
     Shared queue (`shelld --queue redis://host:port/db`): several nodes behind a load
     balancer share one job queue and result store on Redis, so every route answers for
-    every job on any node, with the same documents. The differences: the result store keeps
-    the mesh in the job's own `format` only (`GET /jobs/{id}/result?format=` another format
-    is 409 `not-stored`), `GET /jobs/{id}/preview.png` is 409 `not-stored` (pictures are
-    rendered from the in-memory shell, which is not shared), the job carries `node` and
-    `attempts`, and while Redis is unreachable the job routes, `POST /shell` and `/readyz`
+    every job on any node, with the same documents and the same result bytes (the shared
+    result store keeps each finished shell, from which every `format` and the preview are
+    written as the in-process store writes them). The differences: the job carries `node`
+    and `attempts`, and while Redis is unreachable the job routes, `POST /shell` and `/readyz`
     answer 503 `queue-unavailable` with `Retry-After`. A job whose node died is taken over
     by another node (`attempts` grows, its event stream shows a second `started`); after
     `--max-attempts` lost starts it fails with 500 `attempts-exhausted`.
@@ -407,9 +406,7 @@ paths:
         "404": {$ref: "#/components/responses/NotFound"}
         "409":
           description: |
-            The job is queued, running, failed or canceled (no result, `not-finished`), or
-            (shared queue) `format` asks for another format than the job's, which the
-            shared result store does not keep (`not-stored`).
+            The job is queued, running, failed or canceled (no result, `not-finished`).
           content:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
@@ -474,9 +471,7 @@ paths:
         "404": {$ref: "#/components/responses/NotFound"}
         "409":
           description: |
-            The job is queued, running, failed or canceled (no result, `not-finished`), or
-            the server runs on the shared queue, whose result store keeps the written mesh
-            only, not the shell the picture is rendered from (`not-stored`).
+            The job is queued, running, failed or canceled (no result, `not-finished`).
           content:
             application/problem+json:
               schema: {$ref: "#/components/schemas/Problem"}
@@ -1215,7 +1210,7 @@ components:
           description: |
             `urn:shellmesh:problem:` + one of bad-request, bad-framing, malformed-json,
             malformed-multipart, unauthorized, not-found, method-not-allowed, not-finished,
-            job-canceled, not-stored, length-required, too-large, unsupported-media-type,
+            job-canceled, length-required, too-large, unsupported-media-type,
             invalid-parameters, invalid-mesh, invalid-shell, time-limit, result-limit, too-many-streams,
             internal, attempts-exhausted, queue-full, shutting-down, queue-unavailable.
         title: {type: string}
