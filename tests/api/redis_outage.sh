@@ -101,8 +101,10 @@ stop_node A 30
 # The shared result store's limits: --max-results-bytes evicts the oldest result (404 on
 # every node), a result larger than the store fails with 422 result-limit; deleting gives
 # the bytes back; --job-timeout fails a long job with 422 time-limit; --result-ttl expires
-# finished jobs.
-start_node B --workers 1 --max-results-bytes 700K --queue 1
+# finished jobs. The store holds shell binaries (proto/shellbin.h): the bunny at resolution
+# 32 is 320 KB with 1 layer, 568 KB with 2, so 450K holds one of the first and none of the
+# second.
+start_node B --workers 1 --max-results-bytes 450K --queue 1
 A_URL=$B_URL
 wait_ready 15
 [ "$(req "$TMP/q1" -F "mesh=@$DRC" -F 'params={"resolution":512,"layers":3}' "$B_URL/shell")" = 202 ] ||
@@ -133,8 +135,12 @@ code=$(req "$TMP/big" -F "mesh=@$DRC" -F 'params={"resolution":32,"layers":2}' "
 expect_problem "$TMP/big" 422 "$code"
 jq -e '.type == "urn:shellmesh:problem:result-limit"' "$TMP/big.body" >/dev/null ||
     failn "result-limit: $(cat "$TMP/big.body")"
-[ "$(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)" = "$(wc -c <"$TMP/e2g.body" | tr -d ' ')" ] ||
-    failn "result bytes: $(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)"
+# the binary's size from the job's counts: header 64, 24 per point, 24 per tet (4 indices,
+# layer, triangle), 12 per surface triangle (its vertices are the first points), CRC 4
+req "$TMP/e2j" "$B_URL/jobs/$E2" >/dev/null
+want=$(jq '.diagnostics | 64 + 24 * .points + 24 * .tets + 12 * .surface_triangles + 4' "$TMP/e2j.body")
+[ "$(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)" = "$want" ] ||
+    failn "result bytes: $(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes), the shell binary has $want"
 [ "$(req "$TMP/e2d" -X DELETE "$B_URL/jobs/$E2")" = 204 ] || failn "delete e2"
 [ "$(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)" = 0 ] ||
     failn "result bytes not given back: $(redis-cli -p "$REDIS_PORT" get shellmesh:rbytes)"
