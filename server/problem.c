@@ -41,6 +41,14 @@ const char *sm_problem_slug(sm_problem p)
     return (unsigned)p < SM_PB_COUNT ? table[p].slug : "internal";
 }
 
+sm_problem sm_problem_from_slug(const char *slug)
+{
+    for (unsigned i = 0; slug && i < SM_PB_COUNT; i++)
+        if (strcmp(table[i].slug, slug) == 0)
+            return (sm_problem)i;
+    return SM_PB_INTERNAL;
+}
+
 const char *sm_problem_title(sm_problem p)
 {
     return (unsigned)p < SM_PB_COUNT ? table[p].title : "Internal error";

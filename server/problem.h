@@ -43,6 +43,9 @@ int sm_problem_status(sm_problem p);
  * runners use it, so a status maps to one problem type everywhere. */
 sm_problem sm_problem_for_status(int st);
 const char *sm_problem_slug(sm_problem p);
+/* The problem of a slug (SM_PB_INTERNAL if none): the shared store keeps a job's problem by
+ * its slug, so that nodes agree on it whatever the order of the table. */
+sm_problem sm_problem_from_slug(const char *slug);
 const char *sm_problem_title(sm_problem p);
 /* Compact JSON object {"type","title","status","detail"[,"instance"][,"job"]} in a malloc'ed
  * string (free with sm_free()); NULL on allocation failure. instance, job may be NULL. */

@@ -5,8 +5,8 @@
  *   P queue               stream of {id}; consumer group "workers", one consumer per node
  *   P job:ID              hash: status params format input_bytes created started finished
  *                         stage fraction overall cancel attempts node worker heartbeat
- *                         nevents diag error error_kind result_bytes result_chunks
- *                         result_attempt
+ *                         nevents diag error error_kind (the problem's slug) result_bytes
+ *                         result_chunks result_attempt
  *   P ev:ID               stream of SSE events, entry id 0-N for event N (type t, data d)
  *   P up:ID               the Draco upload, deleted when the job ends
  *   P res:ID:A:K          chunk K of the shell binary (proto/shellbin.h) written by

@@ -193,9 +193,7 @@ sm_rb_code sm_redis_job_info(sm_redis *b, const char *id, sm_js_info *info)
     fmt = jstr(&f, "format");
     info->format = fmt ? sm_tet_format_from_name(fmt) : SM_TET_MSH;
     kind = jstr(&f, "error_kind");
-    info->error_kind = kind ? (sm_problem)atoi(kind) : SM_PB_INTERNAL;
-    if ((unsigned)info->error_kind >= SM_PB_COUNT)
-        info->error_kind = SM_PB_INTERNAL;
+    info->error_kind = sm_problem_from_slug(kind);
     err = jstr(&f, "error");
     if (err && err[0]) {
         info->error_json = sm_malloc_array(strlen(err) + 1, 1);
@@ -235,7 +233,7 @@ sm_rb_code sm_redis_delete(sm_redis *b, const char *id, int *http)
     a_dbl(&a, sm_util_wall());
     a_int(&a, b->cfg->result_ttl);
     a_str(&a, pj);
-    a_int(&a, SM_PB_CANCELED);
+    a_str(&a, sm_problem_slug(SM_PB_CANCELED));
     a_str(&a, "{\"status\":\"canceled\",\"reason\":\"client\"}");
     a_str(&a, id);
     a_str(&a, b->cfg->queue_prefix);

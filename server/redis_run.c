@@ -193,7 +193,7 @@ static int run_finish(run *rn, const char *attempt, const char *status, sm_probl
             a_dbl(&a, sm_util_wall());
             a_int(&a, b->cfg->result_ttl);
             a_str(&a, pj ? pj : "");
-            a_int(&a, kind);
+            a_str(&a, sm_problem_slug(kind));
             a_str(&a, diag ? diag : "");
             a_str(&a, data);
             a_int(&a, (double)bytes);
