@@ -46,6 +46,9 @@
 #define SM__MV_RINGS 2         /* rings searched for a tried vertex behind a failure */
 #define SM__MV_QTAIL 2        /* sliver checks of one growth step; after them slivers pass */
 #define SM__MV_TAIL 8         /* failed checks of one growth step before reverts widen */
+#define SM__MV_STALL 0.9      /* ... or sooner, once a check fails at more than this share of
+                                 the elements the one before failed at (the reverts miss
+                                 what is behind the failure): bunny x16 63 -> 51 rounds */
 #define SM__MV_NEAR_MAX 256   /* flagged points searched for tried points near them */
 #define SM__MV_MAX_ROUNDS 160 /* hard bound on build/validate rounds */
 
@@ -651,6 +654,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     int have_good = 0, grow_steps = 0, shrink_rounds = 0;
     int sub_rounds = 0, q_rounds = 0; /* failed and sliver checks of this growth step */
     size_t prev_local = SIZE_MAX; /* local failures at the last check (see below) */
+    size_t prev_fails = SIZE_MAX; /* failing elements at the last failed check of the step */
     sm_validator *val = NULL;
     sm__slots S;
     size_t *wgoff = NULL, wgcap = 0;
@@ -834,6 +838,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 break;
             grow_steps++;
             sub_rounds = q_rounds = 0;
+            prev_fails = SIZE_MAX;
             if (!sm__grow_step(nv, e->len, fail, len0, o->grow_tol, tried))
                 break;
             continue;
@@ -910,6 +915,15 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                     }
             }
             any_untried = !any_tried_bad;
+            if (!qfail) {
+                /* a stalled tail widens the reverts at once */
+                size_t fails = vr.crossing_pairs + vr.inverted_tets + vr.flat_tets +
+                               vr.wrapped_components + vr.folded_edges + vr.folded_points;
+                if (any_tried_bad && prev_fails != SIZE_MAX &&
+                    (double)fails > SM__MV_STALL * (double)prev_fails && sub_rounds < SM__MV_TAIL)
+                    sub_rounds = SM__MV_TAIL;
+                prev_fails = fails;
+            }
             if (any_tried_bad && ++sub_rounds > SM__MV_TAIL)
                 /* a long tail (each revert exposing one more failure next to it): the
                  * flagged vertices' tried neighbours revert too */
@@ -930,6 +944,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                     break;
                 grow_steps++;
                 sub_rounds = q_rounds = 0;
+            prev_fails = SIZE_MAX;
                 if (!sm__grow_step(nv, e->len, fail, len0, o->grow_tol, tried))
                     break;
             }
