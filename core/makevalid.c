@@ -944,7 +944,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                     break;
                 grow_steps++;
                 sub_rounds = q_rounds = 0;
-            prev_fails = SIZE_MAX;
+                prev_fails = SIZE_MAX;
                 if (!sm__grow_step(nv, e->len, fail, len0, o->grow_tol, tried))
                     break;
             }
