@@ -61,7 +61,7 @@ LOAD_BIN := $(B)/load/shload
 CLI := $(B)/shellmesh
 SHELLD := $(if $(wildcard server/main.c),$(B)/shelld,)
 
-.PHONY: bench-tetgen all deps test unit integration run bench results clean fuzz fuzz-build fuzz-run \
+.PHONY: bench-tetgen bench-threads all deps test unit integration run bench results clean fuzz fuzz-build fuzz-run \
   load tsan
 # keep intermediate objects (test and bench objects are otherwise deleted after linking,
 # which also prints after the test summary)
@@ -148,6 +148,15 @@ bench: all
 	@{ echo; echo "## 7. The whole default run against TetGen -pYq, side by side (bench/vs_tetgen.sh)"; \
 	  echo; echo "Medians of 3 runs each, whole processes, 2 threads; stage columns are ours (the diagnostics seconds)."; \
 	  echo; cat $(B)/bench/vs_tetgen.md; } >> docs/BENCHMARKS.md
+	@BUILD=$(B) BENCH_THREADS_OUT=$(B)/bench/threads.md ./bench/threads.sh
+	@{ echo; echo "## 8. Parallel efficiency per stage (bench/threads.sh)"; \
+	  echo; echo "The default run with --threads 1 and 2, each stage's seconds from the diagnostics, medians of 3; efficiency = t1 / (2 t2)."; \
+	  echo; cat $(B)/bench/threads.md; } >> docs/BENCHMARKS.md
+
+# only the per-stage parallel efficiency (1 against 2 threads)
+bench-threads: all
+	@mkdir -p $(B)/bench
+	@BUILD=$(B) BENCH_THREADS_OUT=$(B)/bench/threads.md ./bench/threads.sh
 
 # only the side-by-side table against TetGen -pYq (every test mesh, the bunny x4/x16/x64)
 bench-tetgen: all
