@@ -165,14 +165,16 @@ sm_status sm_force_smooth(const sm_grid *g, int iters, int threads, const sm_pro
 enum { END_LIMIT = 0, END_REVERSED, END_STALLED };
 
 typedef struct ftrace {
-    float *pts;        /* polyline from the vertex, 3 floats per point */
+    float *pts;        /* polyline from the vertex, 3 floats per point, relative to the grid's
+                          origin: absolute coordinates far from 0 (a part placed at 1e6) would
+                          keep a float's 24 bits of them (0.06 at 1e6) and lose the trace */
     size_t n, cap;
     double dir[3];     /* initial inward direction */
     int outcome;
     size_t steps;
 } ftrace;
 
-static int push(ftrace *t, const double q[3])
+static int push(ftrace *t, const double q[3], const double org[3])
 {
     if (t->n == t->cap) {
         size_t nc = t->cap ? 2 * t->cap : 32;
@@ -183,7 +185,7 @@ static int push(ftrace *t, const double q[3])
         t->cap = nc;
     }
     for (int k = 0; k < 3; k++)
-        t->pts[3 * t->n + (size_t)k] = (float)q[k];
+        t->pts[3 * t->n + (size_t)k] = (float)(q[k] - org[k]);
     t->n++;
     return 1;
 }
@@ -218,7 +220,7 @@ static int trace_vertex(const sm__aof_ctx *c, const sm_grid *s, const sm_force_o
     }
     memcpy(t->dir, d, sizeof d);
     t->outcome = END_LIMIT;
-    if (!push(t, p))
+    if (!push(t, p, g->origin))
         return 0;
     if (!(g0 > 1e-12))
         g0 = 1.0;
@@ -242,7 +244,7 @@ static int trace_vertex(const sm__aof_ctx *c, const sm_grid *s, const sm_force_o
         if (gl < o->stop_grad * g0) {
             /* the field flattens out: a critical point of phi */
             memcpy(q, x, sizeof q);
-            if (!push(t, q))
+            if (!push(t, q, g->origin))
                 return 0;
             t->outcome = END_STALLED;
             break;
@@ -260,7 +262,7 @@ static int trace_vertex(const sm__aof_ctx *c, const sm_grid *s, const sm_force_o
         }
         memcpy(q, x, sizeof q);
         memcpy(d, dx, sizeof d);
-        if (!push(t, q))
+        if (!push(t, q, g->origin))
             return 0;
         sl = sl * 2.0 < step ? sl * 2.0 : step;
     }
@@ -333,14 +335,15 @@ static int cmp_u64(const void *pa, const void *pb)
 
 /* First junction along trace i: index into its points (0 = none) and the point. */
 static size_t first_junction(const phash *H, const ftrace *tr, const sm_mesh *m, size_t i,
-                             double tol, double near, double J[3])
+                             const double org[3], double tol, double near, double J[3])
 {
     const ftrace *t = tr + i;
     const double *pi = m->v + 3 * i;
     const double tol2 = tol * tol;
     for (size_t k = 1; k < t->n; k++) {
         const float *x = t->pts + 3 * k;
-        double dx = x[0] - pi[0], dy = x[1] - pi[1], dz = x[2] - pi[2];
+        double dx = (x[0] + org[0]) - pi[0], dy = (x[1] + org[1]) - pi[1],
+               dz = (x[2] + org[2]) - pi[2];
         int64_t c0, c1, c2;
         if (dx * dx + dy * dy + dz * dz < near * near)
             continue;
@@ -368,7 +371,7 @@ static size_t first_junction(const phash *H, const ftrace *tr, const sm_mesh *m,
                         if (d2 >= 0.25 * s2)
                             continue; /* side by side since the start: not a merge */
                         for (int q = 0; q < 3; q++)
-                            J[q] = 0.5 * ((double)x[q] + (double)y[q]);
+                            J[q] = 0.5 * ((double)x[q] + (double)y[q]) + org[q];
                         return k;
                     }
                 }
@@ -493,7 +496,7 @@ sm_status sm_extrude_force(const sm_mesh *m, const sm_grid *g, const sm_force_op
 
 #pragma omp parallel for schedule(dynamic, 64) num_threads(nt) reduction(+ : merged)
     for (size_t i = 0; i < m->nv; i++) {
-        jk[i] = first_junction(&H, tr, m, i, tol, FORCE_NEAR * g->h, J + 3 * i);
+        jk[i] = first_junction(&H, tr, m, i, g->origin, tol, FORCE_NEAR * g->h, J + 3 * i);
         merged += jk[i] != 0;
     }
 
@@ -507,7 +510,8 @@ sm_status sm_extrude_force(const sm_mesh *m, const sm_grid *g, const sm_force_op
         size_t q = 0, distinct = 0;
         for (size_t i = 0; i < m->nv; i++)
             if (jk[i]) {
-                float f[3] = {(float)J[3 * i], (float)J[3 * i + 1], (float)J[3 * i + 2]};
+                float f[3] = {(float)(J[3 * i] - g->origin[0]), (float)(J[3 * i + 1] - g->origin[1]),
+                              (float)(J[3 * i + 2] - g->origin[2])};
                 jkeys[q++] = cell_key(f, H.inv);
             }
         qsort(jkeys, q, sizeof *jkeys, cmp_u64);
@@ -546,7 +550,7 @@ sm_status sm_extrude_force(const sm_mesh *m, const sm_grid *g, const sm_force_op
                 if (k >= t->n)
                     break;
                 for (int a = 0; a < 3; a++)
-                    E[a] = t->pts[3 * k + (size_t)a];
+                    E[a] = (double)t->pts[3 * k + (size_t)a] + g->origin[a];
                 found = chord_ok(&c, i, E);
                 end = k;
             }
@@ -554,12 +558,16 @@ sm_status sm_extrude_force(const sm_mesh *m, const sm_grid *g, const sm_force_op
         if (found)
             sm__aof_set_end(m, e, i, E);
         if (o->keep_traces) {
-            /* the kept polyline: the trace up to its end point */
+            /* the kept polyline: the trace up to its end point, in absolute coordinates */
             sm__aof_trace *a = at + i;
             a->pts = t->pts;
             a->npts = found ? end + 1 : 1;
             a->cap = t->cap;
             t->pts = NULL;
+            for (size_t k = 0; k < a->npts && k < t->n; k++)
+                for (int q = 0; q < 3; q++)
+                    a->pts[3 * k + (size_t)q] =
+                        (float)((double)a->pts[3 * k + (size_t)q] + g->origin[q]);
             if (found && a->npts >= 1)
                 for (int q = 0; q < 3; q++)
                     a->pts[3 * (a->npts - 1) + (size_t)q] = (float)E[q];

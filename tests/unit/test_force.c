@@ -195,6 +195,47 @@ static void test_sphere_traces_meet_at_centre(void)
     unload(&x);
 }
 
+/* A part placed far from the origin (CAD and survey coordinates: here 1e6 + the box) is
+ * extruded as at the origin: the traces keep their points relative to the grid, not in
+ * absolute floats (24 bits: 0.06 at 1e6, where the box's cells are 0.03). The end points
+ * agree to a hundredth of a cell. */
+static void test_far_from_origin(void)
+{
+    fixture x = load("box.obj", 64), y = load("box.obj", 64);
+    sm_sdf_opts o;
+    sm_report r;
+    sm_extrusion *a, *b;
+    double worst = 0;
+    size_t moved = 0;
+    sm_report_init(&r);
+    for (size_t i = 0; i < 3 * y.m->nv; i++)
+        y.m->v[i] += 1e6;
+    sm_grid_destroy(y.g);
+    y.g = NULL;
+    sm_sdf_opts_default(&o);
+    o.resolution = 64;
+    REQUIRE(sm_sdf_build(y.m, &o, NULL, &y.g, &r) == SM_OK);
+    a = run(&x, 1, NULL, 0);
+    b = run(&y, 1, NULL, 0);
+    for (size_t i = 0; i < x.m->nv; i++) {
+        double p[3], q[3], d = 0;
+        end_point(x.m, a, i, p);
+        end_point(y.m, b, i, q);
+        for (int k = 0; k < 3; k++)
+            d = fmax(d, fabs((q[k] - 1e6) - p[k]));
+        worst = fmax(worst, d);
+        moved += a->len[i] > 0;
+    }
+    CHECK(moved > x.m->nv / 2);
+    CHECK(worst < 0.01 * x.g->h);
+    if (!(worst < 0.01 * x.g->h))
+        fprintf(stderr, "  worst end point difference %.3g (cell %.3g)\n", worst, x.g->h);
+    sm_extrusion_destroy(a);
+    sm_extrusion_destroy(b);
+    unload(&x);
+    unload(&y);
+}
+
 static void test_cancel(void)
 {
     fixture x = load("box.obj", 32);
@@ -242,6 +283,6 @@ static void test_alloc_failures(void)
     unload(&x);
 }
 
-TEST_MAIN("force", T(test_smooth_sphere_speed), T(test_smooth_slab_fixed), T(test_box_ends_inside),
+TEST_MAIN("force", T(test_smooth_sphere_speed), T(test_far_from_origin), T(test_smooth_slab_fixed), T(test_box_ends_inside),
           T(test_trace_end_is_deeper), T(test_sphere_traces_meet_at_centre), T(test_cancel),
           T(test_alloc_failures))
