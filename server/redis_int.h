@@ -177,15 +177,17 @@ redisReply *sm__redis_hget(redisContext **c, const char *k, const char *field);
  * *after is the last entry's number, *done set at a final event. 0, or -1. */
 int sm__redis_write_entries(const redisReply *r, const sm_sink *sink, unsigned long long *after,
                             int *done);
-/* An sm_rstream whose thread runs fn(ctx) with a stream_ctx for id. */
+/* An sm_rstream whose thread runs fn(ctx) with a stream_ctx for id (arg: the producer's
+ * own, e.g. the download's sm_pview; not freed with the context). */
 typedef struct stream_ctx {
     sm_redis *b;
     char id[SM_ID_LEN + 1];
     unsigned long long after;
+    void *arg;
 } stream_ctx;
 sm_status sm__redis_stream_start(sm_redis *b, const char *id, unsigned long long after,
-                                 sm_rstream_produce_fn fn, const sm_rstream_hooks *hooks,
-                                 sm_rstream **out);
+                                 void *arg, sm_rstream_produce_fn fn,
+                                 const sm_rstream_hooks *hooks, sm_rstream **out);
 /* Expiry and eviction of stored results (never keep); sweep: also forget consumers of
  * nodes gone for an hour. */
 void sm__redis_tick(sm_redis *b, redisContext **c, const char *keep, int sweep);

@@ -413,7 +413,7 @@ static sm_status events_produce(void *ctx, const sm_sink *sink)
 sm_status sm_redis_events_start(sm_redis *b, const char *id, unsigned long long after,
                                 const sm_rstream_hooks *hooks, sm_rstream **out)
 {
-    return sm__redis_stream_start(b, id, after, events_produce, hooks, out);
+    return sm__redis_stream_start(b, id, after, NULL, events_produce, hooks, out);
 }
 
 /* ---- POST ?wait=true -------------------------------------------------------------------- */

@@ -112,19 +112,13 @@ static sm_status shell_load(sm_redis *b, redisContext **c, const char *id, unsig
     return SM_OK;
 }
 
-typedef struct shell_ctx {
-    sm_redis *b;
-    char id[SM_ID_LEN + 1];
-    sm_pview *v;
-} shell_ctx;
-
 /* Load, decode, then the producer the in-process store runs on its result (pview.h). The
  * connection goes back to the pool before the first byte is written, so a slow client holds
  * none; the binary is freed before the writing, the shell right after it. */
 static sm_status shell_produce(void *ctx, const sm_sink *sink)
 {
-    shell_ctx *x = ctx;
-    sm_pview *v = x->v;
+    stream_ctx *x = ctx;
+    sm_pview *v = x->arg;
     redisContext *c = sm__redis_pool_live(x->b);
     unsigned char *buf = NULL;
     size_t n = 0;
@@ -156,8 +150,8 @@ static sm_status shell_produce(void *ctx, const sm_sink *sink)
 }
 
 sm_status sm__redis_stream_start(sm_redis *b, const char *id, unsigned long long after,
-                                 sm_rstream_produce_fn fn, const sm_rstream_hooks *hooks,
-                                 sm_rstream **out)
+                                 void *arg, sm_rstream_produce_fn fn,
+                                 const sm_rstream_hooks *hooks, sm_rstream **out)
 {
     stream_ctx *sc = sm_calloc_array(1, sizeof *sc);
     sm_status st;
@@ -167,6 +161,7 @@ sm_status sm__redis_stream_start(sm_redis *b, const char *id, unsigned long long
     sc->b = b;
     snprintf(sc->id, sizeof sc->id, "%s", id);
     sc->after = after;
+    sc->arg = arg;
     st = sm_rstream_start_fn(fn, sc, 256 * 1024, hooks, out);
     if (st != SM_OK)
         sm_free(sc);
@@ -176,18 +171,7 @@ sm_status sm__redis_stream_start(sm_redis *b, const char *id, unsigned long long
 sm_status sm_redis_shell_start(sm_redis *b, const char *id, sm_pview *v,
                                const sm_rstream_hooks *hooks, sm_rstream **out)
 {
-    shell_ctx *x = sm_calloc_array(1, sizeof *x);
-    sm_status st;
-    *out = NULL;
-    if (!x)
-        return SM_ENOMEM;
-    x->b = b;
-    snprintf(x->id, sizeof x->id, "%s", id);
-    x->v = v;
-    st = sm_rstream_start_fn(shell_produce, x, 256 * 1024, hooks, out);
-    if (st != SM_OK)
-        sm_free(x);
-    return st;
+    return sm__redis_stream_start(b, id, 0, v, shell_produce, hooks, out);
 }
 
 int sm__redis_chunks_flush(sm__redis_chunks *cs)
