@@ -1,5 +1,8 @@
-# shellmesh benchmarks: what bench/run.sh and bench/vs_tetgen.sh share (sourced; needs TIME
-# = GNU time and TMP = a scratch directory).
+# shellmesh benchmarks: what bench/run.sh, bench/vs_tetgen.sh and bench/threads.sh share
+# (sourced; timed needs TIME = GNU time and TMP = a scratch directory).
+
+# median of the numbers on stdin
+median() { sort -g | awk '{ a[NR] = $1 } END { if (NR == 0) print "nan"; else if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2 }'; }
 
 # timed OUT ERR CMD...: runs CMD under GNU time; sets RC, WALL (s, ns clock), RSS (KB peak),
 # CPU (user + system s of the process and its children: less distorted than WALL when other

@@ -22,7 +22,7 @@ command -v jq >/dev/null || { echo "threads: jq is missing" >&2; exit 1; }
 TMP=$(mktemp -d)
 trap 'rm -rf "$TMP"' EXIT INT TERM
 
-median() { sort -g | awk '{ a[NR] = $1 } END { if (NR == 0) print "nan"; else if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2 }'; }
+. "$ROOT/bench/lib.sh"
 
 cases=""
 for f in $MESHES; do cases="$cases $f"; done

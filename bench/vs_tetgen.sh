@@ -24,9 +24,6 @@ command -v tetgen >/dev/null || { echo "vs_tetgen: tetgen is missing (scripts/in
 TMP=$(mktemp -d)
 trap 'rm -rf "$TMP"' EXIT INT TERM
 
-# median of the numbers on stdin
-median() { sort -g | awk '{ a[NR] = $1 } END { if (NR == 0) print "nan"; else if (NR % 2) print a[(NR + 1) / 2]; else print (a[NR / 2] + a[NR / 2 + 1]) / 2 }'; }
-
 . "$ROOT/bench/lib.sh"
 
 cases=""
