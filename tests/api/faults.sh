@@ -109,8 +109,10 @@ stop_shelld
 [ "$RC" = 0 ] || fail "exit status $RC"
 grep -q "==$PID==" "$LOG" && fail "sanitizer report"
 
-# -- DELETE storm: 24 jobs, each deleted by 4 clients at once while the 2 workers run.
-start_shelld --workers 2 --queue 32
+# -- DELETE storm: 24 jobs, each deleted by 4 clients at once while the 2 workers run. The 96
+# clients come from one address: above the default 64 connections per address, so on a
+# loaded machine some would be refused at accept (curl 000); this part tests deletes.
+start_shelld --workers 2 --queue 32 --max-conns-per-ip 256
 : >"$TMP/ids"
 for k in $(seq 1 24); do
     [ "$(req "$TMP/s$k" -F "mesh=@$DRC" "$URL/shell?resolution=$((24 + k))")" = 202 ] || fail "submit $k"
