@@ -162,6 +162,7 @@ paths:
         - {$ref: "#/components/parameters/junction_tol"}
         - {$ref: "#/components/parameters/trace_end"}
         - {$ref: "#/components/parameters/postprocess"}
+        - {$ref: "#/components/parameters/end_smooth"}
         - {$ref: "#/components/parameters/format"}
       requestBody:
         required: true
@@ -712,6 +713,10 @@ components:
       name: postprocess
       in: query
       schema: {$ref: "#/components/schemas/Params/properties/postprocess"}
+    end_smooth:
+      name: end_smooth
+      in: query
+      schema: {$ref: "#/components/schemas/Params/properties/end_smooth"}
     format:
       name: format
       in: query
@@ -1016,6 +1021,16 @@ components:
           description: |
             `potential`: shorten extrusion segments that cross extruded faces other than
             their own (report 5.2 post-processing) before the exact validation.
+        end_smooth:
+          type: integer
+          minimum: 0
+          maximum: 100
+          default: 10
+          description: |
+            `potential`: smoothing passes over rough end points before the repair: an end
+            point half a mean edge length or more off its neighbours' mean end point moves
+            toward it (half way from one edge length on); smooth inner surfaces are left as
+            they are, lengths never grow. 0 = off.
         format:
           type: string
           enum: [msh, msh-ascii, vtu, vtk, mesh, node, ele]
@@ -1132,6 +1147,7 @@ components:
             reversals: {type: integer}
             junction_vertices: {type: integer}
             post_shortened: {type: integer}
+            end_smoothed: {type: integer}
             trace_seconds: {type: number}
             rays_per_second: {type: number}
         preprocess:

@@ -137,6 +137,8 @@ static void usage(FILE *f)
         "                         it merged into) (critical)\n"
         "      --no-postprocess   potential: skip the report's post-processing of crossing\n"
         "                         segments (the validation still repairs)\n"
+        "      --end-smooth N     potential: smoothing passes over rough end points (half an\n"
+        "                         edge or more off their neighbours' mean), 0..100 (10)\n"
         "      --preprocess       split triangles above --split-area, then Delaunay flips of\n"
         "                         planar edges, --preprocess-rounds times (report 2.1)\n"
         "      --split-area A     preprocess: area threshold, fraction of the squared bbox\n"
@@ -416,7 +418,7 @@ int main(int argc, char **argv)
         {"server", required_argument, 0, 40},    {"token", required_argument, 0, 41},
         {"token-file", required_argument, 0, 42}, {"jobs", required_argument, 0, 43},
         {"output-format", required_argument, 0, 44}, {"cacert", required_argument, 0, 45},
-        {"params-json", no_argument, 0, 46},
+        {"params-json", no_argument, 0, 46},     {"end-smooth", required_argument, 0, 47},
         {0, 0, 0, 0}};
     const char *server = NULL, *token = NULL, *token_file = NULL, *cut = NULL, *cacert = NULL;
     const char *out_format = NULL;
@@ -516,6 +518,7 @@ int main(int argc, char **argv)
         case 35: name = "junction_tol"; break;
         case 36: params.postprocess = 0; break;
         case 37: name = "trace_end"; break;
+        case 47: name = "end_smooth"; break;
         case 't': name = "threads"; threads_set = 1; break;
         case 'q': quiet = 1; break;
         case 'h': usage(stdout); return EXIT_OK;
@@ -531,7 +534,13 @@ int main(int argc, char **argv)
         default: usage(stderr); return EXIT_USAGE;
         }
         if (name && sm_params_set(&params, NULL, name, optarg, &rep) != SM_OK) {
-            fprintf(stderr, "shellmesh: --%s: %s\n", name, rep.error);
+            char flag[64];
+            size_t i = 0;
+            /* the option as spelled on the command line: weld_tol -> --weld-tol */
+            for (; name[i] && i + 1 < sizeof flag; i++)
+                flag[i] = name[i] == '_' ? '-' : name[i];
+            flag[i] = 0;
+            fprintf(stderr, "shellmesh: --%s: %s\n", flag, rep.error);
             return EXIT_USAGE;
         }
     }

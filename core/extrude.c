@@ -264,3 +264,103 @@ size_t sm_extrusion_limit_slope(const sm_mesh *m, sm_extrusion *e, double slope)
     sm_free(hit);
     return changed;
 }
+
+sm_status sm_extrusion_smooth_rough(const sm_mesh *m, sm_extrusion *e, int passes, double rough,
+                                    size_t *moved)
+{
+    const size_t nv = m->nv;
+    double *end, *acc, *elen;
+    unsigned char *hit;
+    size_t n = 0;
+    *moved = 0;
+    if (passes <= 0 || !nv || !m->nt)
+        return SM_OK;
+    end = sm_malloc_array(nv, 3 * sizeof(double));
+    acc = sm_malloc_array(nv, 4 * sizeof(double));
+    elen = sm_calloc_array(nv, 2 * sizeof(double));
+    hit = sm_calloc_array(nv, 1);
+    if (!end || !acc || !elen || !hit) {
+        sm_free(end);
+        sm_free(acc);
+        sm_free(elen);
+        sm_free(hit);
+        return SM_ENOMEM;
+    }
+    /* mean incident edge length (each interior edge is seen from both its triangles) */
+    for (size_t t = 0; t < m->nt; t++)
+        for (int k = 0; k < 3; k++) {
+            uint32_t a = m->t[3 * t + (size_t)k], b = m->t[3 * t + (size_t)(k + 1) % 3];
+            const double *pa = m->v + 3 * (size_t)a, *pb = m->v + 3 * (size_t)b;
+            double l = sqrt((pa[0] - pb[0]) * (pa[0] - pb[0]) + (pa[1] - pb[1]) * (pa[1] - pb[1]) +
+                            (pa[2] - pb[2]) * (pa[2] - pb[2]));
+            elen[2 * a] += l;
+            elen[2 * a + 1] += 1;
+            elen[2 * b] += l;
+            elen[2 * b + 1] += 1;
+        }
+    for (size_t v = 0; v < nv; v++) {
+        elen[v] = elen[2 * v + 1] > 0 ? elen[2 * v] / elen[2 * v + 1] : 0;
+        for (int k = 0; k < 3; k++)
+            end[3 * v + (size_t)k] = m->v[3 * v + (size_t)k] + e->len[v] * e->dir[3 * v + (size_t)k];
+    }
+    for (int pass = 0; pass < passes; pass++) {
+        int any = 0;
+        memset(acc, 0, nv * 4 * sizeof(double));
+        for (size_t t = 0; t < m->nt; t++)
+            for (int k = 0; k < 3; k++) {
+                uint32_t a = m->t[3 * t + (size_t)k], b = m->t[3 * t + (size_t)(k + 1) % 3];
+                for (int c = 0; c < 3; c++) {
+                    acc[4 * (size_t)a + (size_t)c] += end[3 * (size_t)b + (size_t)c];
+                    acc[4 * (size_t)b + (size_t)c] += end[3 * (size_t)a + (size_t)c];
+                }
+                acc[4 * (size_t)a + 3] += 1;
+                acc[4 * (size_t)b + 3] += 1;
+            }
+        /* Jacobi: every move of a pass is computed from the previous pass's end points */
+        for (size_t v = 0; v < nv; v++) {
+            double d[3], r, w;
+            if (!(acc[4 * v + 3] > 0) || !(elen[v] > 0))
+                continue;
+            for (int c = 0; c < 3; c++) {
+                acc[4 * v + (size_t)c] /= acc[4 * v + 3];
+                d[c] = acc[4 * v + (size_t)c] - end[3 * v + (size_t)c];
+            }
+            r = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / elen[v];
+            if (!(r > rough))
+                continue;
+            w = r >= 2 * rough ? 0.5 : 0.5 * (r - rough) / rough;
+            acc[4 * v + 3] = -w; /* the weight, applied below */
+            any = 1;
+        }
+        if (!any)
+            break;
+        for (size_t v = 0; v < nv; v++)
+            if (acc[4 * v + 3] < 0) {
+                double w = -acc[4 * v + 3];
+                for (int c = 0; c < 3; c++)
+                    end[3 * v + (size_t)c] += w * (acc[4 * v + (size_t)c] - end[3 * v + (size_t)c]);
+                hit[v] = 1;
+            }
+    }
+    for (size_t v = 0; v < nv; v++) {
+        double d[3], l;
+        if (!hit[v])
+            continue;
+        for (int c = 0; c < 3; c++)
+            d[c] = end[3 * v + (size_t)c] - m->v[3 * v + (size_t)c];
+        l = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        if (!(l > 0))
+            continue; /* an end point on its surface point: keep the direction */
+        for (int c = 0; c < 3; c++)
+            e->dir[3 * v + (size_t)c] = d[c] / l;
+        if (l < e->len[v])
+            e->len[v] = l;
+        n++;
+    }
+    sm_free(end);
+    sm_free(acc);
+    sm_free(elen);
+    sm_free(hit);
+    *moved = n;
+    return SM_OK;
+}

@@ -42,4 +42,15 @@ sm_status sm_extrude_sdf(const sm_mesh *m, const sm_grid *g, const sm_extrude_op
  * convergence). Abrupt length changes between neighbours make flat or inverted prisms.
  * slope <= 0 does nothing. Returns the number of lengths reduced. */
 size_t sm_extrusion_limit_slope(const sm_mesh *m, sm_extrusion *e, double slope);
+
+/* Smooths rough end points: `passes` Jacobi passes in which every end point x_v + len_v dir_v
+ * that lies more than `rough` times its mean incident edge length off the mean end point of
+ * its neighbours moves toward that mean (half way at 2 `rough` and beyond, linearly less
+ * below, not at all under `rough`). A smooth inner surface (a few edge lengths of curvature
+ * radius) is left exactly as it is; a noisy one (ray-sampled traces) loses its spikes, which
+ * the repair would otherwise shorten with their neighbours. Directions follow the moved end
+ * points; a length never grows past its own (the method's bound on the depth). Returns the
+ * number of vertices whose end point moved; ENOMEM leaves e unchanged. */
+sm_status sm_extrusion_smooth_rough(const sm_mesh *m, sm_extrusion *e, int passes, double rough,
+                                    size_t *moved);
 #endif

@@ -20,6 +20,9 @@
 
 #define SM__SDF_OUTSIDE 6.0 /* cells */
 
+/* an end point this many mean edge lengths off its neighbours' mean is rough */
+#define SM__ROUGH_END 0.5
+
 static double sm__now(void)
 {
     struct timespec ts;
@@ -60,6 +63,7 @@ void sm_params_default(sm_params *p)
     p->junction_tol = 1.0;
     p->critical = 1;
     p->postprocess = 1;
+    p->end_smooth = 10;
     p->preprocess = 0;
     p->split_area = 0.001;
     p->flip_angle = 0.001;
@@ -218,6 +222,8 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
     SM__RANGE(p->critical == 0 || p->critical == 1,
               "trace_end: unknown (allowed: junction, critical)");
     SM__RANGE(p->postprocess == 0 || p->postprocess == 1, "postprocess: must be true or false");
+    SM__RANGE(p->end_smooth >= 0 && p->end_smooth <= 100,
+              "end_smooth: %d is out of range (allowed: 0 to 100 passes)", p->end_smooth);
     SM__RANGE(p->preprocess == 0 || p->preprocess == 1, "preprocess: must be true or false");
     SM__RANGE(p->split_area > 0.0 && p->split_area <= 1.0,
               "split_area: %g is out of range (allowed: 0 < split_area <= 1, relative to the "
@@ -654,6 +660,16 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
         goto done;
     }
     memcpy(len_method, ex->len, ex->nv * sizeof(double));
+    if (p->method == SM_METHOD_POTENTIAL && p->end_smooth > 0) {
+        /* rough end points (a half edge or more off their neighbours' mean) smoothed first.
+         * Measured (10 passes, 10 meshes): fill +3.5 .. +7.5 points on bunny, spot,
+         * cheburashka and rocker-arm, the six smooth shapes unchanged bit for bit; the other
+         * methods' end points are not rough (fill within +-1.1, so they skip it) */
+        st = sm_extrusion_smooth_rough(res->surface, ex, p->end_smooth, SM__ROUGH_END,
+                                       &res->diag.method.end_smoothed);
+        if (st != SM_OK)
+            goto done;
+    }
     {
         size_t limited = sm_extrusion_limit_slope(res->surface, ex, p->slope);
         res->diag.slope_limited = limited;

@@ -85,6 +85,9 @@ typedef struct sm_params {
                             another stops there and takes the end of the trace it merged into) */
     int postprocess;     /* 1: shorten extrusion segments that cross other extruded faces
                             before validation (report 5.2, default 1) */
+    int end_smooth;      /* passes of sm_extrusion_smooth_rough over the end points before
+                            the repair, 0..100 (10; 0 = off): ray-sampled traces end in
+                            spikes that the repair would shorten with their neighbours */
     /* surface pre-processing, report section 2.1 (core/preprocess.h) */
     int preprocess;      /* 1: split big triangles and flip planar edges first (default 0) */
     double split_area;   /* split triangles larger than split_area * (bbox diagonal)^2,

@@ -57,6 +57,7 @@ static const pdef defs[] = {
     {"junction_tol", K_NUM, 0, 8, 0, 0, OFF(junction_tol), 0},
     {"trace_end", K_TRACE_END, 0, 0, 0, 0, 0, 0},
     {"postprocess", K_BOOL, 0, 1, 0, 0, OFF(postprocess), 0},
+    {"end_smooth", K_INT, 0, 100, 0, 0, OFF(end_smooth), 0},
     {"preprocess", K_BOOL, 0, 1, 0, 0, OFF(preprocess), 0},
     {"split_area", K_NUM, 0, 1, 1, 0, OFF(split_area), 0},
     {"flip_angle", K_NUM, 0, 10, 0, 0, OFF(flip_angle), 0},
@@ -485,6 +486,8 @@ const char *sm_params_help(void)
            "                trace it merged into) (critical)\n"
            "  postprocess   potential: shorten segments that cross other extruded faces\n"
            "                (report 5.2), boolean (true)\n"
+           "  end_smooth    potential: smoothing passes over rough end points (half an edge\n"
+           "                or more off their neighbours' mean), 0..100, 0 = off (10)\n"
            "  preprocess    split big triangles, flip planar edges first, boolean (false)\n"
            "  split_area    preprocess: split triangles larger than this times the squared\n"
            "                bbox diagonal, (0, 1] (0.001)\n"
@@ -555,6 +558,7 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && add_number(o, "junction_tol", p->junction_tol);
     ok = ok && cJSON_AddStringToObject(o, "trace_end", p->critical ? "critical" : "junction");
     ok = ok && cJSON_AddBoolToObject(o, "postprocess", p->postprocess != 0);
+    ok = ok && cJSON_AddNumberToObject(o, "end_smooth", p->end_smooth);
     ok = ok && cJSON_AddBoolToObject(o, "preprocess", p->preprocess != 0);
     ok = ok && add_number(o, "split_area", p->split_area);
     ok = ok && add_number(o, "flip_angle", p->flip_angle);

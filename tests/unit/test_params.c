@@ -279,7 +279,7 @@ static void table_json_describes_the_checks(void)
         }
     }
     CHECK_EQ(seen, 4);
-    CHECK_EQ(n, 37);
+    CHECK_EQ(n, 38);
     cJSON_Delete(t);
     sm_free(js);
 }
@@ -412,8 +412,9 @@ static void potential_parameters(void)
     char *json = NULL;
     const char *s = "{\"method\":\"potential\",\"exponent\":2,\"sphere_level\":1,"
                     "\"step\":1.5,\"adaptive\":false,\"junction_tol\":0,"
-                    "\"trace_end\":\"junction\",\"postprocess\":false}";
+                    "\"trace_end\":\"junction\",\"postprocess\":false,\"end_smooth\":3}";
     sm_params_default(&p);
+    CHECK_EQ(p.end_smooth, 10);
     CHECK_EQ(p.exponent, 1);
     CHECK_EQ(p.sphere_level, 2);
     CHECK_NEAR(p.step, 0.5, 0);
@@ -430,12 +431,17 @@ static void potential_parameters(void)
     CHECK_NEAR(p.junction_tol, 0.0, 0);
     CHECK_EQ(p.critical, 0);
     CHECK_EQ(p.postprocess, 0);
+    CHECK_EQ(p.end_smooth, 3);
     CHECK_EQ(sm_params_validate(&p, &r), SM_OK);
     REQUIRE(sm_params_to_json(&p, SM_TET_UNKNOWN, &json) == SM_OK);
     CHECK(strstr(json, "\"method\":\"potential\"") != NULL);
     CHECK(strstr(json, "\"trace_end\":\"junction\"") != NULL);
     CHECK(strstr(json, "\"sphere_level\":1") != NULL);
+    CHECK(strstr(json, "\"end_smooth\":3") != NULL);
     sm_free(json);
+    CHECK_EQ(from_json("{\"end_smooth\":101}", &p, &f, &r), SM_EINVAL);
+    CHECK_STR(r.error, "parameter 'end_smooth' must be an integer in 0..100 (got 101)");
+    CHECK_EQ(from_json("{\"end_smooth\":2.5}", &p, &f, &r), SM_EINVAL);
     CHECK_EQ(from_json("{\"step\":0}", &p, &f, &r), SM_EINVAL);
     CHECK_STR(r.error, "parameter 'step' must be a number in (0, 8] (got 0)");
     CHECK_EQ(from_json("{\"sphere_level\":6}", &p, &f, &r), SM_EINVAL);

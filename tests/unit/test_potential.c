@@ -5,6 +5,7 @@
  * independence. */
 #include "check.h"
 #include "core/alloc.h"
+#include "core/extrude.h"
 #include "core/pipeline.h"
 #include "core/potential.h"
 #include "proto/read.h"
@@ -349,8 +350,160 @@ static void test_out_of_memory(void)
     sm_mesh_destroy(m);
 }
 
+/* A sphere's end points at 0.6 of the radius, toward the centre (a smooth inner surface);
+ * `spike` >= 0: that vertex's end point is moved sideways by 3 mean edge lengths. */
+static sm_extrusion *sphere_ends(const sm_mesh *m, long spike, double *edge)
+{
+    sm_extrusion *e = NULL;
+    double c[3] = {0, 0, 0}, el = 0;
+    REQUIRE(sm_extrusion_create(m->nv, &e) == SM_OK);
+    for (size_t v = 0; v < m->nv; v++)
+        for (int k = 0; k < 3; k++)
+            c[k] += m->v[3 * v + (size_t)k] / (double)m->nv;
+    for (size_t t = 0; t < m->nt; t++)
+        for (int k = 0; k < 3; k++) {
+            const double *a = m->v + 3 * (size_t)m->t[3 * t + (size_t)k];
+            const double *b = m->v + 3 * (size_t)m->t[3 * t + (size_t)(k + 1) % 3];
+            el += sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                       (a[2] - b[2]) * (a[2] - b[2])) / (3.0 * (double)m->nt);
+        }
+    for (size_t v = 0; v < m->nv; v++) {
+        double d[3], l;
+        for (int k = 0; k < 3; k++)
+            d[k] = c[k] - m->v[3 * v + (size_t)k];
+        l = sqrt(dot(d, d));
+        e->len[v] = 0.6 * l;
+        for (int k = 0; k < 3; k++)
+            e->dir[3 * v + (size_t)k] = d[k] / l;
+    }
+    if (spike >= 0) {
+        size_t v = (size_t)spike;
+        double end[3], side[3], l;
+        /* a tangent: the direction crossed with an axis it is not parallel to */
+        const double *d = e->dir + 3 * v;
+        double ax[3] = {fabs(d[0]) < 0.9 ? 1 : 0, fabs(d[0]) < 0.9 ? 0 : 1, 0};
+        side[0] = d[1] * ax[2] - d[2] * ax[1];
+        side[1] = d[2] * ax[0] - d[0] * ax[2];
+        side[2] = d[0] * ax[1] - d[1] * ax[0];
+        l = sqrt(dot(side, side));
+        for (int k = 0; k < 3; k++)
+            end[k] = m->v[3 * v + (size_t)k] + e->len[v] * d[k] + 3 * el * side[k] / l;
+        for (int k = 0; k < 3; k++)
+            end[k] -= m->v[3 * v + (size_t)k];
+        l = sqrt(dot(end, end));
+        e->len[v] = l;
+        for (int k = 0; k < 3; k++)
+            e->dir[3 * v + (size_t)k] = end[k] / l;
+    }
+    *edge = el;
+    return e;
+}
+
+/* Rough end points: a smooth inner surface is not touched (bit for bit); a spike is pulled
+ * in among its neighbours' end points, no length grows, only vertices near it move. */
+static void test_smooth_rough_ends(void)
+{
+    sm_mesh *m = load("sphere.obj");
+    double el = 0;
+    size_t moved = 99;
+    sm_extrusion *e = sphere_ends(m, -1, &el), *e0 = sphere_ends(m, -1, &el);
+    REQUIRE(sm_extrusion_smooth_rough(m, e, 10, 0.5, &moved) == SM_OK);
+    CHECK_EQ(moved, 0);
+    CHECK(memcmp(e->len, e0->len, m->nv * sizeof(double)) == 0);
+    CHECK(memcmp(e->dir, e0->dir, 3 * m->nv * sizeof(double)) == 0);
+    sm_extrusion_destroy(e);
+    sm_extrusion_destroy(e0);
+
+    e = sphere_ends(m, 7, &el);
+    e0 = sphere_ends(m, 7, &el);
+    REQUIRE(sm_extrusion_smooth_rough(m, e, 10, 0.5, &moved) == SM_OK);
+    CHECK(moved >= 1 && moved < 20);
+    {
+        double mean[3] = {0, 0, 0}, end[3], d[3];
+        size_t nn = 0, far_moved = 0;
+        for (size_t t = 0; t < m->nt; t++)
+            for (int k = 0; k < 3; k++)
+                if (m->t[3 * t + (size_t)k] == 7) {
+                    uint32_t u = m->t[3 * t + (size_t)(k + 1) % 3];
+                    for (int a = 0; a < 3; a++)
+                        mean[a] += m->v[3 * (size_t)u + (size_t)a] + e->len[u] * e->dir[3 * (size_t)u + (size_t)a];
+                    nn++;
+                }
+        REQUIRE(nn > 0);
+        for (int a = 0; a < 3; a++) {
+            end[a] = m->v[21 + (size_t)a] + e->len[7] * e->dir[21 + (size_t)a];
+            d[a] = end[a] - mean[a] / (double)nn;
+        }
+        /* 3 edge lengths off before; within the threshold's reach (about 1) after */
+        CHECK(sqrt(dot(d, d)) < 1.2 * el);
+        for (size_t v = 0; v < m->nv; v++) {
+            CHECK(e->len[v] <= e0->len[v]);
+            CHECK_NEAR(dot(e->dir + 3 * v, e->dir + 3 * v), 1.0, 1e-12);
+            if (e->len[v] != e0->len[v] || memcmp(e->dir + 3 * v, e0->dir + 3 * v, 3 * sizeof(double))) {
+                double x[3];
+                for (int a = 0; a < 3; a++)
+                    x[a] = m->v[3 * v + (size_t)a] - m->v[21 + (size_t)a];
+                far_moved += sqrt(dot(x, x)) > 4 * el;
+            }
+        }
+        CHECK_EQ(far_moved, 0);
+    }
+    /* out of memory: ENOMEM and nothing changed */
+    {
+        int failed = 0;
+        for (unsigned long n = 0; n < 4; n++) {
+            sm_extrusion *f = sphere_ends(m, 7, &el);
+            sm_status st;
+            sm_alloc_fail_after(n);
+            st = sm_extrusion_smooth_rough(m, f, 10, 0.5, &moved);
+            sm_alloc_fail_after(-1);
+            if (st == SM_ENOMEM) {
+                failed++;
+                CHECK(memcmp(f->len, e0->len, m->nv * sizeof(double)) == 0);
+                CHECK(memcmp(f->dir, e0->dir, 3 * m->nv * sizeof(double)) == 0);
+            } else
+                CHECK_EQ(st, SM_OK);
+            sm_extrusion_destroy(f);
+        }
+        CHECK(failed >= 1);
+    }
+    sm_extrusion_destroy(e);
+    sm_extrusion_destroy(e0);
+    sm_mesh_destroy(m);
+}
+
+/* On the bunny the potential's end points are rough: the smoothing (default) keeps more
+ * of the depth after the repair than no smoothing (measured 91.0 -> 95.1 % at N = 128). */
+static void test_end_smooth_fills_more(void)
+{
+    sm_mesh *m = load("bunny.obj");
+    double fill[2];
+    size_t smoothed[2];
+    for (int i = 0; i < 2; i++) {
+        sm_params p;
+        sm_report r;
+        sm_result *res = NULL;
+        sm_params_default(&p);
+        p.method = SM_METHOD_POTENTIAL;
+        p.end_smooth = i ? 10 : 0;
+        sm_report_init(&r);
+        REQUIRE(sm_pipeline_run(m, &p, NULL, &res, &r) == SM_OK);
+        CHECK_EQ(res->diag.inverted_tets, 0);
+        CHECK_EQ(res->diag.boundary_faces_missing, 0);
+        fill[i] = res->diag.fill;
+        smoothed[i] = res->diag.method.end_smoothed;
+        sm_result_destroy(res);
+    }
+    printf("  bunny, potential: fill %.3f without end smoothing, %.3f with (%zu end points moved)\n",
+           fill[0], fill[1], smoothed[1]);
+    CHECK_EQ(smoothed[0], 0);
+    CHECK(smoothed[1] > 0);
+    CHECK(fill[1] > fill[0] + 0.02);
+    sm_mesh_destroy(m);
+}
+
 TEST_MAIN("potential", T(test_icosphere), T(test_gradient_points_to_centre),
           T(test_box_traces_end_at_centre), T(test_adaptive_fewer_evaluations),
           T(test_escape_caught_on_a_slab), T(test_postprocess_shortens_crossings),
           T(test_open_mesh_accepted), T(test_threads_deterministic), T(test_bad_options),
-          T(test_out_of_memory))
+          T(test_out_of_memory), T(test_smooth_rough_ends), T(test_end_smooth_fills_more))
