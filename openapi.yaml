@@ -1172,6 +1172,12 @@ components:
             crossings_final: {type: integer}
             surface_crossings: {type: integer}
             shortened_vertices: {type: integer}
+            collapsed_points:
+              type: integer
+              description: |
+                Inner points welded after the repair because they lay within the weld
+                distance of another and made slivers (every changed tet positive, the
+                shell validated again).
             raw_tet_volume: {type: [number, "null"]}
         sampling:
           type: object

@@ -108,6 +108,7 @@ typedef struct sm_diag {
     double invalid_at[3];       /* not valid: a point of a failing element */
     size_t redirected, pinned, lifted;  /* see sm_makevalid_stats */
     size_t diagonal_flips, diagonal_flips_rejected, relocated;
+    size_t collapsed; /* close inner points welded after the repair (slivers removed) */
     double raw_tet_volume;      /* before the overlap repair */
     size_t noverlap_sites;      /* <= SM_DIAG_MAX_OVERLAPS, found in the raw shell */
     sm_overlap_site overlap_sites[SM_DIAG_MAX_OVERLAPS];

@@ -22,6 +22,7 @@
 #include "predicates.h"
 #include "vec3.h"
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -545,6 +546,283 @@ out:
     return st;
 }
 
+/* Quality by welding what the shell builder could not: two inner points closer than the
+ * weld distance that the builder left apart (its weld was undone because, made in one go
+ * with its cluster, it inverted a tet, or the two were in different clusters) make slivers
+ * whose top is a few thousandths of an edge across (potential on the bunny: 93 % of its
+ * prisms with a tet below 1 degree). For each tet below SM__COLLAPSE_BELOW degrees, each of
+ * its edges between two inner points within the weld distance (and, as the builder asks,
+ * deeper than twice their distance) may collapse: one point takes the other's place in
+ * every tet (those with both are dropped: a weld), if every changed tet stays positive
+ * (exact) and not flat and the smallest angle of the tets around the two points rises by at
+ * least SM__COLLAPSE_GAIN degrees. The better of the two directions is taken; the points
+ * of the tets around an accepted collapse wait for the next pass. Each pass re-splits the
+ * shell with the new welds (label_point) and validates it; the collapses at failing
+ * elements revert and the shell is checked again (4 tries, the last reverts them all).
+ * Surface points never move; the tet under each input triangle has one inner point, so it
+ * is never dropped. ord: the prism orders the shell was split with (not NULL). */
+#define SM__COLLAPSE_BELOW 5.0
+#define SM__COLLAPSE_GAIN 1.0
+#define SM__COLLAPSE_PASSES 3
+
+typedef struct sm__cl {
+    const sm_tetmesh *tm;
+    const size_t *ptoff;
+    const uint32_t *ptet;
+    uint32_t *root, *next; /* merged point -> its point; members of a point, chained */
+    unsigned char *dead;   /* tets dropped by a collapse */
+    double *q;             /* smallest dihedral angle of each live tet, as it is now */
+} sm__cl;
+
+static uint32_t sm__cl_find(const sm__cl *c, uint32_t p)
+{
+    while (c->root[p] != p)
+        p = c->root[p];
+    return p;
+}
+
+/* Calls: every live tet around point r (a root), by its index. */
+#define SM__CL_FOR_TETS(c, r, j, t)                                                          \
+    for (uint32_t mem_ = (r); mem_ != UINT32_MAX; mem_ = (c)->next[mem_])                  \
+        for (size_t j = (c)->ptoff[mem_]; j < (c)->ptoff[mem_ + 1]; j++)                   \
+            for (uint32_t t = (c)->ptet[j], once_ = 1; once_ && !(c)->dead[t]; once_ = 0)
+
+static int sm__cl_has(const sm__cl *c, uint32_t t, uint32_t r)
+{
+    for (int k = 0; k < 4; k++)
+        if (sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k]) == r)
+            return 1;
+    return 0;
+}
+
+/* The tet t with `from` at `to`'s place, as roots; positions x. */
+static void sm__cl_pts(const sm__cl *c, uint32_t t, uint32_t from, uint32_t to, const double *x[4])
+{
+    for (int k = 0; k < 4; k++) {
+        uint32_t r = sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k]);
+        x[k] = c->tm->p + 3 * (size_t)(r == from ? to : r);
+    }
+}
+
+static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
+                              sm_tetmesh **tmp, uint32_t *lp, sm__slots *S, sm_validator *val,
+                              unsigned char *bad, size_t *done_out)
+{
+    const size_t nv = m->nv, L = (size_t)o->layers, nl = (L + 1) * nv;
+    const double tol = o->weld_tol;
+    sm_status st = SM_OK;
+    size_t total = 0;
+    uint32_t *lp0 = sm_malloc_array(nl ? nl : 1, sizeof(uint32_t));
+    *done_out = 0;
+    if (!lp0)
+        return SM_ENOMEM;
+    if (!(tol > 0) || !o->order) {
+        sm_free(lp0);
+        return SM_OK;
+    }
+    for (int pass = 0; pass < SM__COLLAPSE_PASSES; pass++) {
+        sm_tetmesh *tm = *tmp;
+        const size_t np = tm->np;
+        size_t *ptoff = sm_calloc_array(np + 1, sizeof(size_t));
+        uint32_t *ptet = sm_malloc_array(tm->ntet ? 4 * tm->ntet : 1, sizeof(uint32_t));
+        uint32_t *root = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
+        uint32_t *next = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
+        unsigned char *dead = sm_calloc_array(tm->ntet ? tm->ntet : 1, 1);
+        double *q = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(double));
+        double *depth = sm_malloc_array(np ? np : 1, sizeof(double));
+        size_t nmerge = 0;
+        sm__cl c;
+        if (!ptoff || !ptet || !root || !next || !dead || !q || !depth)
+            st = SM_ENOMEM;
+        if (st == SM_OK) {
+            size_t *at = sm_malloc_array(np ? np : 1, sizeof(size_t));
+            if (!at)
+                st = SM_ENOMEM;
+            else {
+                for (size_t t = 0; t < tm->ntet; t++) {
+                    const uint32_t *tv = tm->tet + 4 * t;
+                    for (int k = 0; k < 4; k++)
+                        ptoff[tv[k] + 1]++;
+                    q[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                               tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
+                }
+                for (size_t i = 0; i < np; i++)
+                    ptoff[i + 1] += ptoff[i];
+                memcpy(at, ptoff, np * sizeof(size_t));
+                for (size_t t = 0; t < tm->ntet; t++)
+                    for (int k = 0; k < 4; k++)
+                        ptet[at[tm->tet[4 * t + (size_t)k]]++] = (uint32_t)t;
+                sm_free(at);
+            }
+        }
+        if (st == SM_OK) {
+            c.tm = tm, c.ptoff = ptoff, c.ptet = ptet, c.root = root, c.next = next;
+            c.dead = dead, c.q = q;
+            /* depth of a point: distance to the surface point of (one of) its labels */
+            for (size_t i = 0; i < np; i++)
+                depth[i] = 0, root[i] = (uint32_t)i, next[i] = UINT32_MAX;
+            for (size_t l = nv; l < nl; l++)
+                if (lp[l] != UINT32_MAX && lp[l] >= nv && depth[lp[l]] == 0) {
+                    const double *a = tm->p + 3 * (size_t)lp[l], *b = m->v + 3 * (l % nv);
+                    double d[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+                    depth[lp[l]] = sm_norm3(d);
+                }
+            /* sequential: each collapse is applied at once (roots, dead tets, angles) */
+            for (size_t t0 = 0; t0 < tm->ntet; t0++) {
+                int again = 1;
+                while (again && !dead[t0] && q[t0] < SM__COLLAPSE_BELOW) {
+                    uint32_t tv[4];
+                    again = 0;
+                    for (int k = 0; k < 4; k++)
+                        tv[k] = sm__cl_find(&c, tm->tet[4 * t0 + (size_t)k]);
+                    for (int a = 0; a < 4 && !again; a++)
+                        for (int b = a + 1; b < 4 && !again; b++) {
+                            uint32_t pa = tv[a], pb = tv[b];
+                            double d[3], dl, before = 180.0, after[2] = {180.0, 180.0};
+                            size_t nb_before = 0, nb_after[2] = {0, 0};
+                            int ok[2];
+                            if (pa < nv || pb < nv || pa == pb)
+                                continue;
+                            sm_sub3(tm->p + 3 * (size_t)pa, tm->p + 3 * (size_t)pb, d);
+                            dl = sm_norm3(d);
+                            if (!(dl <= tol) || 4.0 * dl * dl > fmin(depth[pa], depth[pb]) * fmin(depth[pa], depth[pb]))
+                                continue;
+                            /* before: the tets around both points, a tet with both once */
+                            SM__CL_FOR_TETS(&c, pa, j, t) {
+                                before = fmin(before, q[t]);
+                                nb_before += q[t] < SM__COLLAPSE_BELOW;
+                            }
+                            SM__CL_FOR_TETS(&c, pb, j, t) {
+                                if (sm__cl_has(&c, t, pa))
+                                    continue;
+                                before = fmin(before, q[t]);
+                                nb_before += q[t] < SM__COLLAPSE_BELOW;
+                            }
+                            for (int side = 0; side < 2; side++) {
+                                uint32_t from = side ? pa : pb, to = side ? pb : pa;
+                                SM__CL_FOR_TETS(&c, from, j, t) {
+                                    const double *x[4];
+                                    double qq;
+                                    if (after[side] < 0 || sm__cl_has(&c, t, to))
+                                        continue; /* dropped */
+                                    sm__cl_pts(&c, t, from, to, x);
+                                    if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
+                                        sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3])) {
+                                        after[side] = -1;
+                                        continue;
+                                    }
+                                    qq = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
+                                    after[side] = fmin(after[side], qq);
+                                    nb_after[side] += qq < SM__COLLAPSE_BELOW;
+                                }
+                                if (after[side] < 0)
+                                    continue;
+                                /* the tets of `to` without `from` keep their shape */
+                                SM__CL_FOR_TETS(&c, to, j, t) {
+                                    if (sm__cl_has(&c, t, from))
+                                        continue;
+                                    after[side] = fmin(after[side], q[t]);
+                                    nb_after[side] += q[t] < SM__COLLAPSE_BELOW;
+                                }
+                            }
+                            /* accepted: a larger smallest angle by the gain, or as large
+                             * with fewer tets below the threshold; the better side */
+                            for (int side = 0; side < 2; side++)
+                                ok[side] = after[side] >= 0 &&
+                                           (after[side] > before + SM__COLLAPSE_GAIN ||
+                                            (after[side] >= before && nb_after[side] < nb_before));
+                            if (ok[0] || ok[1]) {
+                                int side = ok[1] && (!ok[0] || nb_after[1] < nb_after[0] ||
+                                                     (nb_after[1] == nb_after[0] && after[1] > after[0]));
+                                uint32_t from = side ? pa : pb, to = side ? pb : pa, last = to;
+                                SM__CL_FOR_TETS(&c, from, j, t) {
+                                    if (sm__cl_has(&c, t, to))
+                                        dead[t] = 1;
+                                }
+                                root[from] = to;
+                                while (next[last] != UINT32_MAX)
+                                    last = next[last];
+                                next[last] = from;
+                                SM__CL_FOR_TETS(&c, to, j, t) {
+                                    const double *x[4];
+                                    sm__cl_pts(&c, t, UINT32_MAX, UINT32_MAX, x);
+                                    q[t] = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
+                                }
+                                nmerge++;
+                                again = 1; /* t0 may be gone, or still poor: look again */
+                            }
+                        }
+                }
+            }
+        }
+        if (st == SM_OK && nmerge) {
+            /* apply in label space, re-split, validate; revert the collapses at failures */
+            memcpy(lp0, lp, nl * sizeof(uint32_t));
+            for (int tries = 0; tries < 4 && nmerge; tries++) {
+                sm_tetmesh *t2 = NULL;
+                sm_validate_result vr;
+                size_t reverted = 0;
+                memcpy(lp, lp0, nl * sizeof(uint32_t));
+                for (size_t l = 0; l < nl; l++)
+                    if (lp[l] != UINT32_MAX)
+                        lp[l] = sm__cl_find(&c, lp[l]);
+                st = sm_shell_resplit(m, o, tm, lp, &t2);
+                if (st == SM_OK)
+                    st = sm__slots_build(m, e, o, t2, lp, S);
+                if (st == SM_OK) {
+                    memset(bad, 0, nl);
+                    st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+                }
+                if (st != SM_OK) {
+                    sm_tetmesh_destroy(t2);
+                    break;
+                }
+                if (sm__passed(&vr)) {
+                    sm_tetmesh_destroy(*tmp);
+                    *tmp = t2;
+                    total += nmerge;
+                    break;
+                }
+                sm_tetmesh_destroy(t2);
+                /* a collapse whose point is flagged reverts (the last try: all of them);
+                 * one reverted point takes its members with it */
+                for (size_t l = 0; l < nl; l++) {
+                    uint32_t p0 = lp0[l];
+                    if (p0 == UINT32_MAX || root[p0] == p0)
+                        continue;
+                    if (tries == 3 || bad[l] ||
+                        (lp[l] != UINT32_MAX && S->lab_of[lp[l]] != UINT32_MAX && bad[S->lab_of[lp[l]]])) {
+                        root[p0] = p0;
+                        reverted++;
+                    }
+                }
+                nmerge = 0;
+                for (size_t i = 0; i < np; i++)
+                    nmerge += root[i] != i;
+                if (!reverted)
+                    nmerge = 0;
+            }
+            if (st == SM_OK && !nmerge) {
+                /* nothing kept: the view and lp back to the shell as it was */
+                memcpy(lp, lp0, nl * sizeof(uint32_t));
+                st = sm__slots_build(m, e, o, *tmp, lp, S);
+            }
+        }
+        sm_free(ptoff);
+        sm_free(ptet);
+        sm_free(root);
+        sm_free(next);
+        sm_free(dead);
+        sm_free(q);
+        sm_free(depth);
+        if (st != SM_OK || !nmerge)
+            break;
+    }
+    sm_free(lp0);
+    *done_out = total;
+    return st;
+}
+
 /* The smallest dihedral angle of the tets around each vertex's inner points (q[v], 180 if
  * none); only vertices with only[v] set when only is not NULL (the others get 180). */
 static sm_status sm__vertex_quality(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
@@ -991,6 +1269,26 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         if (st != SM_OK)
             goto done;
         vst->relocated = moved;
+    }
+    if (repair && vst->valid && m->nt && o->collapse) {
+        /* quality: close inner points welded where they make slivers (sm__collapse) */
+        size_t nc = 0;
+        sm_shell_opts o2 = *o;
+        uint8_t *ord0 = sm_malloc_array(m->nt, 1);
+        if (!ord0) {
+            st = SM_ENOMEM;
+            goto done;
+        }
+        for (size_t t = 0; t < m->nt; t++)
+            ord0[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
+        o2.order = ord0;
+        st = sm__slots_build(m, e, &o2, tm, best_lp, &S);
+        if (st == SM_OK)
+            st = sm__collapse(m, e, &o2, &tm, best_lp, &S, val, bad, &nc);
+        sm_free(ord0);
+        if (st != SM_OK)
+            goto done;
+        vst->collapsed = nc;
     }
     if (repair && vst->valid && m->nt) {
         /* quality: free side diagonals (sm_shell_improve_order), then the exact checks once

@@ -379,6 +379,7 @@ static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts
             m2.pinned += mv->pinned;
             m2.lifted += mv->lifted;
             m2.relocated += mv->relocated;
+            m2.collapsed += mv->collapsed;
             *mv = m2;
             *sst = s2;
         } else {
@@ -644,6 +645,10 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     sho.weld_converge = p->weld_converge;
     sho.weld_block = NULL;
     sho.relocate = 0;
+    /* slivers of close inner points collapse after the repair: 10 meshes x 5 methods, fill
+     * within 0.03 points, tets below 1 degree lower on 35 of the 50 runs and higher on none
+     * (potential on the bunny 18.4 -> 10.4 %, force on the torus 1.66 -> 0.03 %) */
+    sho.collapse = 1;
     /* growth back after the repair stops within a tenth of a cell (the traces' step is
      * half a cell): 10-25 % fewer repair rounds on the larger meshes, fill within 0.4
      * points on 10 meshes x 5 methods (a quarter cell cost the tube 0.8) */
@@ -708,6 +713,7 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     res->diag.lifted = mv.lifted;
     res->diag.diagonal_flips = mv.diagonal_flips;
     res->diag.relocated = mv.relocated;
+    res->diag.collapsed = mv.collapsed;
     res->diag.diagonal_flips_rejected = mv.diagonal_flips_rejected;
     res->diag.raw_tet_volume = mv.raw_volume;
     res->diag.noverlap_sites = mv.nsites;

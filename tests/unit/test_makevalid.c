@@ -7,6 +7,7 @@
 #include "core/alloc.h"
 #include "core/makevalid.h"
 #include "core/pipeline.h"
+#include "core/potential.h"
 #include "core/predicates.h"
 #include "core/shell.h"
 #include "core/validate.h"
@@ -172,7 +173,7 @@ static void random_extrusions(const char *name, int trials)
         sm_tetmesh *tm = NULL;
         sm_makevalid_stats vs;
         sm_shell_opts o = {trial % 2 ? 3 : 1, SM_SPACING_UNIFORM, 1.0, 0.01 * dg, NULL, NULL, 0.0,
-                           NULL, 0, 0.0, trial % 3 ? 1.0 : 0.0};
+                           NULL, 0, 0.0, trial % 3 ? 1.0 : 0.0, trial < 2};
         double wild = (double)trial / (trials > 1 ? trials - 1 : 1); /* 0 .. 1 */
         REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
         for (size_t v = 0; v < s->nv; v++) {
@@ -210,7 +211,7 @@ static void test_near_touching_sheets(void)
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
     double *n;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
     for (size_t v = 0; v < s->nv; v++)
         s->v[3 * v + 2] *= 0.01;
     n = sm_malloc_array(s->nv, 3 * sizeof(double));
@@ -242,7 +243,7 @@ static void test_needle_cone(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
+    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
     size_t nv = (size_t)nseg + 2, nt = 2 * (size_t)nseg;
     REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
     s->v[0] = 0; s->v[1] = 0; s->v[2] = 1;      /* apex */
@@ -282,7 +283,7 @@ static void test_zero_lengths_lifted(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t v = 0; v < s->nv; v++) {
         for (int k = 0; k < 3; k++)
@@ -305,7 +306,7 @@ static void test_prism_order_keeps_triangle(void)
     sm_mesh *s = load("sphere.obj");
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t v = 0; v < s->nv; v++) {
         for (int k = 0; k < 3; k++)
@@ -373,7 +374,7 @@ static void test_empty_cone_rim(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
     double *n;
     REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
     /* vertex 0: top pole, 1: bottom pole; ring i (1..nr-1) of the top, then the rim (shared),
@@ -576,7 +577,7 @@ static void test_growth_sliver_gate(void)
         sm_tetmesh *tm = NULL;
         sm_makevalid_stats vs;
         sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.005 * dg, NULL, NULL, 0.0, NULL, 0,
-                           0.0, gate ? 1.0 : 0.0};
+                           0.0, gate ? 1.0 : 0.0, 0};
         REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
         memcpy(e->dir, n, 3 * s->nv * sizeof(double));
         for (size_t v = 0; v < s->nv; v++)
@@ -596,7 +597,78 @@ static void test_growth_sliver_gate(void)
     sm_mesh_destroy(s);
 }
 
+/* Close inner points welded after the repair (opts collapse): the potential method's traces
+ * on the bunny end a few thousandths of an edge apart where they converge, and the builder
+ * leaves many such pairs unwelded (welded in one go with their clusters they invert tets):
+ * slivers. With the collapse: valid, the invariant holds, fewer tets below 1 degree, the
+ * volume within 1 %. */
+static double tet_volume(const sm_tetmesh *tm)
+{
+    double v = 0;
+    for (size_t t = 0; t < tm->ntet; t++) {
+        const double *x[4];
+        double a[3], b[3], c[3];
+        for (int k = 0; k < 4; k++)
+            x[k] = tm->p + 3 * (size_t)tm->tet[4 * t + (size_t)k];
+        for (int k = 0; k < 3; k++)
+            a[k] = x[1][k] - x[0][k], b[k] = x[2][k] - x[0][k], c[k] = x[3][k] - x[0][k];
+        v += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0]) +
+              a[2] * (b[0] * c[1] - b[1] * c[0])) / 6.0;
+    }
+    return v;
+}
+
+static void test_collapse_close_points(void)
+{
+    sm_mesh *s = load("bunny.obj");
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    double h, vol[2];
+    size_t slivers[2], collapsed[2];
+    sm_potential_opts po;
+    sm_extrusion *e0 = NULL;
+    for (size_t i = 0; i < s->nv; i++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = fmin(lo[k], s->v[3 * i + (size_t)k]);
+            hi[k] = fmax(hi[k], s->v[3 * i + (size_t)k]);
+        }
+    h = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2])) / 64.0;
+    sm_potential_opts_default(&po);
+    po.step = 0.5 * h;
+    po.junction_tol = 0.5 * h;
+    po.critical = 1;
+    po.max_length = 0.5 * diag_of(s);
+    REQUIRE(sm_extrude_potential(s, &po, NULL, &e0, NULL, NULL) == SM_OK);
+    for (int on = 0; on < 2; on++) {
+        sm_extrusion *e = NULL;
+        sm_tetmesh *tm = NULL;
+        sm_makevalid_stats vs;
+        sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, h, NULL, NULL, 0.0, NULL, 0, 0.1 * h, 0.0, on};
+        REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
+        memcpy(e->dir, e0->dir, 3 * s->nv * sizeof(double));
+        memcpy(e->len, e0->len, s->nv * sizeof(double));
+        REQUIRE(sm_shell_build_valid(s, e, &o, 1, NULL, &tm, NULL, &vs, NULL) == SM_OK);
+        CHECK_EQ(vs.valid, 1);
+        CHECK_EQ(check_invariant(s, tm), 0);
+        slivers[on] = below_deg(tm, 1.0);
+        collapsed[on] = vs.collapsed;
+        vol[on] = tet_volume(tm);
+        if (on)
+            fprintf(stderr, "  bunny, potential at N = 64: %zu tets below 1 degree without the "
+                    "collapse, %zu with (%zu points welded; volume %.4f -> %.4f)\n", slivers[0],
+                    slivers[1], collapsed[1], vol[0], vol[1]);
+        sm_tetmesh_destroy(tm);
+        sm_extrusion_destroy(e);
+    }
+    CHECK_EQ(collapsed[0], 0);
+    CHECK(collapsed[1] > 0);
+    CHECK(slivers[1] < slivers[0]);
+    CHECK(fabs(vol[1] - vol[0]) < 0.01 * vol[0]);
+    sm_extrusion_destroy(e0);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
+          {"collapse_close_points", test_collapse_close_points},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
           {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
