@@ -22,7 +22,6 @@
 #include "predicates.h"
 #include "vec3.h"
 #include <math.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -546,24 +545,33 @@ out:
     return st;
 }
 
-/* Quality by welding what the shell builder could not: two inner points closer than the
- * weld distance that the builder left apart (its weld was undone because, made in one go
- * with its cluster, it inverted a tet, or the two were in different clusters) make slivers
- * whose top is a few thousandths of an edge across (potential on the bunny: 93 % of its
- * prisms with a tet below 1 degree). For each tet below SM__COLLAPSE_BELOW degrees, each of
- * its edges between two inner points within the weld distance (and, as the builder asks,
- * deeper than twice their distance) may collapse: one point takes the other's place in
- * every tet (those with both are dropped: a weld), if every changed tet stays positive
- * (exact) and not flat and the smallest angle of the tets around the two points rises by at
- * least SM__COLLAPSE_GAIN degrees. The better of the two directions is taken; the points
- * of the tets around an accepted collapse wait for the next pass. Each pass re-splits the
- * shell with the new welds (label_point) and validates it; the collapses at failing
- * elements revert and the shell is checked again (4 tries, the last reverts them all).
- * Surface points never move; the tet under each input triangle has one inner point, so it
- * is never dropped. ord: the prism orders the shell was split with (not NULL). */
+/* Quality by collapsing inner edges of slivers (after the repair and the side diagonals):
+ * where traces converge, inner points end close together but apart (the builder welds only
+ * within the weld distance, and undoes a weld made in one go with its cluster when that
+ * inverts a tet), and their prisms' tets are slivers (potential on the bunny: 93 % of the
+ * prisms with a tet below 1 degree had a top a few thousandths of an edge across). For each
+ * tet below SM__COLLAPSE_BELOW degrees, each of its edges between two inner points no
+ * longer than SM__COLLAPSE_REACH weld distances (and, as the builder asks, deeper than twice
+ * their length, so no weld across a thin part) may collapse: one point takes the other's
+ * place in every tet (the tets with both are dropped: a weld) if every changed tet stays
+ * positive (exact) and not flat, at most SM__COLLAPSE_VOL of the volume around the two is
+ * lost, and the smallest angle of the tets around them rises by SM__COLLAPSE_GAIN degrees
+ * or stays as large with fewer tets below the threshold; the better direction is taken.
+ * Collapses are applied one after the other (each judged on the shell as the ones before
+ * left it). Each pass re-splits the shell with the new welds (label_point) and validates
+ * it; on a failure the flagged points are frozen (for every later pass too) and the sweep
+ * runs again from the shell as it was (SM__COLLAPSE_TRIES checks, then none is kept); a
+ * valid pass is kept if it has no more tets below 1 and 5 degrees than before. Surface
+ * points never move; the tet under each input triangle has one inner point, so it is never
+ * dropped. o->order: the prism orders the shell was split with (not NULL). */
 #define SM__COLLAPSE_BELOW 5.0
 #define SM__COLLAPSE_GAIN 1.0
 #define SM__COLLAPSE_PASSES 3
+#define SM__COLLAPSE_REACH 8.0 /* collapses up to this many weld distances long (1: the
+                                  bunny's force shell 3.3 % below 1 degree, 8: 1.1 %; 16 no better) */
+#define SM__COLLAPSE_VOL 0.03  /* a collapse may lose this share of the volume around it
+                                  (unbounded: pointy's sdf shell lost 1.1 points of fill) */
+#define SM__COLLAPSE_TRIES 8 /* validations per pass; failures freeze their points */
 
 typedef struct sm__cl {
     const sm_tetmesh *tm;
@@ -604,21 +612,149 @@ static void sm__cl_pts(const sm__cl *c, uint32_t t, uint32_t from, uint32_t to, 
     }
 }
 
+/* 6 times the volume of tet t with `from` at `to`'s place */
+static double sm__cl_vol6(const sm__cl *c, uint32_t t, uint32_t from, uint32_t to)
+{
+    const double *x[4];
+    double a[3], b[3], d[3];
+    sm__cl_pts(c, t, from, to, x);
+    sm_sub3(x[1], x[0], a);
+    sm_sub3(x[2], x[0], b);
+    sm_sub3(x[3], x[0], d);
+    return a[0] * (b[1] * d[2] - b[2] * d[1]) - a[1] * (b[0] * d[2] - b[2] * d[0]) +
+           a[2] * (b[0] * d[1] - b[1] * d[0]);
+}
+
+/* One greedy sweep over the shell's poor tets (sm__collapse): collapses applied one after
+ * the other; points with frozen[p] set never move nor take another. Resets c first.
+ * Returns the number of collapses. */
+static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *depth,
+                            const unsigned char *frozen)
+{
+    const sm_tetmesh *tm = c->tm;
+    uint32_t *root = c->root, *next = c->next;
+    unsigned char *dead = c->dead;
+    double *q = c->q;
+    size_t nmerge = 0;
+    for (size_t i = 0; i < tm->np; i++)
+        root[i] = (uint32_t)i, next[i] = UINT32_MAX;
+    memset(dead, 0, tm->ntet);
+    for (size_t t = 0; t < tm->ntet; t++) {
+        const uint32_t *tv = tm->tet + 4 * t;
+        q[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                   tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
+    }
+    for (size_t t0 = 0; t0 < tm->ntet; t0++) {
+        int again = 1;
+        while (again && !dead[t0] && q[t0] < SM__COLLAPSE_BELOW) {
+            uint32_t tv[4];
+            again = 0;
+            for (int k = 0; k < 4; k++)
+                tv[k] = sm__cl_find(c, tm->tet[4 * t0 + (size_t)k]);
+            for (int a = 0; a < 4 && !again; a++)
+                for (int b = a + 1; b < 4 && !again; b++) {
+                    uint32_t pa = tv[a], pb = tv[b];
+                    double d[3], dl, before = 180.0, after[2] = {180.0, 180.0};
+                    double vol_all = 0, vol_lost[2] = {0, 0};
+                    size_t nb_before = 0, nb_after[2] = {0, 0};
+                    int ok[2];
+                    if (pa < nv || pb < nv || pa == pb || frozen[pa] || frozen[pb])
+                        continue;
+                    sm_sub3(tm->p + 3 * (size_t)pa, tm->p + 3 * (size_t)pb, d);
+                    dl = sm_norm3(d);
+                    if (!(dl <= tol) || 4.0 * dl * dl > fmin(depth[pa], depth[pb]) * fmin(depth[pa], depth[pb]))
+                        continue;
+                    /* before: the tets around both points, a tet with both once */
+                    SM__CL_FOR_TETS(c, pa, j, t) {
+                        before = fmin(before, q[t]);
+                        nb_before += q[t] < SM__COLLAPSE_BELOW;
+                        vol_all += sm__cl_vol6(c, t, UINT32_MAX, UINT32_MAX);
+                    }
+                    SM__CL_FOR_TETS(c, pb, j, t) {
+                        if (sm__cl_has(c, t, pa))
+                            continue;
+                        before = fmin(before, q[t]);
+                        nb_before += q[t] < SM__COLLAPSE_BELOW;
+                        vol_all += sm__cl_vol6(c, t, UINT32_MAX, UINT32_MAX);
+                    }
+                    for (int side = 0; side < 2; side++) {
+                        uint32_t from = side ? pa : pb, to = side ? pb : pa;
+                        SM__CL_FOR_TETS(c, from, j, t) {
+                            const double *x[4];
+                            double qq;
+                            if (after[side] < 0)
+                                continue;
+                            vol_lost[side] += sm__cl_vol6(c, t, UINT32_MAX, UINT32_MAX);
+                            if (sm__cl_has(c, t, to))
+                                continue; /* dropped */
+                            vol_lost[side] -= sm__cl_vol6(c, t, from, to);
+                            sm__cl_pts(c, t, from, to, x);
+                            if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
+                                sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3])) {
+                                after[side] = -1;
+                                continue;
+                            }
+                            qq = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
+                            after[side] = fmin(after[side], qq);
+                            nb_after[side] += qq < SM__COLLAPSE_BELOW;
+                        }
+                        if (after[side] < 0)
+                            continue;
+                        /* the tets of `to` without `from` keep their shape */
+                        SM__CL_FOR_TETS(c, to, j, t) {
+                            if (sm__cl_has(c, t, from))
+                                continue;
+                            after[side] = fmin(after[side], q[t]);
+                            nb_after[side] += q[t] < SM__COLLAPSE_BELOW;
+                        }
+                    }
+                    /* accepted: a larger smallest angle by the gain, or as large
+                     * with fewer tets below the threshold; the better side */
+                    for (int side = 0; side < 2; side++)
+                        ok[side] = after[side] >= 0 && vol_lost[side] <= SM__COLLAPSE_VOL * vol_all &&
+                                   (after[side] > before + SM__COLLAPSE_GAIN ||
+                                    (after[side] >= before && nb_after[side] < nb_before));
+                    if (ok[0] || ok[1]) {
+                        int side = ok[1] && (!ok[0] || nb_after[1] < nb_after[0] ||
+                                             (nb_after[1] == nb_after[0] && after[1] > after[0]));
+                        uint32_t from = side ? pa : pb, to = side ? pb : pa, last = to;
+                        SM__CL_FOR_TETS(c, from, j, t) {
+                            if (sm__cl_has(c, t, to))
+                                dead[t] = 1;
+                        }
+                        root[from] = to;
+                        while (next[last] != UINT32_MAX)
+                            last = next[last];
+                        next[last] = from;
+                        SM__CL_FOR_TETS(c, to, j, t) {
+                            const double *x[4];
+                            sm__cl_pts(c, t, UINT32_MAX, UINT32_MAX, x);
+                            q[t] = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
+                        }
+                        nmerge++;
+                        again = 1; /* t0 may be gone, or still poor: look again */
+                    }
+                }
+        }
+    }
+    return nmerge;
+}
+
 static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
                               sm_tetmesh **tmp, uint32_t *lp, sm__slots *S, sm_validator *val,
                               unsigned char *bad, size_t *done_out)
 {
     const size_t nv = m->nv, L = (size_t)o->layers, nl = (L + 1) * nv;
-    const double tol = o->weld_tol;
+    const double tol = SM__COLLAPSE_REACH * o->weld_tol;
     sm_status st = SM_OK;
     size_t total = 0;
     uint32_t *lp0 = sm_malloc_array(nl ? nl : 1, sizeof(uint32_t));
+    unsigned char *frozen_lab = sm_calloc_array(nl ? nl : 1, 1);
     *done_out = 0;
-    if (!lp0)
-        return SM_ENOMEM;
-    if (!(tol > 0) || !o->order) {
+    if (!lp0 || !frozen_lab || !(tol > 0) || !o->order) {
         sm_free(lp0);
-        return SM_OK;
+        sm_free(frozen_lab);
+        return lp0 && frozen_lab ? SM_OK : SM_ENOMEM;
     }
     for (int pass = 0; pass < SM__COLLAPSE_PASSES; pass++) {
         sm_tetmesh *tm = *tmp;
@@ -630,9 +766,10 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         unsigned char *dead = sm_calloc_array(tm->ntet ? tm->ntet : 1, 1);
         double *q = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(double));
         double *depth = sm_malloc_array(np ? np : 1, sizeof(double));
+        unsigned char *near = sm_calloc_array(np ? np : 1, 1);
         size_t nmerge = 0;
         sm__cl c;
-        if (!ptoff || !ptet || !root || !next || !dead || !q || !depth)
+        if (!ptoff || !ptet || !root || !next || !dead || !q || !depth || !near)
             st = SM_ENOMEM;
         if (st == SM_OK) {
             size_t *at = sm_malloc_array(np ? np : 1, sizeof(size_t));
@@ -667,101 +804,18 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                     double d[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
                     depth[lp[l]] = sm_norm3(d);
                 }
-            /* sequential: each collapse is applied at once (roots, dead tets, angles) */
-            for (size_t t0 = 0; t0 < tm->ntet; t0++) {
-                int again = 1;
-                while (again && !dead[t0] && q[t0] < SM__COLLAPSE_BELOW) {
-                    uint32_t tv[4];
-                    again = 0;
-                    for (int k = 0; k < 4; k++)
-                        tv[k] = sm__cl_find(&c, tm->tet[4 * t0 + (size_t)k]);
-                    for (int a = 0; a < 4 && !again; a++)
-                        for (int b = a + 1; b < 4 && !again; b++) {
-                            uint32_t pa = tv[a], pb = tv[b];
-                            double d[3], dl, before = 180.0, after[2] = {180.0, 180.0};
-                            size_t nb_before = 0, nb_after[2] = {0, 0};
-                            int ok[2];
-                            if (pa < nv || pb < nv || pa == pb)
-                                continue;
-                            sm_sub3(tm->p + 3 * (size_t)pa, tm->p + 3 * (size_t)pb, d);
-                            dl = sm_norm3(d);
-                            if (!(dl <= tol) || 4.0 * dl * dl > fmin(depth[pa], depth[pb]) * fmin(depth[pa], depth[pb]))
-                                continue;
-                            /* before: the tets around both points, a tet with both once */
-                            SM__CL_FOR_TETS(&c, pa, j, t) {
-                                before = fmin(before, q[t]);
-                                nb_before += q[t] < SM__COLLAPSE_BELOW;
-                            }
-                            SM__CL_FOR_TETS(&c, pb, j, t) {
-                                if (sm__cl_has(&c, t, pa))
-                                    continue;
-                                before = fmin(before, q[t]);
-                                nb_before += q[t] < SM__COLLAPSE_BELOW;
-                            }
-                            for (int side = 0; side < 2; side++) {
-                                uint32_t from = side ? pa : pb, to = side ? pb : pa;
-                                SM__CL_FOR_TETS(&c, from, j, t) {
-                                    const double *x[4];
-                                    double qq;
-                                    if (after[side] < 0 || sm__cl_has(&c, t, to))
-                                        continue; /* dropped */
-                                    sm__cl_pts(&c, t, from, to, x);
-                                    if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
-                                        sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3])) {
-                                        after[side] = -1;
-                                        continue;
-                                    }
-                                    qq = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
-                                    after[side] = fmin(after[side], qq);
-                                    nb_after[side] += qq < SM__COLLAPSE_BELOW;
-                                }
-                                if (after[side] < 0)
-                                    continue;
-                                /* the tets of `to` without `from` keep their shape */
-                                SM__CL_FOR_TETS(&c, to, j, t) {
-                                    if (sm__cl_has(&c, t, from))
-                                        continue;
-                                    after[side] = fmin(after[side], q[t]);
-                                    nb_after[side] += q[t] < SM__COLLAPSE_BELOW;
-                                }
-                            }
-                            /* accepted: a larger smallest angle by the gain, or as large
-                             * with fewer tets below the threshold; the better side */
-                            for (int side = 0; side < 2; side++)
-                                ok[side] = after[side] >= 0 &&
-                                           (after[side] > before + SM__COLLAPSE_GAIN ||
-                                            (after[side] >= before && nb_after[side] < nb_before));
-                            if (ok[0] || ok[1]) {
-                                int side = ok[1] && (!ok[0] || nb_after[1] < nb_after[0] ||
-                                                     (nb_after[1] == nb_after[0] && after[1] > after[0]));
-                                uint32_t from = side ? pa : pb, to = side ? pb : pa, last = to;
-                                SM__CL_FOR_TETS(&c, from, j, t) {
-                                    if (sm__cl_has(&c, t, to))
-                                        dead[t] = 1;
-                                }
-                                root[from] = to;
-                                while (next[last] != UINT32_MAX)
-                                    last = next[last];
-                                next[last] = from;
-                                SM__CL_FOR_TETS(&c, to, j, t) {
-                                    const double *x[4];
-                                    sm__cl_pts(&c, t, UINT32_MAX, UINT32_MAX, x);
-                                    q[t] = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
-                                }
-                                nmerge++;
-                                again = 1; /* t0 may be gone, or still poor: look again */
-                            }
-                        }
-                }
-            }
+            /* points frozen by the failures of earlier passes stay frozen (their labels) */
+            for (size_t l = nv; l < nl; l++)
+                if (lp[l] != UINT32_MAX && frozen_lab[l])
+                    near[lp[l]] = 1;
+            nmerge = sm__cl_greedy(&c, nv, tol, depth, near);
         }
         if (st == SM_OK && nmerge) {
             /* apply in label space, re-split, validate; revert the collapses at failures */
             memcpy(lp0, lp, nl * sizeof(uint32_t));
-            for (int tries = 0; tries < 4 && nmerge; tries++) {
+            for (int tries = 0; tries < SM__COLLAPSE_TRIES && nmerge; tries++) {
                 sm_tetmesh *t2 = NULL;
                 sm_validate_result vr;
-                size_t reverted = 0;
                 memcpy(lp, lp0, nl * sizeof(uint32_t));
                 for (size_t l = 0; l < nl; l++)
                     if (lp[l] != UINT32_MAX)
@@ -778,29 +832,45 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                     break;
                 }
                 if (sm__passed(&vr)) {
+                    /* kept if no more tets below 1 or 5 degrees than before: a partial
+                     * revert leaves collapses whose neighbourhood was judged otherwise */
+                    size_t n1[2] = {0, 0}, n5[2] = {0, 0};
+                    for (int w = 0; w < 2; w++) {
+                        const sm_tetmesh *x = w ? t2 : tm;
+                        for (size_t t = 0; t < x->ntet; t++) {
+                            const uint32_t *tv = x->tet + 4 * t;
+                            double a = sm_tet_min_dihedral(x->p + 3 * (size_t)tv[0], x->p + 3 * (size_t)tv[1],
+                                                           x->p + 3 * (size_t)tv[2], x->p + 3 * (size_t)tv[3]);
+                            n1[w] += a < 1.0;
+                            n5[w] += a < 5.0;
+                        }
+                    }
+                    if (n1[1] > n1[0] || n5[1] > n5[0]) {
+                        sm_tetmesh_destroy(t2);
+                        nmerge = 0;
+                        break;
+                    }
                     sm_tetmesh_destroy(*tmp);
                     *tmp = t2;
                     total += nmerge;
                     break;
                 }
                 sm_tetmesh_destroy(t2);
-                /* a collapse whose point is flagged reverts (the last try: all of them);
-                 * one reverted point takes its members with it */
+                /* the points flagged (through any of their labels), and `tries` rings of
+                 * the shell around them, are frozen and the sweep runs again from the shell
+                 * as it was (every collapse it keeps judged where it is); the last try
+                 * keeps none */
+                if (tries == SM__COLLAPSE_TRIES - 1) {
+                    nmerge = 0;
+                    break;
+                }
                 for (size_t l = 0; l < nl; l++) {
                     uint32_t p0 = lp0[l];
-                    if (p0 == UINT32_MAX || root[p0] == p0)
-                        continue;
-                    if (tries == 3 || bad[l] ||
-                        (lp[l] != UINT32_MAX && S->lab_of[lp[l]] != UINT32_MAX && bad[S->lab_of[lp[l]]])) {
-                        root[p0] = p0;
-                        reverted++;
-                    }
+                    if (p0 != UINT32_MAX && (bad[l] || (lp[l] != UINT32_MAX && S->lab_of[lp[l]] != UINT32_MAX &&
+                                                        bad[S->lab_of[lp[l]]])))
+                        near[p0] = 1, frozen_lab[l] = 1;
                 }
-                nmerge = 0;
-                for (size_t i = 0; i < np; i++)
-                    nmerge += root[i] != i;
-                if (!reverted)
-                    nmerge = 0;
+                nmerge = sm__cl_greedy(&c, nv, tol, depth, near);
             }
             if (st == SM_OK && !nmerge) {
                 /* nothing kept: the view and lp back to the shell as it was */
@@ -815,10 +885,12 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         sm_free(dead);
         sm_free(q);
         sm_free(depth);
+        sm_free(near);
         if (st != SM_OK || !nmerge)
             break;
     }
     sm_free(lp0);
+    sm_free(frozen_lab);
     *done_out = total;
     return st;
 }
@@ -1270,26 +1342,6 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             goto done;
         vst->relocated = moved;
     }
-    if (repair && vst->valid && m->nt && o->collapse) {
-        /* quality: close inner points welded where they make slivers (sm__collapse) */
-        size_t nc = 0;
-        sm_shell_opts o2 = *o;
-        uint8_t *ord0 = sm_malloc_array(m->nt, 1);
-        if (!ord0) {
-            st = SM_ENOMEM;
-            goto done;
-        }
-        for (size_t t = 0; t < m->nt; t++)
-            ord0[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
-        o2.order = ord0;
-        st = sm__slots_build(m, e, &o2, tm, best_lp, &S);
-        if (st == SM_OK)
-            st = sm__collapse(m, e, &o2, &tm, best_lp, &S, val, bad, &nc);
-        sm_free(ord0);
-        if (st != SM_OK)
-            goto done;
-        vst->collapsed = nc;
-    }
     if (repair && vst->valid && m->nt) {
         /* quality: free side diagonals (sm_shell_improve_order), then the exact checks once
          * more (incremental: only the re-split prisms changed); kept only if still valid */
@@ -1326,12 +1378,37 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             if (ok) {
                 sm_tetmesh_destroy(tm);
                 tm = t2;
+                memcpy(best_lp, label_point, nl * sizeof(uint32_t)); /* tm's labels */
                 vst->diagonal_flips = flips;
             } else {
                 sm_tetmesh_destroy(t2);
                 vst->diagonal_flips_rejected = flips;
             }
         }
+    }
+    if (repair && vst->valid && m->nt && o->collapse) {
+        /* quality: close inner points welded where they make slivers (sm__collapse), on the
+         * shell with its chosen diagonals (flips first: a collapsed prism has none to flip;
+         * measured the other way round, the cylinder's aof shell kept 3.6 % below 1 degree
+         * against 0.1 %) */
+        size_t nc = 0;
+        sm_shell_opts o2 = *o;
+        if (!ord)
+            ord = sm_malloc_array(m->nt, 1);
+        if (!ord) {
+            st = SM_ENOMEM;
+            goto done;
+        }
+        if (!vst->diagonal_flips)
+            for (size_t t = 0; t < m->nt; t++)
+                ord[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
+        o2.order = ord;
+        st = sm__slots_build(m, e, &o2, tm, best_lp, &S);
+        if (st == SM_OK)
+            st = sm__collapse(m, e, &o2, &tm, best_lp, &S, val, bad, &nc);
+        if (st != SM_OK)
+            goto done;
+        vst->collapsed = nc;
     }
     vst->final_volume = sm__tet_volume(tm);
     {

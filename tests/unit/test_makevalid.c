@@ -467,8 +467,9 @@ static void test_converging_welds(void)
     sm_result *a = run_pipeline("sphere.obj", 1, 0.0), *b = run_pipeline("sphere.obj", 1, 0.2);
     CHECK_EQ(a->diag.valid, 1);
     CHECK_EQ(b->diag.valid, 1);
-    CHECK(a->diag.below_1_deg > 0.05);
-    CHECK(b->diag.below_1_deg < 0.01);
+    /* the collapse after the repair already removes most (26 -> 1.8 % below 1 degree) */
+    CHECK(a->diag.below_1_deg > 0.01);
+    CHECK(b->diag.below_1_deg < 0.005);
     CHECK(b->diag.median_min_dihedral_deg > a->diag.median_min_dihedral_deg);
     CHECK(b->tets->ntet < a->tets->ntet);
     CHECK(b->diag.fill > 0.98);
@@ -480,14 +481,16 @@ static void test_converging_welds(void)
 }
 
 /* layers auto: several layers where the extrusion is long against the edges, valid, far
- * fewer slivers than one layer. */
+ * fewer slivers than one layer, a median smallest angle above 30 degrees. */
 static void test_layers_auto(void)
 {
     sm_result *a = run_pipeline("pointy.obj", 1, 0.0), *b = run_pipeline("pointy.obj", 0, 0.0);
     CHECK_EQ(b->diag.valid, 1);
     CHECK(b->tets->nlayers > 1);
     CHECK(b->diag.below_5_deg < 0.5 * a->diag.below_5_deg);
-    CHECK(b->diag.median_min_dihedral_deg > a->diag.median_min_dihedral_deg + 5);
+    /* one layer's median is high too since the collapse (36 degrees at N = 64): the median of
+     * layers auto is held to the target instead */
+    CHECK(b->diag.median_min_dihedral_deg > 30);
     CHECK(b->diag.fill > a->diag.fill - 0.01);
     CHECK_EQ(check_invariant(b->surface, b->tets), 0);
     fprintf(stderr, "  pointy: 1 layer below 5 deg %.4f median %.1f; auto (%d layers) %.4f, %.1f\n",
