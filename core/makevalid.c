@@ -564,7 +564,9 @@ out:
  * valid pass is kept if it has no more tets below 1 and 5 degrees than before. Surface
  * points never move; the tet under each input triangle has one inner point, so it is never
  * dropped. o->order: the prism orders the shell was split with (not NULL). */
+#ifndef SM__COLLAPSE_BELOW
 #define SM__COLLAPSE_BELOW 5.0
+#endif
 #define SM__COLLAPSE_GAIN 1.0
 #define SM__COLLAPSE_PASSES 3
 #define SM__COLLAPSE_REACH 8.0 /* collapses up to this many weld distances long (1: the
