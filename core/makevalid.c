@@ -557,7 +557,11 @@ out:
  * positive (exact) and not flat, at most SM__COLLAPSE_VOL of the volume around the two is
  * lost, and the smallest angle of the tets around them rises by SM__COLLAPSE_GAIN degrees
  * or stays as large with fewer tets below the threshold; the better direction is taken.
- * Collapses are applied one after the other (each judged on the shell as the ones before
+ * From the second pass on, an edge whose two collapses are both refused may collapse its
+ * cluster (sm__cl_greedy) into one point (in the first pass too, it cost the pair collapses
+ * of the small meshes: pointy sdf 0.23 -> 0.75 % below 1 degree; from the second pass on,
+ * no mesh and method of 32 lost, potential's bunny 8.6 -> 7.0 %, the sphere's force 8.5 ->
+ * 5.2 %). Collapses are applied one after the other (each judged on the shell as the ones before
  * left it). Each pass re-splits the shell with the new welds (label_point) and validates
  * it; on a failure the flagged points are frozen (for every later pass too) and the sweep
  * runs again from the shell as it was (SM__COLLAPSE_TRIES checks, then none is kept); a
@@ -568,7 +572,9 @@ out:
 #define SM__COLLAPSE_BELOW 5.0
 #endif
 #define SM__COLLAPSE_GAIN 1.0
+#ifndef SM__COLLAPSE_PASSES
 #define SM__COLLAPSE_PASSES 3
+#endif
 #define SM__COLLAPSE_REACH 8.0 /* collapses up to this many weld distances long (1: the
                                   bunny's force shell 3.3 % below 1 degree, 8: 1.1 %; 16 no better) */
 #define SM__COLLAPSE_VOL 0.03  /* a collapse may lose this share of the volume around it
@@ -582,6 +588,7 @@ typedef struct sm__cl {
     uint32_t *root, *next; /* merged point -> its point; members of a point, chained */
     unsigned char *dead;   /* tets dropped by a collapse */
     double *q;             /* smallest dihedral angle of each live tet, as it is now */
+    uint32_t *pmark, *tmark, pstamp, tstamp; /* scratch: members and tets of a candidate */
 } sm__cl;
 
 static uint32_t sm__cl_find(const sm__cl *c, uint32_t p)
@@ -596,14 +603,6 @@ static uint32_t sm__cl_find(const sm__cl *c, uint32_t p)
     for (uint32_t mem_ = (r); mem_ != UINT32_MAX; mem_ = (c)->next[mem_])                  \
         for (size_t j = (c)->ptoff[mem_]; j < (c)->ptoff[mem_ + 1]; j++)                   \
             for (uint32_t t = (c)->ptet[j], once_ = 1; once_ && !(c)->dead[t]; once_ = 0)
-
-static int sm__cl_has(const sm__cl *c, uint32_t t, uint32_t r)
-{
-    for (int k = 0; k < 4; k++)
-        if (sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k]) == r)
-            return 1;
-    return 0;
-}
 
 /* The tet t with `from` at `to`'s place, as roots; positions x. */
 static void sm__cl_pts(const sm__cl *c, uint32_t t, uint32_t from, uint32_t to, const double *x[4])
@@ -627,114 +626,201 @@ static double sm__cl_vol6(const sm__cl *c, uint32_t t, uint32_t from, uint32_t t
            a[2] * (b[0] * d[1] - b[1] * d[0]);
 }
 
+/* A candidate collapse: the points C[0..n) (roots) all go to C[target]. Fills the smallest
+ * angle and the number of tets below SM__COLLAPSE_BELOW around them before and after, the
+ * volume (6 V) around them and the volume lost; returns 0 if a changed tet would be
+ * inverted or flat. */
+typedef struct sm__cl_eval {
+    double before, after, vol_all, vol_lost;
+    size_t nb_before, nb_after;
+} sm__cl_eval;
+
+static int sm__cl_try(sm__cl *c, const uint32_t *C, int n, int target, sm__cl_eval *ev)
+{
+    const uint32_t to = C[target];
+    ev->before = ev->after = 180.0;
+    ev->vol_all = ev->vol_lost = 0;
+    ev->nb_before = ev->nb_after = 0;
+    c->pstamp++;
+    c->tstamp++;
+    for (int i = 0; i < n; i++)
+        c->pmark[C[i]] = c->pstamp;
+    for (int i = 0; i < n; i++)
+        SM__CL_FOR_TETS(c, C[i], j, t) {
+            const double *x[4];
+            double v0, qq;
+            int hits = 0;
+            if (c->tmark[t] == c->tstamp)
+                continue;
+            c->tmark[t] = c->tstamp;
+            v0 = sm__cl_vol6(c, t, UINT32_MAX, UINT32_MAX);
+            ev->before = fmin(ev->before, c->q[t]);
+            ev->nb_before += c->q[t] < SM__COLLAPSE_BELOW;
+            ev->vol_all += v0;
+            for (int k = 0; k < 4; k++) {
+                uint32_t r = sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k]);
+                if (c->pmark[r] == c->pstamp)
+                    r = to, hits++;
+                x[k] = c->tm->p + 3 * (size_t)r;
+            }
+            if (hits >= 2) {
+                ev->vol_lost += v0; /* dropped */
+                continue;
+            }
+            if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
+                sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
+                return 0;
+            qq = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
+            ev->after = fmin(ev->after, qq);
+            ev->nb_after += qq < SM__COLLAPSE_BELOW;
+            {
+                double a[3], b[3], d[3];
+                sm_sub3(x[1], x[0], a);
+                sm_sub3(x[2], x[0], b);
+                sm_sub3(x[3], x[0], d);
+                ev->vol_lost += v0 - (a[0] * (b[1] * d[2] - b[2] * d[1]) -
+                                      a[1] * (b[0] * d[2] - b[2] * d[0]) +
+                                      a[2] * (b[0] * d[1] - b[1] * d[0]));
+            }
+        }
+    return 1;
+}
+
+static int sm__cl_ok(const sm__cl_eval *ev)
+{
+    return ev->vol_lost <= SM__COLLAPSE_VOL * ev->vol_all &&
+           (ev->after > ev->before + SM__COLLAPSE_GAIN ||
+            (ev->after >= ev->before && ev->nb_after < ev->nb_before));
+}
+
+/* Applies a candidate that sm__cl_try judged: the tets with two of C dropped, the points of
+ * C merged into C[target], the angles of the tets around it updated. */
+static void sm__cl_apply(sm__cl *c, const uint32_t *C, int n, int target)
+{
+    const uint32_t to = C[target];
+    uint32_t last = to;
+    c->pstamp++;
+    for (int i = 0; i < n; i++)
+        c->pmark[C[i]] = c->pstamp;
+    for (int i = 0; i < n; i++)
+        SM__CL_FOR_TETS(c, C[i], j, t) {
+            int hits = 0;
+            for (int k = 0; k < 4; k++)
+                hits += c->pmark[sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k])] == c->pstamp;
+            if (hits >= 2)
+                c->dead[t] = 1;
+        }
+    while (c->next[last] != UINT32_MAX)
+        last = c->next[last];
+    for (int i = 0; i < n; i++) {
+        if (i == target)
+            continue;
+        c->root[C[i]] = to;
+        c->next[last] = C[i];
+        while (c->next[last] != UINT32_MAX)
+            last = c->next[last];
+    }
+    SM__CL_FOR_TETS(c, to, j, t) {
+        const double *x[4];
+        sm__cl_pts(c, t, UINT32_MAX, UINT32_MAX, x);
+        c->q[t] = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
+    }
+}
+
+#define SM__CL_MAX 16 /* points of one cluster collapse */
+
 /* One greedy sweep over the shell's poor tets (sm__collapse): collapses applied one after
- * the other; points with frozen[p] set never move nor take another. Resets c first.
- * Returns the number of collapses. */
+ * the other; points with frozen[p] set never move nor take another. For an edge of a poor
+ * tet, either of its points may take the other's place; if neither is accepted, its
+ * cluster (the inner points sharing a tet with either, within the edge's length of its
+ * midpoint) may go to the one of them nearest their centroid (traces converging on one
+ * point: any pair collapse there inverts a tet, all of them at once do not). Resets c
+ * first. Returns the number of points merged away. */
 static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *depth,
-                            const unsigned char *frozen)
+                            const unsigned char *frozen, int clusters)
 {
     const sm_tetmesh *tm = c->tm;
-    uint32_t *root = c->root, *next = c->next;
-    unsigned char *dead = c->dead;
-    double *q = c->q;
     size_t nmerge = 0;
     for (size_t i = 0; i < tm->np; i++)
-        root[i] = (uint32_t)i, next[i] = UINT32_MAX;
-    memset(dead, 0, tm->ntet);
+        c->root[i] = (uint32_t)i, c->next[i] = UINT32_MAX, c->pmark[i] = 0;
+    c->pstamp = c->tstamp = 0;
+    memset(c->dead, 0, tm->ntet);
     for (size_t t = 0; t < tm->ntet; t++) {
         const uint32_t *tv = tm->tet + 4 * t;
-        q[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
-                                   tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
+        c->tmark[t] = 0;
+        c->q[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                      tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
     }
     for (size_t t0 = 0; t0 < tm->ntet; t0++) {
         int again = 1;
-        while (again && !dead[t0] && q[t0] < SM__COLLAPSE_BELOW) {
+        while (again && !c->dead[t0] && c->q[t0] < SM__COLLAPSE_BELOW) {
             uint32_t tv[4];
             again = 0;
             for (int k = 0; k < 4; k++)
                 tv[k] = sm__cl_find(c, tm->tet[4 * t0 + (size_t)k]);
             for (int a = 0; a < 4 && !again; a++)
                 for (int b = a + 1; b < 4 && !again; b++) {
-                    uint32_t pa = tv[a], pb = tv[b];
-                    double d[3], dl, before = 180.0, after[2] = {180.0, 180.0};
-                    double vol_all = 0, vol_lost[2] = {0, 0};
-                    size_t nb_before = 0, nb_after[2] = {0, 0};
-                    int ok[2];
+                    uint32_t pa = tv[a], pb = tv[b], C[SM__CL_MAX];
+                    double d[3], dl, mid[3];
+                    sm__cl_eval ev[2];
+                    int ok[2], n = 2;
                     if (pa < nv || pb < nv || pa == pb || frozen[pa] || frozen[pb])
                         continue;
                     sm_sub3(tm->p + 3 * (size_t)pa, tm->p + 3 * (size_t)pb, d);
                     dl = sm_norm3(d);
                     if (!(dl <= tol) || 4.0 * dl * dl > fmin(depth[pa], depth[pb]) * fmin(depth[pa], depth[pb]))
                         continue;
-                    /* before: the tets around both points, a tet with both once */
-                    SM__CL_FOR_TETS(c, pa, j, t) {
-                        before = fmin(before, q[t]);
-                        nb_before += q[t] < SM__COLLAPSE_BELOW;
-                        vol_all += sm__cl_vol6(c, t, UINT32_MAX, UINT32_MAX);
-                    }
-                    SM__CL_FOR_TETS(c, pb, j, t) {
-                        if (sm__cl_has(c, t, pa))
-                            continue;
-                        before = fmin(before, q[t]);
-                        nb_before += q[t] < SM__COLLAPSE_BELOW;
-                        vol_all += sm__cl_vol6(c, t, UINT32_MAX, UINT32_MAX);
-                    }
-                    for (int side = 0; side < 2; side++) {
-                        uint32_t from = side ? pa : pb, to = side ? pb : pa;
-                        SM__CL_FOR_TETS(c, from, j, t) {
-                            const double *x[4];
-                            double qq;
-                            if (after[side] < 0)
-                                continue;
-                            vol_lost[side] += sm__cl_vol6(c, t, UINT32_MAX, UINT32_MAX);
-                            if (sm__cl_has(c, t, to))
-                                continue; /* dropped */
-                            vol_lost[side] -= sm__cl_vol6(c, t, from, to);
-                            sm__cl_pts(c, t, from, to, x);
-                            if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
-                                sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3])) {
-                                after[side] = -1;
-                                continue;
-                            }
-                            qq = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
-                            after[side] = fmin(after[side], qq);
-                            nb_after[side] += qq < SM__COLLAPSE_BELOW;
-                        }
-                        if (after[side] < 0)
-                            continue;
-                        /* the tets of `to` without `from` keep their shape */
-                        SM__CL_FOR_TETS(c, to, j, t) {
-                            if (sm__cl_has(c, t, from))
-                                continue;
-                            after[side] = fmin(after[side], q[t]);
-                            nb_after[side] += q[t] < SM__COLLAPSE_BELOW;
-                        }
-                    }
-                    /* accepted: a larger smallest angle by the gain, or as large
-                     * with fewer tets below the threshold; the better side */
+                    C[0] = pa, C[1] = pb;
                     for (int side = 0; side < 2; side++)
-                        ok[side] = after[side] >= 0 && vol_lost[side] <= SM__COLLAPSE_VOL * vol_all &&
-                                   (after[side] > before + SM__COLLAPSE_GAIN ||
-                                    (after[side] >= before && nb_after[side] < nb_before));
+                        ok[side] = sm__cl_try(c, C, 2, side, &ev[side]) && sm__cl_ok(&ev[side]);
                     if (ok[0] || ok[1]) {
-                        int side = ok[1] && (!ok[0] || nb_after[1] < nb_after[0] ||
-                                             (nb_after[1] == nb_after[0] && after[1] > after[0]));
-                        uint32_t from = side ? pa : pb, to = side ? pb : pa, last = to;
-                        SM__CL_FOR_TETS(c, from, j, t) {
-                            if (sm__cl_has(c, t, to))
-                                dead[t] = 1;
-                        }
-                        root[from] = to;
-                        while (next[last] != UINT32_MAX)
-                            last = next[last];
-                        next[last] = from;
-                        SM__CL_FOR_TETS(c, to, j, t) {
-                            const double *x[4];
-                            sm__cl_pts(c, t, UINT32_MAX, UINT32_MAX, x);
-                            q[t] = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
-                        }
+                        int side = ok[1] && (!ok[0] || ev[1].nb_after < ev[0].nb_after ||
+                                             (ev[1].nb_after == ev[0].nb_after && ev[1].after > ev[0].after));
+                        sm__cl_apply(c, C, 2, side);
                         nmerge++;
                         again = 1; /* t0 may be gone, or still poor: look again */
+                        continue;
+                    }
+                    if (!clusters)
+                        continue;
+                    /* the cluster around the edge */
+                    for (int k = 0; k < 3; k++)
+                        mid[k] = 0.5 * (tm->p[3 * (size_t)pa + (size_t)k] + tm->p[3 * (size_t)pb + (size_t)k]);
+                    for (int w = 0; w < 2 && n < SM__CL_MAX; w++)
+                        SM__CL_FOR_TETS(c, C[w], j, t) {
+                            for (int k = 0; k < 4 && n < SM__CL_MAX; k++) {
+                                uint32_t r = sm__cl_find(c, tm->tet[4 * (size_t)t + (size_t)k]);
+                                double e2[3], dr;
+                                int dup = 0;
+                                if (r < nv || frozen[r])
+                                    continue;
+                                for (int i = 0; i < n; i++)
+                                    dup |= C[i] == r;
+                                if (dup)
+                                    continue;
+                                sm_sub3(tm->p + 3 * (size_t)r, mid, e2);
+                                dr = sm_norm3(e2);
+                                if (dr <= dl && 4.0 * dr * dr <= depth[r] * depth[r])
+                                    C[n++] = r;
+                            }
+                        }
+                    if (n > 2) {
+                        double cen[3] = {0, 0, 0}, best = INFINITY;
+                        int target = 0;
+                        for (int i = 0; i < n; i++)
+                            for (int k = 0; k < 3; k++)
+                                cen[k] += tm->p[3 * (size_t)C[i] + (size_t)k] / n;
+                        for (int i = 0; i < n; i++) {
+                            double e2[3];
+                            sm_sub3(tm->p + 3 * (size_t)C[i], cen, e2);
+                            if (sm_norm3(e2) < best)
+                                best = sm_norm3(e2), target = i;
+                        }
+                        if (sm__cl_try(c, C, n, target, &ev[0]) && sm__cl_ok(&ev[0])) {
+                            sm__cl_apply(c, C, n, target);
+                            nmerge += (size_t)n - 1;
+                            again = 1;
+                        }
                     }
                 }
         }
@@ -769,9 +855,11 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         double *q = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(double));
         double *depth = sm_malloc_array(np ? np : 1, sizeof(double));
         unsigned char *near = sm_calloc_array(np ? np : 1, 1);
+        uint32_t *pmark = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
+        uint32_t *tmark = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(uint32_t));
         size_t nmerge = 0;
         sm__cl c;
-        if (!ptoff || !ptet || !root || !next || !dead || !q || !depth || !near)
+        if (!ptoff || !ptet || !root || !next || !dead || !q || !depth || !near || !pmark || !tmark)
             st = SM_ENOMEM;
         if (st == SM_OK) {
             size_t *at = sm_malloc_array(np ? np : 1, sizeof(size_t));
@@ -796,7 +884,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         }
         if (st == SM_OK) {
             c.tm = tm, c.ptoff = ptoff, c.ptet = ptet, c.root = root, c.next = next;
-            c.dead = dead, c.q = q;
+            c.dead = dead, c.q = q, c.pmark = pmark, c.tmark = tmark;
             /* depth of a point: distance to the surface point of (one of) its labels */
             for (size_t i = 0; i < np; i++)
                 depth[i] = 0, root[i] = (uint32_t)i, next[i] = UINT32_MAX;
@@ -810,7 +898,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
             for (size_t l = nv; l < nl; l++)
                 if (lp[l] != UINT32_MAX && frozen_lab[l])
                     near[lp[l]] = 1;
-            nmerge = sm__cl_greedy(&c, nv, tol, depth, near);
+            nmerge = sm__cl_greedy(&c, nv, tol, depth, near, pass > 0);
         }
         if (st == SM_OK && nmerge) {
             /* apply in label space, re-split, validate; revert the collapses at failures */
@@ -872,7 +960,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                                                         bad[S->lab_of[lp[l]]])))
                         near[p0] = 1, frozen_lab[l] = 1;
                 }
-                nmerge = sm__cl_greedy(&c, nv, tol, depth, near);
+                nmerge = sm__cl_greedy(&c, nv, tol, depth, near, pass > 0);
             }
             if (st == SM_OK && !nmerge) {
                 /* nothing kept: the view and lp back to the shell as it was */
@@ -888,6 +976,8 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         sm_free(q);
         sm_free(depth);
         sm_free(near);
+        sm_free(pmark);
+        sm_free(tmark);
         if (st != SM_OK || !nmerge)
             break;
     }
