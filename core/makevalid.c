@@ -579,7 +579,9 @@ out:
                                   bunny's force shell 3.3 % below 1 degree, 8: 1.1 %; 16 no better) */
 #define SM__COLLAPSE_VOL 0.03  /* a collapse may lose this share of the volume around it
                                   (unbounded: pointy's sdf shell lost 1.1 points of fill) */
+#ifndef SM__COLLAPSE_TRIES
 #define SM__COLLAPSE_TRIES 8 /* validations per pass; failures freeze their points */
+#endif
 
 typedef struct sm__cl {
     const sm_tetmesh *tm;

@@ -105,7 +105,17 @@ jq -e '.type == "urn:shellmesh:problem:time-limit" and (.detail | test("--job-ti
     "$TMP/t.body" >/dev/null || fail "time limit problem: $(cat "$TMP/t.body")"
 stop_shelld
 [ "$RC" = 0 ] || fail "exit status $RC"
-start_shelld --workers 1 --max-results-bytes 600K
+# the cap: one and a half stored results, measured (the stored size depends on the store and
+# on the shell: a fixed cap held two results once the shell had fewer tets)
+start_shelld --workers 1
+[ "$(req "$TMP/e0" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$URL/shell?wait=true")" = 200 ] || fail "e0: $(cat "$TMP/e0.body")"
+req "$TMP/met" "$URL/metrics" >/dev/null
+ONE=$(awk '/^shelld_result_bytes / {print $2}' "$TMP/met.body")
+[ -n "$ONE" ] && [ "$ONE" -gt 0 ] || fail "no stored result bytes: $(grep '^shelld_result_bytes ' "$TMP/met.body")"
+CAP=$((ONE * 3 / 2))
+stop_shelld
+[ "$RC" = 0 ] || fail "exit status $RC"
+start_shelld --workers 1 --max-results-bytes "$CAP"
 [ "$(req "$TMP/e1" -F "mesh=@$DRC" -F 'params={"resolution":32}' "$URL/shell?wait=true")" = 200 ] || fail "e1: $(cat "$TMP/e1.body")"
 E1=$(header X-Job-Id "$TMP/e1.headers")
 [ "$(req "$TMP/e1s" "$URL/jobs/$E1")" = 200 ] || fail "first result should still be stored"
@@ -113,7 +123,7 @@ E1=$(header X-Job-Id "$TMP/e1.headers")
 code=$(req "$TMP/e1g" "$URL/jobs/$E1/result")
 expect_problem "$TMP/e1g" 404 "$code"
 req "$TMP/met" "$URL/metrics" >/dev/null
-awk '/^shelld_result_bytes / {exit !($2 > 0 && $2 <= 614400)}' "$TMP/met.body" ||
+awk -v cap="$CAP" '/^shelld_result_bytes / {exit !($2 > 0 && $2 <= cap)}' "$TMP/met.body" ||
     fail "result bytes over the cap: $(grep '^shelld_result_bytes ' "$TMP/met.body")"
 grep -q "job=$E1 evicted" "$LOG" || fail "no eviction logged"
 note "--job-timeout: 422 time-limit; --max-results-bytes: oldest result evicted"
