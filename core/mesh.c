@@ -263,7 +263,7 @@ double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[
      * pi minus the angle of their outward normals */
     const double *p[4] = {a, b, c, d};
     static const int fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
-    double n[4][3], l[4], best = 180.0;
+    double n[4][3], l[4], cmax = -1.0;
     for (int f = 0; f < 4; f++) {
         double u[3], w[3];
         for (int k = 0; k < 3; k++) {
@@ -277,13 +277,14 @@ double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[
         if (!(l[f] > 0))
             return 0.0;
     }
+    /* the smallest angle is the one of the largest cosine: one acos, not six */
     for (int i = 0; i < 4; i++)
         for (int j = i + 1; j < 4; j++) {
             double cs = -(n[i][0] * n[j][0] + n[i][1] * n[j][1] + n[i][2] * n[j][2]) / (l[i] * l[j]);
-            cs = cs > 1 ? 1 : cs < -1 ? -1 : cs;
-            best = fmin(best, acos(cs) * (180.0 / M_PI));
+            cmax = fmax(cmax, cs);
         }
-    return best;
+    cmax = cmax > 1 ? 1 : cmax;
+    return acos(cmax) * (180.0 / M_PI);
 }
 
 int sm_tet_flat_or_inverted(const double a[3], const double b[3], const double c[3],
