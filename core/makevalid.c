@@ -572,6 +572,7 @@ out:
 #define SM__COLLAPSE_BELOW 5.0
 #endif
 #define SM__COLLAPSE_GAIN 1.0
+#define SM__COLLAPSE_ROUNDS 6 /* collapse, then side diagonals, while something collapses */
 #ifndef SM__COLLAPSE_PASSES
 #define SM__COLLAPSE_PASSES 3
 #endif
@@ -1497,12 +1498,53 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             for (size_t t = 0; t < m->nt; t++)
                 ord[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
         o2.order = ord;
-        st = sm__slots_build(m, e, &o2, tm, best_lp, &S);
-        if (st == SM_OK)
-            st = sm__collapse(m, e, &o2, &tm, best_lp, &S, val, bad, &nc);
-        if (st != SM_OK)
-            goto done;
-        vst->collapsed = nc;
+        /* rounds of collapse then side diagonals again (the prisms around a collapse have new
+         * neighbours): bunny force below 1 degree 1.13 % after one collapse, 0.96 % with the
+         * diagonals after it, 0.39 % after 3 rounds, 0.36 % after 6 (and no change after) */
+        for (int round = 0; round < SM__COLLAPSE_ROUNDS; round++) {
+            st = sm__slots_build(m, e, &o2, tm, best_lp, &S);
+            if (st == SM_OK)
+                st = sm__collapse(m, e, &o2, &tm, best_lp, &S, val, bad, &nc);
+            if (st != SM_OK)
+                goto done;
+            vst->collapsed += nc;
+            if (nc) {
+                size_t flips = 0;
+                uint8_t *ord2 = sm_malloc_array(m->nt, 1);
+                if (!ord2) {
+                    st = SM_ENOMEM;
+                    goto done;
+                }
+                memcpy(ord2, ord, m->nt);
+                st = sm_shell_improve_order(m, &o2, tm, best_lp, ord2, &flips);
+                if (st == SM_OK && flips) {
+                    sm_tetmesh *t2 = NULL;
+                    sm_shell_opts o3 = *o;
+                    o3.order = ord2;
+                    memcpy(label_point, best_lp, nl * sizeof(uint32_t));
+                    st = sm_shell_resplit(m, &o3, tm, label_point, &t2);
+                    if (st == SM_OK)
+                        st = sm__slots_build(m, e, &o3, t2, label_point, &S);
+                    if (st == SM_OK) {
+                        memset(bad, 0, nl);
+                        st = sm_validator_check(val, &S.view, bad, &vr, NULL, 0);
+                    }
+                    if (st == SM_OK && sm__passed(&vr)) {
+                        sm_tetmesh_destroy(tm);
+                        tm = t2;
+                        memcpy(best_lp, label_point, nl * sizeof(uint32_t));
+                        memcpy(ord, ord2, m->nt);
+                        vst->diagonal_flips += flips;
+                    } else
+                        sm_tetmesh_destroy(t2);
+                }
+                sm_free(ord2);
+                if (st != SM_OK)
+                    goto done;
+            }
+            if (!nc)
+                break;
+        }
     }
     vst->final_volume = sm__tet_volume(tm);
     {

@@ -467,9 +467,11 @@ static void test_converging_welds(void)
     sm_result *a = run_pipeline("sphere.obj", 1, 0.0), *b = run_pipeline("sphere.obj", 1, 0.2);
     CHECK_EQ(a->diag.valid, 1);
     CHECK_EQ(b->diag.valid, 1);
-    /* the collapse after the repair already removes most (26 -> 1.8 % below 1 degree) */
-    CHECK(a->diag.below_1_deg > 0.01);
-    CHECK(b->diag.below_1_deg < 0.005);
+    /* the collapse after the repair already removes most (26 -> 0.2 % below 1 degree, 6.9 %
+     * below 5): the converging welds leave none */
+    CHECK(a->diag.below_5_deg > 0.02);
+    CHECK(b->diag.below_1_deg < 0.001);
+    CHECK(b->diag.below_5_deg < 0.005);
     CHECK(b->diag.median_min_dihedral_deg > a->diag.median_min_dihedral_deg);
     CHECK(b->tets->ntet < a->tets->ntet);
     CHECK(b->diag.fill > 0.98);
