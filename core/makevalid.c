@@ -572,7 +572,9 @@ out:
 #define SM__COLLAPSE_BELOW 5.0
 #endif
 #define SM__COLLAPSE_GAIN 1.0
+#ifndef SM__COLLAPSE_ROUNDS
 #define SM__COLLAPSE_ROUNDS 6 /* collapse, then side diagonals, while something collapses */
+#endif
 #ifndef SM__COLLAPSE_PASSES
 #define SM__COLLAPSE_PASSES 3
 #endif
@@ -591,6 +593,7 @@ typedef struct sm__cl {
     uint32_t *root, *next; /* merged point -> its point; members of a point, chained */
     unsigned char *dead;   /* tets dropped by a collapse */
     double *q;             /* smallest dihedral angle of each live tet, as it is now */
+    const double *q0;      /* ... of each tet of the shell as it was */
     uint32_t *pmark, *tmark, pstamp, tstamp; /* scratch: members and tets of a candidate */
 } sm__cl;
 
@@ -748,12 +751,8 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
         c->root[i] = (uint32_t)i, c->next[i] = UINT32_MAX, c->pmark[i] = 0;
     c->pstamp = c->tstamp = 0;
     memset(c->dead, 0, tm->ntet);
-    for (size_t t = 0; t < tm->ntet; t++) {
-        const uint32_t *tv = tm->tet + 4 * t;
-        c->tmark[t] = 0;
-        c->q[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
-                                      tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
-    }
+    memset(c->tmark, 0, tm->ntet * sizeof(uint32_t));
+    memcpy(c->q, c->q0, tm->ntet * sizeof(double)); /* the shell as it was */
     for (size_t t0 = 0; t0 < tm->ntet; t0++) {
         int again = 1;
         while (again && !c->dead[t0] && c->q[t0] < SM__COLLAPSE_BELOW) {
@@ -856,13 +855,14 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         uint32_t *next = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
         unsigned char *dead = sm_calloc_array(tm->ntet ? tm->ntet : 1, 1);
         double *q = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(double));
+        double *q0 = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(double));
         double *depth = sm_malloc_array(np ? np : 1, sizeof(double));
         unsigned char *near = sm_calloc_array(np ? np : 1, 1);
         uint32_t *pmark = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
         uint32_t *tmark = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(uint32_t));
         size_t nmerge = 0;
         sm__cl c;
-        if (!ptoff || !ptet || !root || !next || !dead || !q || !depth || !near || !pmark || !tmark)
+        if (!ptoff || !ptet || !root || !next || !dead || !q || !q0 || !depth || !near || !pmark || !tmark)
             st = SM_ENOMEM;
         if (st == SM_OK) {
             size_t *at = sm_malloc_array(np ? np : 1, sizeof(size_t));
@@ -873,8 +873,8 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                     const uint32_t *tv = tm->tet + 4 * t;
                     for (int k = 0; k < 4; k++)
                         ptoff[tv[k] + 1]++;
-                    q[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
-                                               tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
+                    q0[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                                tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
                 }
                 for (size_t i = 0; i < np; i++)
                     ptoff[i + 1] += ptoff[i];
@@ -887,7 +887,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         }
         if (st == SM_OK) {
             c.tm = tm, c.ptoff = ptoff, c.ptet = ptet, c.root = root, c.next = next;
-            c.dead = dead, c.q = q, c.pmark = pmark, c.tmark = tmark;
+            c.dead = dead, c.q = q, c.q0 = q0, c.pmark = pmark, c.tmark = tmark;
             /* depth of a point: distance to the surface point of (one of) its labels */
             for (size_t i = 0; i < np; i++)
                 depth[i] = 0, root[i] = (uint32_t)i, next[i] = UINT32_MAX;
@@ -927,15 +927,15 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                 if (sm__passed(&vr)) {
                     /* kept if no more tets below 1 or 5 degrees than before: a partial
                      * revert leaves collapses whose neighbourhood was judged otherwise */
+                    /* (the sweep's angles are those of the re-split shell: the same tets,
+                     * the dropped ones dead) */
                     size_t n1[2] = {0, 0}, n5[2] = {0, 0};
-                    for (int w = 0; w < 2; w++) {
-                        const sm_tetmesh *x = w ? t2 : tm;
-                        for (size_t t = 0; t < x->ntet; t++) {
-                            const uint32_t *tv = x->tet + 4 * t;
-                            double a = sm_tet_min_dihedral(x->p + 3 * (size_t)tv[0], x->p + 3 * (size_t)tv[1],
-                                                           x->p + 3 * (size_t)tv[2], x->p + 3 * (size_t)tv[3]);
-                            n1[w] += a < 1.0;
-                            n5[w] += a < 5.0;
+                    for (size_t t = 0; t < tm->ntet; t++) {
+                        n1[0] += q0[t] < 1.0;
+                        n5[0] += q0[t] < 5.0;
+                        if (!dead[t]) {
+                            n1[1] += q[t] < 1.0;
+                            n5[1] += q[t] < 5.0;
                         }
                     }
                     if (n1[1] > n1[0] || n5[1] > n5[0]) {
@@ -977,6 +977,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         sm_free(next);
         sm_free(dead);
         sm_free(q);
+        sm_free(q0);
         sm_free(depth);
         sm_free(near);
         sm_free(pmark);
