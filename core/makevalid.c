@@ -571,7 +571,9 @@ out:
 #ifndef SM__COLLAPSE_BELOW
 #define SM__COLLAPSE_BELOW 5.0
 #endif
+#ifndef SM__COLLAPSE_GAIN
 #define SM__COLLAPSE_GAIN 1.0
+#endif
 #ifndef SM__COLLAPSE_ROUNDS
 #define SM__COLLAPSE_ROUNDS 6 /* collapse, then side diagonals, while something collapses */
 #endif
@@ -580,8 +582,10 @@ out:
 #endif
 #define SM__COLLAPSE_REACH 8.0 /* collapses up to this many weld distances long (1: the
                                   bunny's force shell 3.3 % below 1 degree, 8: 1.1 %; 16 no better) */
+#ifndef SM__COLLAPSE_VOL
 #define SM__COLLAPSE_VOL 0.03  /* a collapse may lose this share of the volume around it
                                   (unbounded: pointy's sdf shell lost 1.1 points of fill) */
+#endif
 #ifndef SM__COLLAPSE_TRIES
 #define SM__COLLAPSE_TRIES 8 /* validations per pass; failures freeze their points */
 #endif
