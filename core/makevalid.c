@@ -575,10 +575,10 @@ out:
 #define SM__COLLAPSE_GAIN 1.0
 #endif
 #ifndef SM__COLLAPSE_ROUNDS
-#define SM__COLLAPSE_ROUNDS 6 /* collapse, then side diagonals, while something collapses */
+#define SM__COLLAPSE_ROUNDS 3 /* collapse, then side diagonals, while something collapses */
 #endif
 #ifndef SM__COLLAPSE_PASSES
-#define SM__COLLAPSE_PASSES 3
+#define SM__COLLAPSE_PASSES 2
 #endif
 #define SM__COLLAPSE_REACH 8.0 /* collapses up to this many weld distances long (1: the
                                   bunny's force shell 3.3 % below 1 degree, 8: 1.1 %; 16 no better) */
@@ -587,7 +587,7 @@ out:
                                   (unbounded: pointy's sdf shell lost 1.1 points of fill) */
 #endif
 #ifndef SM__COLLAPSE_TRIES
-#define SM__COLLAPSE_TRIES 8 /* validations per pass; failures freeze their points */
+#define SM__COLLAPSE_TRIES 3 /* validations per pass; failures freeze their points */
 #endif
 
 typedef struct sm__cl {
@@ -1505,7 +1505,10 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         o2.order = ord;
         /* rounds of collapse then side diagonals again (the prisms around a collapse have new
          * neighbours): bunny force below 1 degree 1.13 % after one collapse, 0.96 % with the
-         * diagonals after it, 0.39 % after 3 rounds, 0.36 % after 6 (and no change after) */
+         * diagonals after it, 0.39 % after 3 rounds, 0.36 % after 6. Each round costs a
+         * sweep of the diagonals and validations: 6 rounds of 3 passes of up to 8 checks took
+         * the bunny subdivided to 58,784 triangles from 4.9 to 11.7 s of shell stage, 3 of 2
+         * of 3 to 9.7 s for the same quality (0.43 % below 1 degree against 7.9 without) */
         for (int round = 0; round < SM__COLLAPSE_ROUNDS; round++) {
             st = sm__slots_build(m, e, &o2, tm, best_lp, &S);
             if (st == SM_OK)
