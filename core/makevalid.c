@@ -307,6 +307,36 @@ static sm_status sm__slots_build(const sm_mesh *m, const sm_extrusion *e,
     return SM_OK;
 }
 
+/* The tets around each point of tm: ptoff (np + 1 offsets) and ptet (tet indices), CSR;
+ * caller frees both. */
+static sm_status sm__point_tets(const sm_tetmesh *tm, size_t **ptoff_out, uint32_t **ptet_out)
+{
+    size_t *ptoff = sm_calloc_array(tm->np + 1, sizeof(size_t));
+    uint32_t *ptet = sm_malloc_array(tm->ntet ? 4 * tm->ntet : 1, sizeof(uint32_t));
+    size_t *at = sm_malloc_array(tm->np ? tm->np : 1, sizeof(size_t));
+    *ptoff_out = NULL;
+    *ptet_out = NULL;
+    if (!ptoff || !ptet || !at) {
+        sm_free(ptoff);
+        sm_free(ptet);
+        sm_free(at);
+        return SM_ENOMEM;
+    }
+    for (size_t t = 0; t < tm->ntet; t++)
+        for (int k = 0; k < 4; k++)
+            ptoff[tm->tet[4 * t + (size_t)k] + 1]++;
+    for (size_t q = 0; q < tm->np; q++)
+        ptoff[q + 1] += ptoff[q];
+    memcpy(at, ptoff, tm->np * sizeof(size_t));
+    for (size_t t = 0; t < tm->ntet; t++)
+        for (int k = 0; k < 4; k++)
+            ptet[at[tm->tet[4 * t + (size_t)k]]++] = (uint32_t)t;
+    sm_free(at);
+    *ptoff_out = ptoff;
+    *ptet_out = ptet;
+    return SM_OK;
+}
+
 /* Smallest dihedral angle of the tets around points pts[0..n) of tm (CSR ptoff/ptet), or -1
  * if one of them is not positive (exact) or flat. */
 static double sm__local_quality(const sm_tetmesh *tm, const size_t *ptoff, const uint32_t *ptet,
@@ -349,36 +379,22 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
                               unsigned char *bad, size_t *moved_out)
 {
     const size_t nv = m->nv, L = (size_t)o->layers, nl = (L + 1) * nv;
-    size_t *ptoff = sm_calloc_array(tm->np + 1, sizeof(size_t)), moved_total = 0;
-    uint32_t *ptet = sm_malloc_array(tm->ntet ? 4 * tm->ntet : 1, sizeof(uint32_t));
+    size_t *ptoff = NULL, moved_total = 0;
+    uint32_t *ptet = NULL;
     uint32_t *owners = sm_calloc_array(tm->np ? tm->np : 1, sizeof(uint32_t));
     uint32_t *owner_v = sm_malloc_array(tm->np ? tm->np : 1, sizeof(uint32_t));
     unsigned char *mark = sm_malloc_array(nv ? nv : 1, 1), *moved = sm_malloc_array(nv ? nv : 1, 1);
     double *old = sm_malloc_array(nv ? nv : 1, 4 * sizeof(double)); /* len, dir */
     double s[65];
     sm_status st = SM_OK;
-    if (!ptoff || !ptet || !owners || !owner_v || !mark || !moved || !old) {
+    if (!owners || !owner_v || !mark || !moved || !old) {
         st = SM_ENOMEM;
         goto out;
     }
     sm_shell_layer_fractions(o->layers, o->spacing, o->ratio, s);
-    for (size_t t = 0; t < tm->ntet; t++)
-        for (int k = 0; k < 4; k++)
-            ptoff[tm->tet[4 * t + (size_t)k] + 1]++;
-    for (size_t q = 0; q < tm->np; q++)
-        ptoff[q + 1] += ptoff[q];
-    {
-        size_t *at = sm_malloc_array(tm->np ? tm->np : 1, sizeof(size_t));
-        if (!at) {
-            st = SM_ENOMEM;
-            goto out;
-        }
-        memcpy(at, ptoff, tm->np * sizeof(size_t));
-        for (size_t t = 0; t < tm->ntet; t++)
-            for (int k = 0; k < 4; k++)
-                ptet[at[tm->tet[4 * t + (size_t)k]]++] = (uint32_t)t;
-        sm_free(at);
-    }
+    st = sm__point_tets(tm, &ptoff, &ptet);
+    if (st != SM_OK)
+        goto out;
     /* labels per point and the vertex they belong to (UINT32_MAX - 1: several vertices,
      * i.e. a weld across vertices): only a vertex whose points carry its own labels alone
      * may move them */
@@ -627,13 +643,8 @@ static void sm__cl_pts(const sm__cl *c, uint32_t t, uint32_t from, uint32_t to, 
 static double sm__cl_vol6(const sm__cl *c, uint32_t t, uint32_t from, uint32_t to)
 {
     const double *x[4];
-    double a[3], b[3], d[3];
     sm__cl_pts(c, t, from, to, x);
-    sm_sub3(x[1], x[0], a);
-    sm_sub3(x[2], x[0], b);
-    sm_sub3(x[3], x[0], d);
-    return a[0] * (b[1] * d[2] - b[2] * d[1]) - a[1] * (b[0] * d[2] - b[2] * d[0]) +
-           a[2] * (b[0] * d[1] - b[1] * d[0]);
+    return sm_det3(x[0], x[1], x[2], x[3]);
 }
 
 /* A candidate collapse: the points C[0..n) (roots) all go to C[target]. Fills the smallest
@@ -683,15 +694,7 @@ static int sm__cl_try(sm__cl *c, const uint32_t *C, int n, int target, sm__cl_ev
             qq = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
             ev->after = fmin(ev->after, qq);
             ev->nb_after += qq < SM__COLLAPSE_BELOW;
-            {
-                double a[3], b[3], d[3];
-                sm_sub3(x[1], x[0], a);
-                sm_sub3(x[2], x[0], b);
-                sm_sub3(x[3], x[0], d);
-                ev->vol_lost += v0 - (a[0] * (b[1] * d[2] - b[2] * d[1]) -
-                                      a[1] * (b[0] * d[2] - b[2] * d[0]) +
-                                      a[2] * (b[0] * d[1] - b[1] * d[0]));
-            }
+            ev->vol_lost += v0 - sm_det3(x[0], x[1], x[2], x[3]);
         }
     return 1;
 }
@@ -853,8 +856,8 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
     for (int pass = 0; pass < SM__COLLAPSE_PASSES; pass++) {
         sm_tetmesh *tm = *tmp;
         const size_t np = tm->np;
-        size_t *ptoff = sm_calloc_array(np + 1, sizeof(size_t));
-        uint32_t *ptet = sm_malloc_array(tm->ntet ? 4 * tm->ntet : 1, sizeof(uint32_t));
+        size_t *ptoff = NULL;
+        uint32_t *ptet = NULL;
         uint32_t *root = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
         uint32_t *next = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
         unsigned char *dead = sm_calloc_array(tm->ntet ? tm->ntet : 1, 1);
@@ -866,29 +869,16 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         uint32_t *tmark = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(uint32_t));
         size_t nmerge = 0;
         sm__cl c;
-        if (!ptoff || !ptet || !root || !next || !dead || !q || !q0 || !depth || !near || !pmark || !tmark)
+        if (!root || !next || !dead || !q || !q0 || !depth || !near || !pmark || !tmark)
             st = SM_ENOMEM;
-        if (st == SM_OK) {
-            size_t *at = sm_malloc_array(np ? np : 1, sizeof(size_t));
-            if (!at)
-                st = SM_ENOMEM;
-            else {
-                for (size_t t = 0; t < tm->ntet; t++) {
-                    const uint32_t *tv = tm->tet + 4 * t;
-                    for (int k = 0; k < 4; k++)
-                        ptoff[tv[k] + 1]++;
-                    q0[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
-                                                tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
-                }
-                for (size_t i = 0; i < np; i++)
-                    ptoff[i + 1] += ptoff[i];
-                memcpy(at, ptoff, np * sizeof(size_t));
-                for (size_t t = 0; t < tm->ntet; t++)
-                    for (int k = 0; k < 4; k++)
-                        ptet[at[tm->tet[4 * t + (size_t)k]]++] = (uint32_t)t;
-                sm_free(at);
+        if (st == SM_OK)
+            st = sm__point_tets(tm, &ptoff, &ptet);
+        if (st == SM_OK)
+            for (size_t t = 0; t < tm->ntet; t++) {
+                const uint32_t *tv = tm->tet + 4 * t;
+                q0[t] = sm_tet_min_dihedral(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                            tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]);
             }
-        }
         if (st == SM_OK) {
             c.tm = tm, c.ptoff = ptoff, c.ptet = ptet, c.root = root, c.next = next;
             c.dead = dead, c.q = q, c.q0 = q0, c.pmark = pmark, c.tmark = tmark;
@@ -1082,6 +1072,40 @@ static sm_status sm__weld_groups(const uint32_t *lp, size_t nl, size_t nv, size_
     for (size_t q = np; q > 0; q--)
         o[q] = o[q - 1];
     o[0] = 0;
+    return SM_OK;
+}
+
+/* The shell *tmp split again with the orders ord (its welds: best_lp, copied to
+ * label_point for the result) and validated; *ok = 1 if it passed, and then *tmp and best_lp
+ * are the re-split shell's, else they stay as they were. */
+static sm_status sm__resplit_checked(const sm_mesh *m, const sm_extrusion *e,
+                                     const sm_shell_opts *o, uint8_t *ord, sm_tetmesh **tmp,
+                                     uint32_t *best_lp, uint32_t *label_point, sm__slots *S,
+                                     sm_validator *val, unsigned char *bad, int *ok)
+{
+    const size_t nl = ((size_t)o->layers + 1) * m->nv;
+    sm_shell_opts o2 = *o;
+    sm_tetmesh *t2 = NULL;
+    sm_validate_result vr;
+    sm_status st;
+    *ok = 0;
+    o2.order = ord;
+    memcpy(label_point, best_lp, nl * sizeof(uint32_t));
+    st = sm_shell_resplit(m, &o2, *tmp, label_point, &t2);
+    if (st == SM_OK)
+        st = sm__slots_build(m, e, &o2, t2, label_point, S);
+    if (st == SM_OK) {
+        memset(bad, 0, nl);
+        st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+    }
+    if (st != SM_OK || !sm__passed(&vr)) {
+        sm_tetmesh_destroy(t2);
+        return st;
+    }
+    *ok = 1;
+    sm_tetmesh_destroy(*tmp);
+    *tmp = t2;
+    memcpy(best_lp, label_point, nl * sizeof(uint32_t));
     return SM_OK;
 }
 
@@ -1446,7 +1470,6 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         /* quality: free side diagonals (sm_shell_improve_order), then the exact checks once
          * more (incremental: only the re-split prisms changed); kept only if still valid */
         size_t flips = 0;
-        sm_shell_opts o2 = *o;
         ord = sm_malloc_array(m->nt, 1);
         if (!ord) {
             st = SM_ENOMEM;
@@ -1457,33 +1480,16 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         st = sm_shell_improve_order(m, o, tm, best_lp, ord, &flips);
         if (st != SM_OK)
             goto done;
-        o2.order = ord;
         if (flips) {
-            sm_tetmesh *t2 = NULL;
             int ok;
-            memcpy(label_point, best_lp, nl * sizeof(uint32_t));
-            st = sm_shell_resplit(m, &o2, tm, label_point, &t2);
-            if (st == SM_OK)
-                st = sm__slots_build(m, e, &o2, t2, label_point, &S);
-            if (st == SM_OK) {
-                memset(bad, 0, nl);
-                st = sm_validator_check(val, &S.view, bad, &vr, NULL, 0);
-            }
-            if (st != SM_OK) {
-                sm_tetmesh_destroy(t2);
+            st = sm__resplit_checked(m, e, o, ord, &tm, best_lp, label_point, &S, val, bad, &ok);
+            if (st != SM_OK)
                 goto done;
-            }
-            ok = sm__passed(&vr);
             vst->rounds++;
-            if (ok) {
-                sm_tetmesh_destroy(tm);
-                tm = t2;
-                memcpy(best_lp, label_point, nl * sizeof(uint32_t)); /* tm's labels */
+            if (ok)
                 vst->diagonal_flips = flips;
-            } else {
-                sm_tetmesh_destroy(t2);
+            else
                 vst->diagonal_flips_rejected = flips;
-            }
         }
     }
     if (repair && vst->valid && m->nt && o->collapse) {
@@ -1526,25 +1532,13 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 memcpy(ord2, ord, m->nt);
                 st = sm_shell_improve_order(m, &o2, tm, best_lp, ord2, &flips);
                 if (st == SM_OK && flips) {
-                    sm_tetmesh *t2 = NULL;
-                    sm_shell_opts o3 = *o;
-                    o3.order = ord2;
-                    memcpy(label_point, best_lp, nl * sizeof(uint32_t));
-                    st = sm_shell_resplit(m, &o3, tm, label_point, &t2);
-                    if (st == SM_OK)
-                        st = sm__slots_build(m, e, &o3, t2, label_point, &S);
-                    if (st == SM_OK) {
-                        memset(bad, 0, nl);
-                        st = sm_validator_check(val, &S.view, bad, &vr, NULL, 0);
-                    }
-                    if (st == SM_OK && sm__passed(&vr)) {
-                        sm_tetmesh_destroy(tm);
-                        tm = t2;
-                        memcpy(best_lp, label_point, nl * sizeof(uint32_t));
+                    int ok;
+                    st = sm__resplit_checked(m, e, o, ord2, &tm, best_lp, label_point, &S, val,
+                                             bad, &ok);
+                    if (st == SM_OK && ok) {
                         memcpy(ord, ord2, m->nt);
                         vst->diagonal_flips += flips;
-                    } else
-                        sm_tetmesh_destroy(t2);
+                    }
                 }
                 sm_free(ord2);
                 if (st != SM_OK)

@@ -645,9 +645,9 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     sho.weld_converge = p->weld_converge;
     sho.weld_block = NULL;
     sho.relocate = 0;
-    /* slivers of close inner points collapse after the repair: 10 meshes x 5 methods, fill
-     * within 0.03 points, tets below 1 degree lower on 35 of the 50 runs and higher on none
-     * (potential on the bunny 18.4 -> 10.4 %, force on the torus 1.66 -> 0.03 %) */
+    /* inner edges of slivers collapse after the repair: 10 meshes x 5 methods, fill within
+     * -0.4 .. +0.2 points, tets below 1 degree lower or equal on 49 of the 50 runs (bunny
+     * force 4.6 -> 0.4 %; docs/RESULTS.md, "Slivers collapsed") */
     sho.collapse = 1;
     /* growth back after the repair stops within a tenth of a cell (the traces' step is
      * half a cell): 10-25 % fewer repair rounds on the larger meshes, fill within 0.4

@@ -30,9 +30,9 @@ typedef struct sm_shell_opts {
     double grow_min_deg;   /* sm_shell_build_valid: a growth step may not make a tet whose
                               smallest dihedral angle is below this (degrees; the vertices
                               that would revert, as if invalid); 0 = any valid tet */
-    int collapse;          /* 1: sm_shell_build_valid welds inner points closer than weld_tol
-                              that the builder left apart where that removes slivers (after
-                              the repair; validated) */
+    int collapse;          /* 1: sm_shell_build_valid collapses inner edges of slivers (up to
+                              8 weld_tol long) after the repair and the side diagonals, where
+                              every changed tet stays positive; validated */
 } sm_shell_opts;
 
 typedef struct sm_shell_stats {
