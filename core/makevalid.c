@@ -647,14 +647,32 @@ static double sm__cl_vol6(const sm__cl *c, uint32_t t, uint32_t from, uint32_t t
     return sm_det3(x[0], x[1], x[2], x[3]);
 }
 
-/* A candidate collapse: the points C[0..n) (roots) all go to C[target]. Fills the smallest
- * angle and the number of tets below SM__COLLAPSE_BELOW around them before and after, the
- * volume (6 V) around them and the volume lost; returns 0 if a changed tet would be
- * inverted or flat. */
+/* A candidate collapse: the points C[0..n) (roots) all go to C[target]. Returns 1 if it is
+ * accepted: every changed tet stays positive and not flat, at most SM__COLLAPSE_VOL of the
+ * volume around is lost, and the smallest angle around rises by SM__COLLAPSE_GAIN or stays
+ * with fewer tets below SM__COLLAPSE_BELOW; then *ev holds the figures (the smallest angle
+ * and the number of tets below SM__COLLAPSE_BELOW around the points before and after, the
+ * volume (6 V) around them and the volume lost). The cheap tests come first and the angles
+ * of the changed tets stop at the first that decides a rejection (the smallest angle only
+ * falls and the count only rises as tets are added), so most rejections cost no angle. */
 typedef struct sm__cl_eval {
     double before, after, vol_all, vol_lost;
     size_t nb_before, nb_after;
 } sm__cl_eval;
+
+/* The tet t as it would be after the candidate of sm__cl_try (points marked with the current
+ * pstamp at `to`): x, and how many of its points are marked. */
+static int sm__cl_moved(const sm__cl *c, uint32_t t, uint32_t to, const double *x[4])
+{
+    int hits = 0;
+    for (int k = 0; k < 4; k++) {
+        uint32_t r = sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k]);
+        if (c->pmark[r] == c->pstamp)
+            r = to, hits++;
+        x[k] = c->tm->p + 3 * (size_t)r;
+    }
+    return hits;
+}
 
 static int sm__cl_try(sm__cl *c, const uint32_t *C, int n, int target, sm__cl_eval *ev)
 {
@@ -666,11 +684,11 @@ static int sm__cl_try(sm__cl *c, const uint32_t *C, int n, int target, sm__cl_ev
     c->tstamp++;
     for (int i = 0; i < n; i++)
         c->pmark[C[i]] = c->pstamp;
+    /* the tets as they are, the orientation and volume of the changed ones */
     for (int i = 0; i < n; i++)
         SM__CL_FOR_TETS(c, C[i], j, t) {
             const double *x[4];
-            double v0, qq;
-            int hits = 0;
+            double v0;
             if (c->tmark[t] == c->tstamp)
                 continue;
             c->tmark[t] = c->tstamp;
@@ -678,32 +696,36 @@ static int sm__cl_try(sm__cl *c, const uint32_t *C, int n, int target, sm__cl_ev
             ev->before = fmin(ev->before, c->q[t]);
             ev->nb_before += c->q[t] < SM__COLLAPSE_BELOW;
             ev->vol_all += v0;
-            for (int k = 0; k < 4; k++) {
-                uint32_t r = sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k]);
-                if (c->pmark[r] == c->pstamp)
-                    r = to, hits++;
-                x[k] = c->tm->p + 3 * (size_t)r;
-            }
-            if (hits >= 2) {
+            if (sm__cl_moved(c, t, to, x) >= 2) {
                 ev->vol_lost += v0; /* dropped */
                 continue;
             }
             if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
                 sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
                 return 0;
+            ev->vol_lost += v0 - sm_det3(x[0], x[1], x[2], x[3]);
+        }
+    if (!(ev->vol_lost <= SM__COLLAPSE_VOL * ev->vol_all))
+        return 0;
+    /* the angles of the changed tets */
+    c->tstamp++;
+    for (int i = 0; i < n; i++)
+        SM__CL_FOR_TETS(c, C[i], j, t) {
+            const double *x[4];
+            double qq;
+            if (c->tmark[t] == c->tstamp)
+                continue;
+            c->tmark[t] = c->tstamp;
+            if (sm__cl_moved(c, t, to, x) >= 2)
+                continue;
             qq = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
             ev->after = fmin(ev->after, qq);
             ev->nb_after += qq < SM__COLLAPSE_BELOW;
-            ev->vol_lost += v0 - sm_det3(x[0], x[1], x[2], x[3]);
+            if (ev->after <= ev->before + SM__COLLAPSE_GAIN &&
+                (ev->after < ev->before || ev->nb_after >= ev->nb_before))
+                return 0;
         }
     return 1;
-}
-
-static int sm__cl_ok(const sm__cl_eval *ev)
-{
-    return ev->vol_lost <= SM__COLLAPSE_VOL * ev->vol_all &&
-           (ev->after > ev->before + SM__COLLAPSE_GAIN ||
-            (ev->after >= ev->before && ev->nb_after < ev->nb_before));
 }
 
 /* Applies a candidate that sm__cl_try judged: the tets with two of C dropped, the points of
@@ -781,7 +803,7 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
                         continue;
                     C[0] = pa, C[1] = pb;
                     for (int side = 0; side < 2; side++)
-                        ok[side] = sm__cl_try(c, C, 2, side, &ev[side]) && sm__cl_ok(&ev[side]);
+                        ok[side] = sm__cl_try(c, C, 2, side, &ev[side]);
                     if (ok[0] || ok[1]) {
                         int side = ok[1] && (!ok[0] || ev[1].nb_after < ev[0].nb_after ||
                                              (ev[1].nb_after == ev[0].nb_after && ev[1].after > ev[0].after));
@@ -825,7 +847,7 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
                             if (sm_norm3(e2) < best)
                                 best = sm_norm3(e2), target = i;
                         }
-                        if (sm__cl_try(c, C, n, target, &ev[0]) && sm__cl_ok(&ev[0])) {
+                        if (sm__cl_try(c, C, n, target, &ev[0])) {
                             sm__cl_apply(c, C, n, target);
                             nmerge += (size_t)n - 1;
                             again = 1;
