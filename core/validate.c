@@ -1017,7 +1017,10 @@ typedef struct sm__windslot {
     uint32_t seed, seedver;  /* 0 ver: unused */
     double *contrib;
     uint32_t *cver;
+    unsigned char *in;       /* contrib[r] is in sum */
     size_t cap;
+    double sum;              /* the solid angles of every live face but the seed's */
+    uint32_t sumround;       /* the check that left sum as it is (0: none) */
 } sm__windslot;
 
 struct sm_validator {
@@ -1081,6 +1084,7 @@ static void sm__validator_clear(sm_validator *V)
     for (int w = 0; w < SM__WIND_CACHE; w++) {
         sm_free(V->wind[w].contrib);
         sm_free(V->wind[w].cver);
+        sm_free(V->wind[w].in);
     }
     sm_free(V->p);
     sm_free(V->tet);
@@ -2014,21 +2018,53 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
                 if (W->seed != sd || W->seedver != S->ver) {
                     W->seed = sd;
                     W->seedver = S->ver;
+                    W->sumround = 0;
                     if (W->cap)
                         memset(W->cver, 0, W->cap * sizeof(uint32_t));
                 }
             }
             if (W && W->cap < V->nf) {
-                size_t c1 = W->cap, c2 = W->cap;
+                size_t c1 = W->cap, c2 = W->cap, c3 = W->cap;
                 if (sm__grow((void **)&W->contrib, &c1, V->nf, sizeof(double), 1) ||
-                    sm__grow((void **)&W->cver, &c2, V->nf, sizeof(uint32_t), 1)) {
+                    sm__grow((void **)&W->cver, &c2, V->nf, sizeof(uint32_t), 1) ||
+                    sm__grow((void **)&W->in, &c3, V->nf, 1, 1)) {
                     sm_free(seed);
                     goto done;
                 }
                 W->cap = c1;
             }
+            if (W && W->sumround && W->sumround + 1 == V->round) {
+                /* the seed as in the check before, which left the sum: only the records
+                 * this check changed or removed (their versions are new) are summed anew */
+                for (int pass = 0; pass < 2; pass++) {
+                    const uint32_t *list = pass ? rrec : drec;
+                    size_t n = pass ? nrr : ndr;
+                    for (size_t i = 0; i < n; i++) {
+                        uint32_t r = list[i];
+                        const sm__frec *F = &V->f[r];
+                        if (W->in[r]) {
+                            W->sum -= W->contrib[r];
+                            W->in[r] = 0;
+                        }
+                        if (!F->alive || r == sd)
+                            continue;
+                        if (W->cver[r] != F->ver) {
+                            W->contrib[r] = sm__solid_angle(q, m->p + 3 * (size_t)F->v[0],
+                                                            m->p + 3 * (size_t)F->v[1],
+                                                            m->p + 3 * (size_t)F->v[2]);
+                            W->cver[r] = F->ver;
+                        }
+                        W->sum += W->contrib[r];
+                        W->in[r] = 1;
+                    }
+                }
+                W->sumround = V->round;
+                wind = W->sum;
+            } else
             for (size_t r = 0; r < V->nf; r++) {
                 const sm__frec *F = &V->f[r];
+                if (W)
+                    W->in[r] = 0;
                 if (!F->alive || r == sd)
                     continue;
                 if (W) {
@@ -2039,10 +2075,15 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
                         W->cver[r] = F->ver;
                     }
                     wind += W->contrib[r];
+                    W->in[r] = 1;
                 } else {
                     wind += sm__solid_angle(q, m->p + 3 * (size_t)F->v[0],
                                             m->p + 3 * (size_t)F->v[1], m->p + 3 * (size_t)F->v[2]);
                 }
+            }
+            if (W) {
+                W->sum = wind;
+                W->sumround = V->round;
             }
             wind = wind / (4.0 * M_PI) - 0.5;
             if (fabs(wind) < 0.5)
