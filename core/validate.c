@@ -1566,6 +1566,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
     size_t nde = 0, capde = 0, ndf = 0, capdf = 0, ndr = 0, capdr = 0, nrr = 0, caprr = 0;
     unsigned char *efold = NULL;
     size_t oldnp, oldntet;
+    long long dfold;
     int oom = 0;
 
     memset(res, 0, sizeof *res);
@@ -1592,28 +1593,47 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
     if (sm__v_reserve(V, m->np, m->ntet))
         goto done;
 
-    /* 1. changed tets: other points, presence, or a moved point */
+    /* 1. changed tets: other points, presence, or a moved point (the points first, then
+     * the tets, both in parallel; the list in tet order) */
     {
         size_t n = oldntet > m->ntet ? oldntet : m->ntet;
+        unsigned char *moved = sm_malloc_array(m->np ? m->np : 1, 1);
+        unsigned char *ch = sm_malloc_array(n ? n : 1, 1);
+        if (!moved || !ch) {
+            sm_free(moved);
+            sm_free(ch);
+            goto done;
+        }
+#pragma omp parallel for schedule(static)
+        for (size_t q = 0; q < m->np; q++)
+            moved[q] = (unsigned char)(q >= oldnp || memcmp(V->p + 3 * q, m->p + 3 * q,
+                                                             3 * sizeof(double)) != 0);
+#pragma omp parallel for schedule(static)
         for (size_t k = 0; k < n; k++) {
             const uint32_t *o = V->tet + 4 * k;
             const uint32_t *t = k < m->ntet ? m->tet + 4 * k : NULL;
-            int op = k < oldntet && o[0] != SM_NO_TET, np2 = t && t[0] != SM_NO_TET, ch = 0;
+            int op = k < oldntet && o[0] != SM_NO_TET, np2 = t && t[0] != SM_NO_TET, c = 0;
             if (op != np2)
-                ch = 1;
-            else if (op) {
-                for (int i = 0; i < 4 && !ch; i++) {
-                    uint32_t q = t[i];
-                    ch = o[i] != q || q >= oldnp ||
-                         memcmp(V->p + 3 * (size_t)q, m->p + 3 * (size_t)q, 3 * sizeof(double));
-                }
-            }
-            if (ch) {
-                if (sm__grow((void **)&changed, &capch, nch + 1, sizeof(uint32_t), 0))
-                    goto done;
-                changed[nch++] = (uint32_t)k;
-            }
+                c = 1;
+            else if (op)
+                for (int i = 0; i < 4 && !c; i++)
+                    c = o[i] != t[i] || moved[t[i]];
+            ch[k] = (unsigned char)c;
         }
+        for (size_t k = 0; k < n; k++)
+            nch += ch[k];
+        if (nch && sm__grow((void **)&changed, &capch, nch, sizeof(uint32_t), 0)) {
+            sm_free(moved);
+            sm_free(ch);
+            nch = 0;
+            goto done;
+        }
+        nch = 0;
+        for (size_t k = 0; k < n; k++)
+            if (ch[k])
+                changed[nch++] = (uint32_t)k;
+        sm_free(moved);
+        sm_free(ch);
     }
     /* 2. remove the old versions */
     for (size_t i = 0; i < nch; i++) {
@@ -1931,6 +1951,8 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
             sm__hdel(&V->folded, key);
         }
     }
+    dfold = 0; /* the change of the folded-point count */
+#pragma omp parallel for schedule(dynamic, 256) reduction(+ : dfold)
     for (size_t i = 0; i < ndp; i++) {
         uint32_t v = dpts[i];
         double solid = 0;
@@ -1952,9 +1974,10 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
             }
         }
         fold = (unsigned char)(solid > 4 * M_PI * (1 + 1e-7));
-        V->nfoldp += (size_t)fold - (size_t)V->pfold[v];
+        dfold += (long long)fold - (long long)V->pfold[v];
         V->pfold[v] = fold;
     }
+    V->nfoldp = (size_t)((long long)V->nfoldp + dfold);
 
     /* 7. components of the boundary (when it changed) and their winding numbers */
     if (V->topo_changed) {
