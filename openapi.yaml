@@ -1178,6 +1178,11 @@ components:
                 Inner points welded after the repair because they lay within the weld
                 distance of another and made slivers (every changed tet positive, the
                 shell validated again).
+            collapses_undone:
+              type: integer
+              description: |
+                Points of that collapse whose weld was undone because the shell with
+                it failed validation (the other welds of the pass were kept).
             raw_tet_volume: {type: [number, "null"]}
         sampling:
           type: object

@@ -605,6 +605,9 @@ out:
 #define SM__COLLAPSE_VOL 0.03  /* a collapse may lose this share of the volume around it
                                   (unbounded: pointy's sdf shell lost 1.1 points of fill) */
 #endif
+#ifndef SM__COLLAPSE_UNDOS
+#define SM__COLLAPSE_UNDOS 4 /* checks after undoing the collapses at failures */
+#endif
 #ifndef SM__COLLAPSE_TRIES
 #define SM__COLLAPSE_TRIES 3 /* validations per pass; failures freeze their points */
 #endif
@@ -863,17 +866,46 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
     return nmerge;
 }
 
+/* The collapses of a sweep (c's roots) whose merged group holds a point with flag[p] set are
+ * undone, the others stay; *left = the points still merged away. */
+static sm_status sm__cl_undo_near(sm__cl *c, const unsigned char *flag, size_t *left)
+{
+    const size_t np = c->tm->np;
+    uint32_t *r = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
+    unsigned char *undo = sm_calloc_array(np ? np : 1, 1);
+    *left = 0;
+    if (!r || !undo) {
+        sm_free(r);
+        sm_free(undo);
+        return SM_ENOMEM;
+    }
+    for (size_t p = 0; p < np; p++) {
+        r[p] = sm__cl_find(c, (uint32_t)p);
+        if (flag[p])
+            undo[r[p]] = 1;
+    }
+    for (size_t p = 0; p < np; p++) {
+        if (undo[r[p]])
+            c->root[p] = (uint32_t)p, c->next[p] = UINT32_MAX;
+        *left += c->root[p] != p;
+    }
+    sm_free(r);
+    sm_free(undo);
+    return SM_OK;
+}
+
 static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
                               sm_tetmesh **tmp, uint32_t *lp, sm__slots *S, sm_validator *val,
-                              unsigned char *bad, size_t *done_out)
+                              unsigned char *bad, size_t *done_out, size_t *undone_out)
 {
     const size_t nv = m->nv, L = (size_t)o->layers, nl = (L + 1) * nv;
     const double tol = SM__COLLAPSE_REACH * o->weld_tol;
     sm_status st = SM_OK;
-    size_t total = 0;
+    size_t total = 0, total_undone = 0;
     uint32_t *lp0 = sm_malloc_array(nl ? nl : 1, sizeof(uint32_t));
     unsigned char *frozen_lab = sm_calloc_array(nl ? nl : 1, 1);
     *done_out = 0;
+    *undone_out = 0;
     if (!lp0 || !frozen_lab || !(tol > 0) || !o->order) {
         sm_free(lp0);
         sm_free(frozen_lab);
@@ -926,7 +958,9 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         if (st == SM_OK && nmerge) {
             /* apply in label space, re-split, validate; revert the collapses at failures */
             memcpy(lp0, lp, nl * sizeof(uint32_t));
-            for (int tries = 0; tries < SM__COLLAPSE_TRIES && nmerge; tries++) {
+            int last = SM__COLLAPSE_TRIES, partial = 0;
+            size_t undone = 0;
+            for (int tries = 0; tries < last && nmerge; tries++) {
                 sm_tetmesh *t2 = NULL;
                 sm_validate_result vr;
                 memcpy(lp, lp0, nl * sizeof(uint32_t));
@@ -953,10 +987,20 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                     for (size_t t = 0; t < tm->ntet; t++) {
                         n1[0] += q0[t] < 1.0;
                         n5[0] += q0[t] < 5.0;
-                        if (!dead[t]) {
+                        if (!dead[t] && !partial) {
                             n1[1] += q[t] < 1.0;
                             n5[1] += q[t] < 5.0;
                         }
+                    }
+                    for (size_t t = 0; partial && t < t2->ntet; t++) {
+                        /* a partial undo: the angles of the re-split shell itself */
+                        const uint32_t *tv = t2->tet + 4 * t;
+                        double a = sm_tet_min_dihedral(t2->p + 3 * (size_t)tv[0],
+                                                       t2->p + 3 * (size_t)tv[1],
+                                                       t2->p + 3 * (size_t)tv[2],
+                                                       t2->p + 3 * (size_t)tv[3]);
+                        n1[1] += a < 1.0;
+                        n5[1] += a < 5.0;
                     }
                     if (n1[1] > n1[0] || n5[1] > n5[0]) {
                         sm_tetmesh_destroy(t2);
@@ -966,14 +1010,17 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                     sm_tetmesh_destroy(*tmp);
                     *tmp = t2;
                     total += nmerge;
+                    total_undone += undone;
                     break;
                 }
                 sm_tetmesh_destroy(t2);
-                /* the points flagged (through any of their labels), and `tries` rings of
-                 * the shell around them, are frozen and the sweep runs again from the shell
-                 * as it was (every collapse it keeps judged where it is); the last try
-                 * keeps none */
-                if (tries == SM__COLLAPSE_TRIES - 1) {
+                /* the points flagged (through any of their labels) are frozen and the sweep
+                 * runs again from the shell as it was (every collapse it keeps judged where
+                 * it is); after the last sweep, the collapses with a flagged point are
+                 * undone and the others checked again, up to SM__COLLAPSE_UNDOS times
+                 * (spot's aof shell: 34, 6, then 4 crossings in three sweeps, and no
+                 * collapse at all without this); if that fails too, none is kept */
+                if (partial >= SM__COLLAPSE_UNDOS) {
                     nmerge = 0;
                     break;
                 }
@@ -982,6 +1029,16 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                     if (p0 != UINT32_MAX && (bad[l] || (lp[l] != UINT32_MAX && S->lab_of[lp[l]] != UINT32_MAX &&
                                                         bad[S->lab_of[lp[l]]])))
                         near[p0] = 1, frozen_lab[l] = 1;
+                }
+                if (tries >= SM__COLLAPSE_TRIES - 1) {
+                    size_t before = nmerge;
+                    st = sm__cl_undo_near(&c, near, &nmerge);
+                    if (st != SM_OK)
+                        break;
+                    undone += before - nmerge;
+                    partial++;
+                    last++;
+                    continue;
                 }
                 nmerge = sm__cl_greedy(&c, nv, tol, depth, near, pass > 0);
             }
@@ -1008,6 +1065,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
     sm_free(lp0);
     sm_free(frozen_lab);
     *done_out = total;
+    *undone_out = total_undone;
     return st;
 }
 
@@ -1523,7 +1581,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
          * shell with its chosen diagonals (flips first: a collapsed prism has none to flip;
          * measured the other way round, the cylinder's aof shell kept 3.6 % below 1 degree
          * against 0.1 %) */
-        size_t nc = 0;
+        size_t nc = 0, nu = 0;
         sm_shell_opts o2 = *o;
         if (!ord)
             ord = sm_malloc_array(m->nt, 1);
@@ -1544,10 +1602,11 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         for (int round = 0; round < SM__COLLAPSE_ROUNDS; round++) {
             st = sm__slots_build(m, e, &o2, tm, best_lp, &S);
             if (st == SM_OK)
-                st = sm__collapse(m, e, &o2, &tm, best_lp, &S, val, bad, &nc);
+                st = sm__collapse(m, e, &o2, &tm, best_lp, &S, val, bad, &nc, &nu);
             if (st != SM_OK)
                 goto done;
             vst->collapsed += nc;
+            vst->collapses_undone += nu;
             if (nc) {
                 size_t flips = 0;
                 uint8_t *ord2 = sm_malloc_array(m->nt, 1);

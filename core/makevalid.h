@@ -28,6 +28,7 @@ typedef struct sm_makevalid_stats {
     size_t first_stuck;
     size_t relocated;               /* vertices whose end point moved for quality (kept) */
     size_t collapsed;               /* inner point pairs welded for quality after the repair */
+    size_t collapses_undone;        /* ... whose weld was undone at a failed check (the rest kept) */
     size_t converge_welds;          /* inner points welded in all (kept shell, converging) */
     size_t diagonal_flips;          /* side diagonals changed for quality (kept) */
     size_t diagonal_flips_rejected; /* flips found but dropped: the re-split shell failed */

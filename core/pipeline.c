@@ -380,6 +380,7 @@ static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts
             m2.lifted += mv->lifted;
             m2.relocated += mv->relocated;
             m2.collapsed += mv->collapsed;
+            m2.collapses_undone += mv->collapses_undone;
             *mv = m2;
             *sst = s2;
         } else {
@@ -714,6 +715,7 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     res->diag.diagonal_flips = mv.diagonal_flips;
     res->diag.relocated = mv.relocated;
     res->diag.collapsed = mv.collapsed;
+    res->diag.collapses_undone = mv.collapses_undone;
     res->diag.diagonal_flips_rejected = mv.diagonal_flips_rejected;
     res->diag.raw_tet_volume = mv.raw_volume;
     res->diag.noverlap_sites = mv.nsites;

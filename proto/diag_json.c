@@ -205,6 +205,7 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "diagonal_flips", (double)d->diagonal_flips);
     ok = ok && add_num(sub, "relocated_vertices", (double)d->relocated);
     ok = ok && add_num(sub, "collapsed_points", (double)d->collapsed);
+    ok = ok && add_num(sub, "collapses_undone", (double)d->collapses_undone);
     ok = ok && add_num(sub, "diagonal_flips_rejected", (double)d->diagonal_flips_rejected);
     ok = ok && add_num(sub, "raw_tet_volume", d->raw_tet_volume);
     {

@@ -672,8 +672,39 @@ static void test_collapse_close_points(void)
     sm_mesh_destroy(s);
 }
 
+/* A collapse pass whose checks keep failing (spot, aof, N = 128: 34, 6, then 4 crossing face
+ * pairs after three sweeps, each freezing the points flagged by the one before) keeps the
+ * collapses away from the failures: those are undone, the rest checked again. Before, the
+ * pass kept none, and the collapse stopped there (1.97 % of the tets below 1 degree, 14 %
+ * below 5; now 0.2 %, 2.3 %). */
+static void test_collapse_undo_at_failures(void)
+{
+    sm_mesh *s = load("spot.obj");
+    sm_params p;
+    sm_result *res = NULL;
+    sm_report r;
+    sm_params_default(&p);
+    p.method = SM_METHOD_AOF;
+    p.diag_samples = 48;
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    REQUIRE(res && res->tets);
+    CHECK_EQ(res->diag.valid, 1);
+    CHECK(res->diag.collapses_undone > 0);
+    CHECK(res->diag.collapsed > 10 * res->diag.collapses_undone);
+    CHECK(res->diag.below_1_deg < 0.005);
+    CHECK(res->diag.below_5_deg < 0.05);
+    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    fprintf(stderr, "  spot aof: %zu points collapsed, %zu undone; %.2f %% below 1 degree, %.2f %% "
+            "below 5\n", res->diag.collapsed, res->diag.collapses_undone,
+            100 * res->diag.below_1_deg, 100 * res->diag.below_5_deg);
+    sm_result_destroy(res);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"collapse_close_points", test_collapse_close_points},
+          {"collapse_undo_at_failures", test_collapse_undo_at_failures},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
           {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
