@@ -1172,6 +1172,13 @@ components:
             crossings_final: {type: integer}
             surface_crossings: {type: integer}
             shortened_vertices: {type: integer}
+            relocated_vertices:
+              type: integer
+              description: |
+                Vertices whose inner end point moved after the repair where its tets had
+                a dihedral angle below 10 degrees (toward its neighbours' end points, or
+                shortened), each move validated: method force with a fixed layer count,
+                and the second pass of layers auto.
             collapsed_points:
               type: integer
               description: |

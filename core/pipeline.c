@@ -645,7 +645,16 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     sho.vlayers = NULL;
     sho.weld_converge = p->weld_converge;
     sho.weld_block = NULL;
-    sho.relocate = 0;
+    /* force with a fixed layer count: inner points of poor tets move too (sm__relocate,
+     * before the side diagonals and the collapse). Measured on 10 meshes (N = 128, one
+     * layer): below 1 degree lower on 8 (bunny 0.39 -> 0.16 %, box 0.55 -> 0.11, pointy
+     * and tube to 0), below 5 degrees lower on 8 (bunny 6.5 -> 4.2 %), fill -0.22 .. +0.10
+     * points; three layers: box 0.93 -> 0.06 %, bunny 0.10 -> 0.03 %. With sdf, aof and
+     * junctions it costs up to 1.3 points of fill (their end points lie on the medial
+     * sheets), with potential it does not help; in the first pass of layers auto it cost
+     * the box 0.7 points for nothing (that pass relocates anyway): off there
+     * (docs/RESULTS.md) */
+    sho.relocate = p->method == SM_METHOD_FORCE && p->layers > 0;
     /* inner edges of slivers collapse after the repair: 10 meshes x 5 methods, fill within
      * -0.4 .. +0.2 points, tets below 1 degree lower or equal on 49 of the 50 runs (bunny
      * force 4.6 -> 0.4 %; docs/RESULTS.md, "Slivers collapsed") */

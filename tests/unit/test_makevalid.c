@@ -702,9 +702,42 @@ static void test_collapse_undo_at_failures(void)
     sm_mesh_destroy(s);
 }
 
+/* force with one layer moves the inner points of poor tets (the relocation of layers auto):
+ * fewer slivers for little fill, valid; sdf does not (it would cost fill). */
+static void test_relocate_force_one_layer(void)
+{
+    sm_mesh *s = load("pointy.obj");
+    sm_result *res[2] = {NULL, NULL};
+    for (int k = 0; k < 2; k++) {
+        sm_params p;
+        sm_report r;
+        sm_params_default(&p);
+        p.method = k ? SM_METHOD_FORCE : SM_METHOD_SDF;
+        p.diag_samples = 48;
+        sm_report_init(&r);
+        REQUIRE(sm_pipeline_run(s, &p, NULL, &res[k], &r) == SM_OK);
+        REQUIRE(res[k] && res[k]->tets);
+        CHECK_EQ(res[k]->diag.valid, 1);
+        CHECK_EQ(check_invariant(res[k]->surface, res[k]->tets), 0);
+    }
+    CHECK_EQ(res[0]->diag.relocated, 0);
+    CHECK(res[1]->diag.relocated > 0);
+    /* pointy, N = 128: 0.22 % below 1 degree and 2.3 % below 5 without, 0 and 1.2 % with */
+    CHECK(res[1]->diag.below_1_deg < 0.001);
+    CHECK(res[1]->diag.below_5_deg < 0.02);
+    CHECK(res[1]->diag.fill > 0.975); /* 98.4 % at 48 sampling cells */
+    fprintf(stderr, "  pointy force: %zu vertices relocated; %.2f %% below 1 degree, %.2f %% below "
+            "5, fill %.2f %%\n", res[1]->diag.relocated, 100 * res[1]->diag.below_1_deg,
+            100 * res[1]->diag.below_5_deg, 100 * res[1]->diag.fill);
+    sm_result_destroy(res[0]);
+    sm_result_destroy(res[1]);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"collapse_close_points", test_collapse_close_points},
           {"collapse_undo_at_failures", test_collapse_undo_at_failures},
+          {"relocate_force_one_layer", test_relocate_force_one_layer},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
           {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
