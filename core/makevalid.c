@@ -598,9 +598,6 @@ out:
 #endif
 #define SM__COLLAPSE_REACH 8.0 /* collapses up to this many weld distances long (1: the
                                   bunny's force shell 3.3 % below 1 degree, 8: 1.1 %; 16 no better) */
-#ifndef SM__COLLAPSE_REL
-#define SM__COLLAPSE_REL 0.0
-#endif
 #ifndef SM__COLLAPSE_VOL
 #define SM__COLLAPSE_VOL 0.03  /* a collapse may lose this share of the volume around it
                                   (unbounded: pointy's sdf shell lost 1.1 points of fill) */
@@ -805,8 +802,7 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
                         continue;
                     sm_sub3(tm->p + 3 * (size_t)pa, tm->p + 3 * (size_t)pb, d);
                     dl = sm_norm3(d);
-                    if (!(dl <= fmax(tol, SM__COLLAPSE_REL * fmin(depth[pa], depth[pb]))) ||
-                        4.0 * dl * dl > fmin(depth[pa], depth[pb]) * fmin(depth[pa], depth[pb]))
+                    if (!(dl <= tol) || 4.0 * dl * dl > fmin(depth[pa], depth[pb]) * fmin(depth[pa], depth[pb]))
                         continue;
                     C[0] = pa, C[1] = pb;
                     for (int side = 0; side < 2; side++)

@@ -2081,27 +2081,28 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
                         W->in[r] = 1;
                     }
                 }
-                W->sumround = V->round;
                 wind = W->sum;
-            } else
-            for (size_t r = 0; r < V->nf; r++) {
-                const sm__frec *F = &V->f[r];
-                if (W)
-                    W->in[r] = 0;
-                if (!F->alive || r == sd)
-                    continue;
-                if (W) {
-                    if (W->cver[r] != F->ver) {
-                        W->contrib[r] = sm__solid_angle(q, m->p + 3 * (size_t)F->v[0],
-                                                        m->p + 3 * (size_t)F->v[1],
-                                                        m->p + 3 * (size_t)F->v[2]);
-                        W->cver[r] = F->ver;
+            } else {
+                for (size_t r = 0; r < V->nf; r++) {
+                    const sm__frec *F = &V->f[r];
+                    if (W)
+                        W->in[r] = 0;
+                    if (!F->alive || r == sd)
+                        continue;
+                    if (W) {
+                        if (W->cver[r] != F->ver) {
+                            W->contrib[r] = sm__solid_angle(q, m->p + 3 * (size_t)F->v[0],
+                                                            m->p + 3 * (size_t)F->v[1],
+                                                            m->p + 3 * (size_t)F->v[2]);
+                            W->cver[r] = F->ver;
+                        }
+                        wind += W->contrib[r];
+                        W->in[r] = 1;
+                    } else {
+                        wind += sm__solid_angle(q, m->p + 3 * (size_t)F->v[0],
+                                                m->p + 3 * (size_t)F->v[1],
+                                                m->p + 3 * (size_t)F->v[2]);
                     }
-                    wind += W->contrib[r];
-                    W->in[r] = 1;
-                } else {
-                    wind += sm__solid_angle(q, m->p + 3 * (size_t)F->v[0],
-                                            m->p + 3 * (size_t)F->v[1], m->p + 3 * (size_t)F->v[2]);
                 }
             }
             if (W) {
