@@ -1190,6 +1190,24 @@ components:
               description: |
                 Points of that collapse whose weld was undone because the shell with
                 it failed validation (the other welds of the pass were kept).
+            shrink_rounds:
+              type: integer
+              description: Checks of the repair that failed and shortened extrusions.
+            growth_steps:
+              type: integer
+              description: Growth steps of the repair (bisection back toward the method's lengths).
+            seconds:
+              type: object
+              description: |
+                Wall-clock seconds of the shell stage's phases: repair (build, exact
+                checks, shortening and growth), relocate (poor end points moved),
+                diagonals (free side diagonals), collapse (sliver collapse with its
+                diagonal rounds). Summed over both passes of layers auto.
+              properties:
+                repair: {type: number}
+                relocate: {type: number}
+                diagonals: {type: number}
+                collapse: {type: number}
             raw_tet_volume: {type: [number, "null"]}
         sampling:
           type: object

@@ -110,6 +110,8 @@ typedef struct sm_diag {
     size_t diagonal_flips, diagonal_flips_rejected, relocated;
     size_t collapsed; /* close inner points welded after the repair (slivers removed) */
     size_t collapses_undone; /* welds of the collapse undone where a check failed */
+    int shrink_rounds, grow_steps; /* see sm_makevalid_stats */
+    double sec_repair, sec_relocate, sec_diagonals, sec_collapse;
     double raw_tet_volume;      /* before the overlap repair */
     size_t noverlap_sites;      /* <= SM_DIAG_MAX_OVERLAPS, found in the raw shell */
     sm_overlap_site overlap_sites[SM_DIAG_MAX_OVERLAPS];

@@ -24,6 +24,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #define SM__MV_SHRINK 16      /* shrink rounds (x 0.9) before the thin fallback */
 #define SM__MV_FACTOR 0.9
@@ -51,6 +52,13 @@
                                  what is behind the failure): bunny x16 63 -> 51 rounds */
 #define SM__MV_NEAR_MAX 256   /* flagged points searched for tried points near them */
 #define SM__MV_MAX_ROUNDS 160 /* hard bound on build/validate rounds */
+
+static double sm__mv_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 /* 1 if the validator found nothing: the shell is valid. */
 static int sm__passed(const sm_validate_result *vr)
@@ -1214,10 +1222,12 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     size_t *wgoff = NULL, wgcap = 0;
     double *qbest = NULL, *qnow = NULL;
     uint32_t *wglab = NULL;
+    double t0, t1;
 
     *out = NULL;
     memset(vst, 0, sizeof *vst);
     memset(&S, 0, sizeof S);
+    t0 = sm__mv_now();
     label_point = sm_malloc_array(nl, sizeof(uint32_t));
     best_lp = sm_malloc_array(nl, sizeof(uint32_t));
     S.p = sm_malloc_array(nl, 3 * sizeof(double));
@@ -1536,6 +1546,11 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         vst->final_inverted = 0;
         vst->valid = 1;
     }
+    vst->shrink_rounds = shrink_rounds;
+    vst->grow_steps = grow_steps;
+    t1 = sm__mv_now();
+    vst->sec_repair = t1 - t0;
+    t0 = t1;
     if (repair && vst->valid && m->nt && o->relocate) {
         /* quality: inner points moved where their tets are poor (sm__relocate) */
         size_t moved = 0;
@@ -1546,6 +1561,9 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             goto done;
         vst->relocated = moved;
     }
+    t1 = sm__mv_now();
+    vst->sec_relocate = t1 - t0;
+    t0 = t1;
     if (repair && vst->valid && m->nt) {
         /* quality: free side diagonals (sm_shell_improve_order), then the exact checks once
          * more (incremental: only the re-split prisms changed); kept only if still valid */
@@ -1572,6 +1590,9 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 vst->diagonal_flips_rejected = flips;
         }
     }
+    t1 = sm__mv_now();
+    vst->sec_diagonals = t1 - t0;
+    t0 = t1;
     if (repair && vst->valid && m->nt && o->collapse) {
         /* quality: close inner points welded where they make slivers (sm__collapse), on the
          * shell with its chosen diagonals (flips first: a collapsed prism has none to flip;
@@ -1629,6 +1650,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 break;
         }
     }
+    vst->sec_collapse = sm__mv_now() - t0;
     vst->final_volume = sm__tet_volume(tm);
     {
         size_t shorter = 0;

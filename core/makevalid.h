@@ -32,6 +32,10 @@ typedef struct sm_makevalid_stats {
     size_t converge_welds;          /* inner points welded in all (kept shell, converging) */
     size_t diagonal_flips;          /* side diagonals changed for quality (kept) */
     size_t diagonal_flips_rejected; /* flips found but dropped: the re-split shell failed */
+    int shrink_rounds, grow_steps;  /* of the repair: failed checks that shortened, growth steps */
+    /* wall-clock seconds of the phases: repair (build, check, shorten, grow), relocation of
+     * poor end points, free side diagonals, sliver collapse (with its diagonal rounds) */
+    double sec_repair, sec_relocate, sec_diagonals, sec_collapse;
 } sm_makevalid_stats;
 
 /* Builds the shell from e (lengths are shortened in place). repair = 0 builds the raw shell

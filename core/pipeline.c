@@ -381,6 +381,12 @@ static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts
             m2.relocated += mv->relocated;
             m2.collapsed += mv->collapsed;
             m2.collapses_undone += mv->collapses_undone;
+            m2.shrink_rounds += mv->shrink_rounds;
+            m2.grow_steps += mv->grow_steps;
+            m2.sec_repair += mv->sec_repair;
+            m2.sec_relocate += mv->sec_relocate;
+            m2.sec_diagonals += mv->sec_diagonals;
+            m2.sec_collapse += mv->sec_collapse;
             *mv = m2;
             *sst = s2;
         } else {
@@ -725,6 +731,12 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     res->diag.relocated = mv.relocated;
     res->diag.collapsed = mv.collapsed;
     res->diag.collapses_undone = mv.collapses_undone;
+    res->diag.shrink_rounds = mv.shrink_rounds;
+    res->diag.grow_steps = mv.grow_steps;
+    res->diag.sec_repair = mv.sec_repair;
+    res->diag.sec_relocate = mv.sec_relocate;
+    res->diag.sec_diagonals = mv.sec_diagonals;
+    res->diag.sec_collapse = mv.sec_collapse;
     res->diag.diagonal_flips_rejected = mv.diagonal_flips_rejected;
     res->diag.raw_tet_volume = mv.raw_volume;
     res->diag.noverlap_sites = mv.nsites;

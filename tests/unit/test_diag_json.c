@@ -45,6 +45,9 @@ static void fill(sm_result *res)
     d->repair_enabled = 1;
     d->repair_rounds = 2;
     d->crossings_initial = 10;
+    d->shrink_rounds = 9;
+    d->grow_steps = 4;
+    d->sec_collapse = 0.25;
     d->crossings_final = 0;
     d->nstages = 2;
     strcpy(d->stages[0].name, "sdf");
@@ -115,6 +118,10 @@ static void every_key_with_values(void)
     CHECK(cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(sub, "closed")));
     sub = cJSON_GetObjectItemCaseSensitive(o, "validation");
     CHECK_EQ(num(sub, "crossings_initial"), 10);
+    CHECK_EQ(num(sub, "shrink_rounds"), 9);
+    CHECK_EQ(num(sub, "growth_steps"), 4);
+    CHECK_NEAR(num(cJSON_GetObjectItemCaseSensitive(sub, "seconds"), "collapse"), 0.25, 0);
+    CHECK_NEAR(num(cJSON_GetObjectItemCaseSensitive(sub, "seconds"), "repair"), 0, 0);
     sub = cJSON_GetObjectItemCaseSensitive(o, "warnings");
     CHECK_EQ(cJSON_GetArraySize(sub), 1);
     CHECK_STR(cJSON_GetObjectItemCaseSensitive(cJSON_GetArrayItem(sub, 0), "code")->valuestring,

@@ -722,6 +722,20 @@ static void test_relocate_force_one_layer(void)
     }
     CHECK_EQ(res[0]->diag.relocated, 0);
     CHECK(res[1]->diag.relocated > 0);
+    /* the phases of the shell stage: sdf relocates nothing (no time of its own there), every
+     * phase lies within the stage */
+    for (int k = 0; k < 2; k++) {
+        const sm_diag *d = &res[k]->diag;
+        double shell = 0;
+        for (int i = 0; i < d->nstages; i++)
+            if (strcmp(d->stages[i].name, "shell") == 0)
+                shell = d->stages[i].seconds;
+        CHECK(d->shrink_rounds > 0 && d->grow_steps > 0);
+        CHECK(d->shrink_rounds + d->grow_steps <= d->repair_rounds);
+        CHECK(d->sec_repair > 0 && d->sec_collapse > 0);
+        CHECK(d->sec_repair + d->sec_relocate + d->sec_diagonals + d->sec_collapse <= shell);
+    }
+    CHECK(res[1]->diag.sec_relocate > 0);
     /* pointy, N = 128: 0.22 % below 1 degree and 2.3 % below 5 without, 0 and 1.2 % with */
     CHECK(res[1]->diag.below_1_deg < 0.001);
     CHECK(res[1]->diag.below_5_deg < 0.02);
