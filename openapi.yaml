@@ -1008,13 +1008,16 @@ components:
             vertex runs to its trace's end.
         trace_end:
           type: string
-          enum: [junction, critical]
-          default: critical
+          enum: [auto, junction, critical]
+          default: auto
           description: |
             `potential`: the extrusion point: `junction` the first junction along the
             vertex's own trace (report 5.2), `critical` the end of the trace it merged into
             (traces that merged share their future, so they stop at the junction and share
-            that trace's critical point).
+            that trace's critical point), `auto` critical for the vertices that share an
+            end (a basin) when every triangle of the basin sees that point on its inner
+            side and every vertex reaches it in a straight line, the first junction
+            elsewhere.
         postprocess:
           type: boolean
           default: true
@@ -1146,6 +1149,9 @@ components:
             missed_rays: {type: integer}
             reversals: {type: integer}
             junction_vertices: {type: integer}
+            critical_vertices:
+              type: integer
+              description: potential, trace_end auto - vertices that took the critical end of their basin (a star around it).
             post_shortened: {type: integer}
             end_smoothed: {type: integer}
             trace_seconds: {type: number}

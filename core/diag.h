@@ -61,6 +61,7 @@ typedef struct sm_method_stats {
     size_t missed_rays;     /* evaluation rays that hit nothing (holes, open input) */
     size_t reversals;       /* traces that ended at a gradient reversal (eq. 35) */
     size_t junction_vertices; /* vertices whose extrusion point is a junction (5.2) */
+    size_t critical_vertices; /* trace_end auto: those that took the critical end (a star) */
     size_t post_shortened;  /* extrusion segments shortened by the post-processing (5.2) */
     size_t end_smoothed;    /* rough end points moved toward their neighbours' (end_smooth) */
     double trace_seconds;   /* wall time of the tracing (rays / trace_seconds = rays/s) */

@@ -61,7 +61,7 @@ void sm_params_default(sm_params *p)
     p->step = 0.5;
     p->adaptive = 1;
     p->junction_tol = 1.0;
-    p->critical = 1;
+    p->critical = 2; /* auto */
     p->postprocess = 1;
     p->end_smooth = 10;
     p->preprocess = 0;
@@ -219,8 +219,8 @@ sm_status sm_params_validate(const sm_params *p, sm_report *r)
     SM__RANGE(p->adaptive == 0 || p->adaptive == 1, "adaptive: must be true or false");
     SM__RANGE(p->junction_tol >= 0.0 && p->junction_tol <= 8.0,
               "junction_tol: %g is out of range (allowed: 0 to 8 steps)", p->junction_tol);
-    SM__RANGE(p->critical == 0 || p->critical == 1,
-              "trace_end: unknown (allowed: junction, critical)");
+    SM__RANGE(p->critical >= 0 && p->critical <= 2,
+              "trace_end: unknown (allowed: auto, junction, critical)");
     SM__RANGE(p->postprocess == 0 || p->postprocess == 1, "postprocess: must be true or false");
     SM__RANGE(p->end_smooth >= 0 && p->end_smooth <= 100,
               "end_smooth: %d is out of range (allowed: 0 to 100 passes)", p->end_smooth);

@@ -82,7 +82,9 @@ typedef struct sm_params {
                             0 = every vertex takes its trace's end */
     int critical;        /* trace_end: 0 = "junction" (report 5.2: the first junction along
                             the vertex's own trace), 1 = "critical" (a trace that runs into
-                            another stops there and takes the end of the trace it merged into) */
+                            another stops there and takes the end of the trace it merged into),
+                            2 = "auto" (default: critical where the vertices sharing that end
+                            make a star around it, else junction) */
     int postprocess;     /* 1: shorten extrusion segments that cross other extruded faces
                             before validation (report 5.2, default 1) */
     int end_smooth;      /* passes of sm_extrusion_smooth_rough over the end points before

@@ -817,6 +817,109 @@ static int has_boundary(const sm_mesh *m, int *out)
 
 /* ---- the method ---------------------------------------------------------------------- */
 
+/* auto trace end: a basin is a star when every triangle's inner side sees its point at a
+ * height of at least this share of the point's distance (prisms then become positive tets) */
+#define SM__STAR_MARGIN 1e-3
+
+/* what the end choice of one vertex reads */
+typedef struct end_ctx {
+    const sm_mesh *m;
+    const sm_potential *P;
+    const trace_buf *tb;
+    const junction *jn;
+    size_t *seen;
+    const size_t *vt_off;
+    const uint32_t *vt;
+    const double *nrm;
+    int open;
+    double max_length;
+    /* out */
+    size_t root_of;       /* critical: the trace whose end was the first candidate */
+    int junction;         /* the vertex had a junction candidate */
+    const double *key_at; /* its junction site (for counting sites), or NULL */
+} end_ctx;
+
+/* Sets vertex i's extrusion in e. crit: the end of the trace it merged into (then its own
+ * junction), else the first junction along its trace (report 5.2); then the trace's own points
+ * from there back: the first whose straight segment from the vertex stays in the inward cone
+ * of its triangles and meets no surface on the way (a trace bends, its chord may cut a
+ * corner). Returns the index of the candidate taken (0: the first), -1 if none (length 0,
+ * along the inward normal). */
+static int end_choose(end_ctx *c, size_t i, int crit, sm_extrusion *e)
+{
+    const sm_mesh *m = c->m;
+    const double *v = m->v + 3 * i, *cand[3];
+    const trace_buf *b = &c->tb[i];
+    const junction *jn = c->jn;
+    double d[3], l = 0, best_l = 0, best_d[3];
+    int found = -1, nc = 0, tried = 0;
+    size_t last = b->n ? b->n - 1 : 0;
+    c->root_of = SIZE_MAX;
+    c->junction = 0;
+    c->key_at = NULL;
+    if (crit && jn[i].owner != SIZE_MAX) {
+        /* merged flow lines share their future: the end of the trace this one ran into,
+         * followed while that one ran into another (a cycle: traces that met each other in
+         * the same round; the walk stops at the first repeat) */
+        size_t j = jn[i].owner;
+        c->seen[i] = i + 1;
+        while (jn[j].owner != SIZE_MAX && c->seen[j] != i + 1) {
+            c->seen[j] = i + 1;
+            j = jn[j].owner;
+        }
+        c->root_of = j;
+        cand[nc++] = c->tb[j].p + 4 * (c->tb[j].n - 1);
+        cand[nc++] = jn[i].own_at;
+        last = (size_t)floor(jn[i].own_pos);
+        c->junction = 1;
+    } else if (!crit && isfinite(jn[i].pos)) {
+        cand[nc++] = jn[i].at;
+        last = (size_t)floor(jn[i].pos);
+        c->junction = 1;
+    } else if (crit && jn[i].owner == SIZE_MAX && b->n > 1) {
+        /* a trace that ran into none: its own end is the critical point of its basin */
+        c->root_of = i;
+    }
+    if (nc)
+        c->key_at = cand[nc - 1];
+    if (b->n && last > b->n - 1)
+        last = b->n - 1;
+    for (int k = 0; k < nc && found < 0; k++, tried++) {
+        for (int a = 0; a < 3; a++)
+            d[a] = cand[k][a] - v[a];
+        l = sm_norm3(d);
+        if (l > 0) {
+            for (int a = 0; a < 3; a++)
+                d[a] /= l;
+            if (cone_margin(d, c->P->fn, c->vt_off, c->vt, i) > 0.05 &&
+                first_hit(c->P, v, d, c->P->tmin, l) >= l &&
+                (!c->open || sm_mesh_winding_number(m, cand[k]) >= 0.5))
+                found = tried, best_l = l, memcpy(best_d, d, sizeof d);
+        }
+    }
+    for (size_t k = last; found < 0 && k >= 1 && k < b->n; k--, tried++) {
+        for (int a = 0; a < 3; a++)
+            d[a] = b->p[4 * k + (size_t)a] - v[a];
+        l = sm_norm3(d);
+        if (l > 0) {
+            for (int a = 0; a < 3; a++)
+                d[a] /= l;
+            if (cone_margin(d, c->P->fn, c->vt_off, c->vt, i) > 0.05 &&
+                first_hit(c->P, v, d, c->P->tmin, l) >= l &&
+                (!c->open || sm_mesh_winding_number(m, b->p + 4 * k) >= 0.5))
+                found = tried, best_l = l, memcpy(best_d, d, sizeof d);
+        }
+    }
+    if (found < 0) {
+        for (int a = 0; a < 3; a++)
+            best_d[a] = -c->nrm[3 * i + (size_t)a];
+        best_l = 0.0;
+    }
+    memcpy(e->dir + 3 * i, best_d, sizeof best_d);
+    e->len[i] = fmin(best_l, c->max_length);
+    return found;
+}
+
 sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                                const sm_progress *pr, sm_extrusion **out, sm_method_stats *ms,
                                sm_report *r)
@@ -834,7 +937,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
     seg_hash hs;
     trace_stats tot;
     int fail = 0, open = 0, nthr = o->threads > 0 ? o->threads : omp_get_max_threads();
-    size_t cut_back = 0;
+    size_t cut_back = 0, crit_v = 0;
     sm_status st;
 
     *out = NULL;
@@ -1002,82 +1105,76 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
     {
         uint64_t *keys = sm_malloc_array(nv ? nv : 1, sizeof *keys);
         size_t nk = 0, *seen = sm_calloc_array(nv ? nv : 1, sizeof *seen);
+        size_t *basin = NULL;
+        unsigned char *star = NULL;
+        end_ctx ec;
         if (!keys || !seen) {
             sm_free(keys);
             sm_free(seen);
             st = SM_ENOMEM;
             goto done;
         }
+        ec.m = m, ec.P = P, ec.tb = tb, ec.jn = jn, ec.seen = seen, ec.vt_off = vt_off;
+        ec.vt = vt, ec.nrm = nrm, ec.open = open, ec.max_length = o->max_length;
+        if (o->critical == 2) {
+            /* auto: the critical end where it makes a star (next comment), else the first
+             * junction. A basin is the set of vertices that took the end of the same merged
+             * trace; its prisms become tets toward that one point, valid when every triangle
+             * of the basin sees the point on its inner side. Convex parts (box, sphere,
+             * torus) are such stars and get a shell without a repair; on the folded parts of
+             * other shapes one point gathers vertices from faces that look away from it
+             * (rocker-arm: 1,649 inner points on one point, 232,510 crossing face pairs to
+             * repair), and there the first junction is the better end */
+            basin = sm_malloc_array(nv ? nv : 1, sizeof *basin);
+            star = sm_malloc_array(nv ? nv : 1, 1);
+            if (!basin || !star) {
+                sm_free(keys);
+                sm_free(seen);
+                sm_free(basin);
+                sm_free(star);
+                st = SM_ENOMEM;
+                goto done;
+            }
+            for (size_t i = 0; i < nv; i++)
+                star[i] = 1;
+            for (size_t i = 0; i < nv; i++) {
+                int which = end_choose(&ec, i, 1, e);
+                basin[i] = ec.root_of;
+                if (which != 0 && ec.root_of != SIZE_MAX)
+                    star[ec.root_of] = 0; /* a vertex that cannot reach the point */
+            }
+            for (size_t t = 0; t < m->nt; t++) {
+                const uint32_t *tv = m->t + 3 * t;
+                size_t b = basin[tv[0]];
+                const double *a = m->v + 3 * (size_t)tv[0], *bb = m->v + 3 * (size_t)tv[1];
+                const double *c = m->v + 3 * (size_t)tv[2], *q;
+                double u[3], w[3], n[3], d[3], h, nn;
+                if (b == SIZE_MAX || basin[tv[1]] != b || basin[tv[2]] != b || !star[b])
+                    continue;
+                q = tb[b].p + 4 * (tb[b].n - 1);
+                for (int k = 0; k < 3; k++)
+                    u[k] = bb[k] - a[k], w[k] = c[k] - a[k], d[k] = q[k] - a[k];
+                sm_cross3(u, w, n);
+                nn = sm_norm3(n);
+                h = nn > 0 ? -sm_dot3(d, n) / nn : 0; /* height of q over the inner side */
+                if (!(h > SM__STAR_MARGIN * sm_norm3(d)))
+                    star[b] = 0;
+            }
+            for (size_t i = 0; i < nv; i++)
+                if (basin[i] != SIZE_MAX && !star[basin[i]])
+                    basin[i] = SIZE_MAX;
+        }
         for (size_t i = 0; i < nv; i++) {
-            const double *v = m->v + 3 * i, *cand[3];
-            const trace_buf *b = &tb[i];
-            double d[3], l = 0, best_l = 0, best_d[3];
-            int found = 0, nc = 0, tried = 0;
-            size_t last = b->n ? b->n - 1 : 0;
-            if (o->critical && jn[i].owner != SIZE_MAX) {
-                /* merged flow lines share their future: the end of the trace this one ran
-                 * into, followed while that one ran into another (a cycle: traces that met
-                 * each other in the same round; the walk stops at the first repeat) */
-                size_t j = jn[i].owner;
-                seen[i] = i + 1;
-                while (jn[j].owner != SIZE_MAX && seen[j] != i + 1) {
-                    seen[j] = i + 1;
-                    j = jn[j].owner;
-                }
-                cand[nc++] = tb[j].p + 4 * (tb[j].n - 1);
-                cand[nc++] = jn[i].own_at;
-                last = (size_t)floor(jn[i].own_pos);
-                njv++;
-            } else if (!o->critical && isfinite(jn[i].pos)) {
-                /* report 5.2: the first junction along the trace */
-                cand[nc++] = jn[i].at;
-                last = (size_t)floor(jn[i].pos);
-                njv++;
-            }
-            if (nc)
-                keys[nk++] = cell_key((int64_t)floor((cand[nc - 1][0] - hs.lo[0]) / tol),
-                                      (int64_t)floor((cand[nc - 1][1] - hs.lo[1]) / tol),
-                                      (int64_t)floor((cand[nc - 1][2] - hs.lo[2]) / tol));
-            if (b->n && last > b->n - 1)
-                last = b->n - 1;
-            /* the candidates, then the trace's own points from there back: the first whose
-             * straight segment from the vertex stays in the inward cone of its triangles
-             * and meets no surface on the way (a trace bends, its chord may cut a corner) */
-            for (int c = 0; c < nc && !found; c++, tried++) {
-                for (int a = 0; a < 3; a++)
-                    d[a] = cand[c][a] - v[a];
-                l = sm_norm3(d);
-                if (l > 0) {
-                    for (int a = 0; a < 3; a++)
-                        d[a] /= l;
-                    if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
-                        first_hit(P, v, d, P->tmin, l) >= l &&
-                        (!open || sm_mesh_winding_number(m, cand[c]) >= 0.5))
-                        found = 1, best_l = l, memcpy(best_d, d, sizeof d);
-                }
-            }
-            for (size_t k = last; !found && k >= 1 && k < b->n; k--, tried++) {
-                for (int a = 0; a < 3; a++)
-                    d[a] = b->p[4 * k + (size_t)a] - v[a];
-                l = sm_norm3(d);
-                if (l > 0) {
-                    for (int a = 0; a < 3; a++)
-                        d[a] /= l;
-                    if (cone_margin(d, P->fn, vt_off, vt, i) > 0.05 &&
-                        first_hit(P, v, d, P->tmin, l) >= l &&
-                        (!open || sm_mesh_winding_number(m, b->p + 4 * k) >= 0.5))
-                        found = 1, best_l = l, memcpy(best_d, d, sizeof d);
-                }
-            }
-            if (found && tried > 1)
+            int crit = o->critical == 1 || (o->critical == 2 && basin[i] != SIZE_MAX);
+            int which = end_choose(&ec, i, crit, e);
+            if (which > 0)
                 fallback++;
-            if (!found) {
-                for (int a = 0; a < 3; a++)
-                    best_d[a] = -nrm[3 * i + (size_t)a];
-                best_l = 0.0;
-            }
-            memcpy(e->dir + 3 * i, best_d, sizeof best_d);
-            e->len[i] = fmin(best_l, o->max_length);
+            njv += ec.junction;
+            crit_v += crit && o->critical == 2;
+            if (ec.key_at)
+                keys[nk++] = cell_key((int64_t)floor((ec.key_at[0] - hs.lo[0]) / tol),
+                                      (int64_t)floor((ec.key_at[1] - hs.lo[1]) / tol),
+                                      (int64_t)floor((ec.key_at[2] - hs.lo[2]) / tol));
         }
         if (nk)
             qsort(keys, nk, sizeof *keys, cmp_u64);
@@ -1085,6 +1182,8 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
             nsites += i == 0 || keys[i] != keys[i - 1];
         sm_free(keys);
         sm_free(seen);
+        sm_free(basin);
+        sm_free(star);
     }
     if (cut_back)
         sm_report_warn(r, "traces_cut_back", cut_back, -1,
@@ -1131,6 +1230,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
         ms->reversals = tot.reversals;
         ms->junctions = nsites;
         ms->junction_vertices = njv;
+        ms->critical_vertices = crit_v;
         ms->trace_seconds = now_s() - t0;
     }
     if (tot.missed)

@@ -32,7 +32,10 @@ typedef struct sm_potential_opts {
     double junction_tol; /* traces closer than this meet (mesh units); 0 = trace ends only */
     int critical;        /* 0: report 5.2, each vertex takes the first junction along its
                             own trace; 1: a trace that runs into another stops there and takes
-                            the end (critical point) of the trace it merged into */
+                            the end (critical point) of the trace it merged into; 2: auto,
+                            traced as 1, the critical end for the vertices of a basin (those
+                            sharing one end) whose triangles all see it on their inner side
+                            and whose vertices all reach it, the first junction elsewhere */
     double max_length;   /* longest trace (mesh units) */
     int max_steps;       /* accepted steps per trace (0 = 100000) */
     int keep_traces;

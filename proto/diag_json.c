@@ -171,6 +171,7 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "missed_rays", (double)d->method.missed_rays);
     ok = ok && add_num(sub, "reversals", (double)d->method.reversals);
     ok = ok && add_num(sub, "junction_vertices", (double)d->method.junction_vertices);
+    ok = ok && add_num(sub, "critical_vertices", (double)d->method.critical_vertices);
     ok = ok && add_num(sub, "post_shortened", (double)d->method.post_shortened);
     ok = ok && add_num(sub, "end_smoothed", (double)d->method.end_smoothed);
     ok = ok && add_num(sub, "trace_seconds", d->method.trace_seconds);

@@ -124,7 +124,7 @@ static const pdef *find_def(const char *name)
 static const char *const w_method[] = {"sdf", "aof", "junctions", "force", "potential", NULL};
 static const char *const w_medial[] = {"fill", "trace", "ignore", NULL};
 static const char *const w_correction[] = {"binary", "linear", "none", NULL};
-static const char *const w_trace_end[] = {"junction", "critical", NULL};
+static const char *const w_trace_end[] = {"auto", "junction", "critical", NULL};
 static const char *const w_spacing[] = {"uniform", "geometric", NULL};
 static const char *const w_format[] = {"msh", "msh-ascii", "vtu", "vtk", "mesh", "node", "ele",
                                        NULL};
@@ -261,6 +261,8 @@ static sm_status set_word(const pdef *d, const char *s, sm_params *p, sm_tet_for
             p->critical = 0;
         else if (strcmp(s, "critical") == 0)
             p->critical = 1;
+        else if (strcmp(s, "auto") == 0)
+            p->critical = 2;
         else
             return bad(d, got, r);
         return SM_OK;
@@ -418,7 +420,7 @@ sm_status sm_params_check(const sm_params *p, sm_report *r)
         snprintf(got, sizeof got, "%d", (int)p->correction);
         return bad(find_def("correction"), got, r);
     }
-    if (p->critical != 0 && p->critical != 1) {
+    if (p->critical < 0 || p->critical > 2) {
         snprintf(got, sizeof got, "%d", p->critical);
         return bad(find_def("trace_end"), got, r);
     }
@@ -482,8 +484,9 @@ const char *sm_params_help(void)
            "  junction_tol  potential: traces closer than this many steps meet, [0, 8],\n"
            "                0 = use the trace ends (1)\n"
            "  trace_end     potential: extrusion point: \"junction\" (report 5.2: the first\n"
-           "                junction along the own trace) or \"critical\" (the end of the\n"
-           "                trace it merged into) (critical)\n"
+           "                junction along the own trace), \"critical\" (the end of the\n"
+           "                trace it merged into) or \"auto\" (critical where the vertices\n"
+           "                sharing an end make a star around it, else junction) (auto)\n"
            "  postprocess   potential: shorten segments that cross other extruded faces\n"
            "                (report 5.2), boolean (true)\n"
            "  end_smooth    potential: smoothing passes over rough end points (half an edge\n"
@@ -556,7 +559,9 @@ cJSON *sm__params_cjson(const sm_params *p, sm_tet_format fmt)
     ok = ok && add_number(o, "step", p->step);
     ok = ok && cJSON_AddBoolToObject(o, "adaptive", p->adaptive != 0);
     ok = ok && add_number(o, "junction_tol", p->junction_tol);
-    ok = ok && cJSON_AddStringToObject(o, "trace_end", p->critical ? "critical" : "junction");
+    ok = ok && cJSON_AddStringToObject(o, "trace_end", p->critical == 2   ? "auto"
+                                                              : p->critical ? "critical"
+                                                                            : "junction");
     ok = ok && cJSON_AddBoolToObject(o, "postprocess", p->postprocess != 0);
     ok = ok && cJSON_AddNumberToObject(o, "end_smooth", p->end_smooth);
     ok = ok && cJSON_AddBoolToObject(o, "preprocess", p->preprocess != 0);

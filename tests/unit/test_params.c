@@ -274,8 +274,8 @@ static void table_json_describes_the_checks(void)
             CHECK(cJSON_IsFalse(cJSON_GetObjectItem(e, "json")));
         } else if (name && strcmp(name, "trace_end") == 0) {
             seen++;
-            CHECK_STR(cJSON_GetStringValue(cJSON_GetObjectItem(e, "default")), "critical");
-            CHECK_EQ(cJSON_GetArraySize(cJSON_GetObjectItem(e, "enum")), 2);
+            CHECK_STR(cJSON_GetStringValue(cJSON_GetObjectItem(e, "default")), "auto");
+            CHECK_EQ(cJSON_GetArraySize(cJSON_GetObjectItem(e, "enum")), 3);
         }
     }
     CHECK_EQ(seen, 4);
@@ -420,7 +420,7 @@ static void potential_parameters(void)
     CHECK_NEAR(p.step, 0.5, 0);
     CHECK_EQ(p.adaptive, 1);
     CHECK_NEAR(p.junction_tol, 1.0, 0);
-    CHECK_EQ(p.critical, 1);
+    CHECK_EQ(p.critical, 2);
     CHECK_EQ(p.postprocess, 1);
     CHECK_EQ(from_json(s, &p, &f, &r), SM_OK);
     CHECK_EQ(p.method, SM_METHOD_POTENTIAL);
@@ -447,13 +447,15 @@ static void potential_parameters(void)
     CHECK_EQ(from_json("{\"sphere_level\":6}", &p, &f, &r), SM_EINVAL);
     CHECK_STR(r.error, "parameter 'sphere_level' must be an integer in 0..5 (got 6)");
     CHECK_EQ(from_json("{\"trace_end\":\"end\"}", &p, &f, &r), SM_EINVAL);
-    CHECK_STR(r.error, "parameter 'trace_end' must be one of \"junction\", \"critical\" (got "
-                       "\"end\")");
+    CHECK_STR(r.error, "parameter 'trace_end' must be one of \"auto\", \"junction\", \"critical\" "
+                       "(got \"end\")");
     sm_params_default(&p);
     sm_report_init(&r);
     CHECK_EQ(sm_params_set(&p, NULL, "trace_end", "critical", &r), SM_OK);
     CHECK_EQ(p.critical, 1);
-    p.critical = 2;
+    CHECK_EQ(sm_params_set(&p, NULL, "trace_end", "auto", &r), SM_OK);
+    CHECK_EQ(p.critical, 2);
+    p.critical = 3;
     CHECK_EQ(sm_params_validate(&p, &r), SM_EINVAL);
 }
 

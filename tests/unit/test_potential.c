@@ -502,8 +502,64 @@ static void test_end_smooth_fills_more(void)
     sm_mesh_destroy(m);
 }
 
+/* trace_end auto: the critical end where a basin is a star (the box: every vertex, the same
+ * shell as critical), the first junction elsewhere (the bunny: its folded parts gather
+ * vertices from faces that look away from the shared point; critical leaves the repair
+ * 182,449 crossing face pairs, auto 4-5 thousand, and far fewer slivers) */
+static void test_trace_end_auto(void)
+{
+    const char *names[2] = {"box.obj", "bunny.obj"};
+    for (int k = 0; k < 2; k++) {
+        sm_mesh *m = load(names[k]);
+        sm_result *res[2][2] = {{NULL, NULL}, {NULL, NULL}}; /* [auto][repair] */
+        for (int a = 0; a < 2; a++)
+            for (int rep = 0; rep < 2; rep++) {
+                sm_params p;
+                sm_report r;
+                sm_params_default(&p);
+                p.method = SM_METHOD_POTENTIAL;
+                p.critical = a ? 2 : 1;
+                p.fix_overlaps = rep;
+                p.allow_invalid = !rep;
+                p.diag_samples = 64;
+                sm_report_init(&r);
+                REQUIRE(sm_pipeline_run(m, &p, NULL, &res[a][rep], &r) == SM_OK);
+                if (rep) {
+                    CHECK_EQ(res[a][rep]->diag.valid, 1);
+                    CHECK_EQ(res[a][rep]->diag.inverted_tets, 0);
+                    CHECK_EQ(res[a][rep]->diag.boundary_faces_missing, 0);
+                }
+            }
+        printf("  %s: critical vertices %zu of %zu; raw crossings %zu critical, %zu auto; "
+               "below 1 degree %.2f %% / %.2f %%, fill %.3f / %.3f\n", names[k],
+               res[1][1]->diag.method.critical_vertices, m->nv,
+               res[0][0]->diag.crossings_initial, res[1][0]->diag.crossings_initial,
+               100 * res[0][1]->diag.below_1_deg, 100 * res[1][1]->diag.below_1_deg,
+               res[0][1]->diag.fill, res[1][1]->diag.fill);
+        CHECK_EQ(res[0][1]->diag.method.critical_vertices, 0); /* counted by auto only */
+        if (k == 0) {
+            CHECK_EQ(res[1][1]->diag.method.critical_vertices, m->nv);
+            CHECK_EQ(res[1][0]->diag.crossings_initial, 0);
+            CHECK_EQ(res[1][1]->tets->ntet, res[0][1]->tets->ntet);
+            CHECK_EQ(memcmp(res[1][1]->tets->p, res[0][1]->tets->p,
+                            3 * sizeof(double) * res[0][1]->tets->np), 0);
+            CHECK(res[1][1]->diag.fill > 0.999);
+        } else {
+            CHECK(res[1][1]->diag.method.critical_vertices < m->nv / 2);
+            CHECK(5 * res[1][0]->diag.crossings_initial < res[0][0]->diag.crossings_initial);
+            CHECK(4 * res[1][1]->diag.below_1_deg < res[0][1]->diag.below_1_deg);
+            CHECK(res[1][1]->diag.fill > res[0][1]->diag.fill - 0.005);
+        }
+        for (int a = 0; a < 2; a++)
+            for (int rep = 0; rep < 2; rep++)
+                sm_result_destroy(res[a][rep]);
+        sm_mesh_destroy(m);
+    }
+}
+
 TEST_MAIN("potential", T(test_icosphere), T(test_gradient_points_to_centre),
           T(test_box_traces_end_at_centre), T(test_adaptive_fewer_evaluations),
           T(test_escape_caught_on_a_slab), T(test_postprocess_shortens_crossings),
           T(test_open_mesh_accepted), T(test_threads_deterministic), T(test_bad_options),
-          T(test_out_of_memory), T(test_smooth_rough_ends), T(test_end_smooth_fills_more))
+          T(test_out_of_memory), T(test_smooth_rough_ends), T(test_end_smooth_fills_more),
+          T(test_trace_end_auto))
