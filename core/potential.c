@@ -715,6 +715,7 @@ typedef struct junction {
     double pos;          /* along the trace; INFINITY = none */
     double at[3];
     size_t owner;        /* the trace this one ran into (its own detection), or SIZE_MAX */
+    size_t by;           /* the trace whose test found the meeting at pos (ties: the lowest) */
     double own_pos, own_at[3];
 } junction;
 
@@ -760,15 +761,22 @@ static int meet_test(const seg_hash *h, const sm_mesh *m, const trace_buf *tb, s
         for (int ax = 0; ax < 3; ax++)
             at[ax] = c[ax] + best_t * (d[ax] - c[ax]);
     }
-    jn[i].pos = jn[i].own_pos = (double)(b->n - 2) + best_s;
-    memcpy(jn[i].at, at, sizeof at);
+    jn[i].own_pos = (double)(b->n - 2) + best_s;
     memcpy(jn[i].own_at, at, sizeof at);
     jn[i].owner = best_j;
+    /* jn[x].pos is the smallest of the meetings on x, found by x or by others in any order
+     * (threads): kept as a minimum under one lock, ties to the same point either way */
 #pragma omp critical(sm_potential_junction)
     {
         double pos = (double)best_k + best_t;
-        if (pos < jn[best_j].pos) {
+        if (jn[i].own_pos < jn[i].pos || (jn[i].own_pos == jn[i].pos && i < jn[i].by)) {
+            jn[i].pos = jn[i].own_pos;
+            jn[i].by = i;
+            memcpy(jn[i].at, at, sizeof at);
+        }
+        if (pos < jn[best_j].pos || (pos == jn[best_j].pos && i < jn[best_j].by)) {
             jn[best_j].pos = pos;
+            jn[best_j].by = i;
             memcpy(jn[best_j].at, at, sizeof at);
         }
     }
@@ -970,7 +978,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
     }
     sm_mesh_vertex_normals(m, nrm);
     for (size_t i = 0; i < nv; i++)
-        jn[i].pos = jn[i].own_pos = INFINITY, jn[i].owner = SIZE_MAX, root[i] = i;
+        jn[i].pos = jn[i].own_pos = INFINITY, jn[i].owner = jn[i].by = SIZE_MAX, root[i] = i;
     {
         double lo[3], hi[3];
         sm_mesh_bbox(m, lo, hi);
@@ -1060,6 +1068,7 @@ sm_status sm_extrude_potential(const sm_mesh *m, const sm_potential_opts *o,
                     lo = k < lo ? k : lo;
                 jn[lo].owner = SIZE_MAX;
                 jn[lo].pos = jn[lo].own_pos = INFINITY;
+                jn[lo].by = SIZE_MAX;
                 ts_all[lo].active = 1;
             }
         if (tol > 0 && o->critical) {

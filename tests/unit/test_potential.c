@@ -293,24 +293,32 @@ static void test_open_mesh_accepted(void)
     sm_mesh_destroy(m);
 }
 
+/* every trace end mode gives the same extrusion on 1 and 2 threads, twice on 2 (junctions
+ * found in the same round by several traces, or by a trace and the one it runs into, at the
+ * same position: the first junction was the one whose thread came last) */
 static void test_threads_deterministic(void)
 {
     sm_mesh *m = load("pointy.obj");
-    sm_potential_opts o = opts(0.02);
-    sm_extrusion *e1 = NULL, *e2 = NULL;
-    size_t differ = 0;
-    o.junction_tol = 0.02;
-    o.critical = 1;
-    o.threads = 1;
-    REQUIRE(sm_extrude_potential(m, &o, NULL, &e1, NULL, NULL) == SM_OK);
-    o.threads = 2;
-    REQUIRE(sm_extrude_potential(m, &o, NULL, &e2, NULL, NULL) == SM_OK);
-    for (size_t i = 0; i < m->nv; i++)
-        differ += e1->len[i] != e2->len[i] ||
-                  memcmp(e1->dir + 3 * i, e2->dir + 3 * i, 3 * sizeof(double)) != 0;
-    CHECK_EQ(differ, 0);
-    sm_extrusion_destroy(e1);
-    sm_extrusion_destroy(e2);
+    for (int mode = 0; mode < 3; mode++) {
+        sm_potential_opts o = opts(0.02);
+        sm_extrusion *e[3] = {NULL, NULL, NULL};
+        size_t differ = 0;
+        o.junction_tol = 0.02;
+        o.critical = mode;
+        for (int k = 0; k < 3; k++) {
+            o.threads = k ? 2 : 1;
+            REQUIRE(sm_extrude_potential(m, &o, NULL, &e[k], NULL, NULL) == SM_OK);
+        }
+        for (int k = 1; k < 3; k++)
+            for (size_t i = 0; i < m->nv; i++)
+                differ += e[0]->len[i] != e[k]->len[i] ||
+                          memcmp(e[0]->dir + 3 * i, e[k]->dir + 3 * i, 3 * sizeof(double)) != 0;
+        if (differ)
+            printf("  trace end mode %d: %zu vertices differ between runs\n", mode, differ);
+        CHECK_EQ(differ, 0);
+        for (int k = 0; k < 3; k++)
+            sm_extrusion_destroy(e[k]);
+    }
     sm_mesh_destroy(m);
 }
 
