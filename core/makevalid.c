@@ -61,6 +61,12 @@ static double sm__mv_now(void)
 }
 
 /* 1 if the validator found nothing: the shell is valid. */
+static double sm__dist2(const double a[3], const double b[3])
+{
+    return (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+           (a[2] - b[2]) * (a[2] - b[2]);
+}
+
 static int sm__passed(const sm_validate_result *vr)
 {
     return vr->crossing_pairs == 0 && vr->inverted_tets == 0 && vr->flat_tets == 0 &&
@@ -585,8 +591,11 @@ out:
  * cluster (sm__cl_greedy) into one point (in the first pass too, it cost the pair collapses
  * of the small meshes: pointy sdf 0.23 -> 0.75 % below 1 degree; from the second pass on,
  * no mesh and method of 32 lost, potential's bunny 8.6 -> 7.0 %, the sphere's force 8.5 ->
- * 5.2 %). Collapses are applied one after the other (each judged on the shell as the ones before
- * left it). Each pass re-splits the shell with the new welds (label_point) and validates
+ * 5.2 %). Before those passes, a pass of converged groups (sm__cl_stars: inner points much
+ * closer to each other than to the surface, each group into one point if every tet around
+ * it stays positive, as where every trace runs to one centre), validated on its own, whose
+ * failures freeze nothing for the passes after it. Collapses are applied one after the other
+ * (each judged on the shell as the ones before left it). Each pass re-splits the shell with the new welds (label_point) and validates
  * it; on a failure the flagged points are frozen (for every later pass too) and the sweep
  * runs again from the shell as it was (SM__COLLAPSE_TRIES checks, then none is kept); a
  * valid pass is kept if it has no more tets below 1 and 5 degrees than before. Surface
@@ -773,7 +782,114 @@ static void sm__cl_apply(sm__cl *c, const uint32_t *C, int n, int target)
     }
 }
 
+#define SM__STAR_NEAR 0.1 /* star groups: inner points closer than this share of their depth */
+/* and a group must leave at most a quarter of the poor tets around it, its smallest angle no
+ * lower (sm__cl_try alone takes any rise of the smallest angle, and a large group can trade
+ * that for many new poor tets). Measured on 10 meshes x 5 methods: with fewer poor tets as
+ * the rule, pointy's force shell went from 0 to 0.39 % below 1 degree (a group taken where
+ * the pairs did better), with half of them the torus's force shell 0.58 -> 0.23 % but
+ * pointy's sdf shell 0.11 -> 0.25 %; a quarter changes the sphere alone among the force
+ * shells (2.47 -> 0.16 %, 13.1 -> 0.7 % below 5 degrees) */
+#define SM__STAR_RULE(ev) (4 * (ev).nb_after <= (ev).nb_before && (ev).after >= (ev).before)
+
+static uint32_t sm__uf_find(uint32_t *u, uint32_t x)
+{
+    while (u[x] != x) {
+        u[x] = u[u[x]];
+        x = u[x];
+    }
+    return x;
+}
+
+/* Converged groups (sm__cl_greedy, before the pairs): inner points that lie much closer to
+ * each other than to the surface (tet edges shorter than SM__STAR_NEAR of their depth and
+ * the collapse reach) are the top of prisms whose traces converge on one point or curve;
+ * their tets are needles that no pair collapse can mend (any pair inverts a tet there). A
+ * whole group goes to its point nearest the group's centroid if sm__cl_try accepts it: every
+ * tet around it then has one inner point and must be positive (the group's prisms are a star
+ * around that point), as on the sphere, whose traces all run to the centre. */
+static size_t sm__cl_stars(sm__cl *c, size_t nv, double tol, const double *depth,
+                           const unsigned char *frozen)
+{
+    const sm_tetmesh *tm = c->tm;
+    const size_t np = tm->np;
+    uint32_t *u = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
+    uint32_t *ord = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
+    size_t nmerge = 0;
+    if (!u || !ord) {
+        sm_free(u);
+        sm_free(ord);
+        return 0; /* an optimisation only: nothing merged */
+    }
+    for (size_t i = 0; i < np; i++)
+        u[i] = (uint32_t)i;
+    for (size_t t = 0; t < tm->ntet; t++) {
+        const uint32_t *tv = tm->tet + 4 * t;
+        for (int a = 0; a < 4; a++)
+            for (int b = a + 1; b < 4; b++) {
+                uint32_t pa = tv[a], pb = tv[b];
+                double d;
+                if (pa < nv || pb < nv || pa == pb || frozen[pa] || frozen[pb])
+                    continue;
+                d = sqrt(sm__dist2(tm->p + 3 * (size_t)pa, tm->p + 3 * (size_t)pb));
+                if (d <= tol && d <= SM__STAR_NEAR * fmin(depth[pa], depth[pb])) {
+                    uint32_t ra = sm__uf_find(u, pa), rb = sm__uf_find(u, pb);
+                    if (ra != rb)
+                        u[ra < rb ? rb : ra] = ra < rb ? ra : rb;
+                }
+            }
+    }
+    /* the groups, each as a run of ord (counting sort by group) */
+    {
+        size_t *cnt = sm_calloc_array(np + 1, sizeof(size_t));
+        if (!cnt) {
+            sm_free(u);
+            sm_free(ord);
+            return 0;
+        }
+        for (size_t i = 0; i < np; i++) {
+            u[i] = sm__uf_find(u, (uint32_t)i); /* every entry its root from here on */
+            cnt[u[i] + 1]++;
+        }
+        for (size_t i = 0; i < np; i++)
+            cnt[i + 1] += cnt[i];
+        for (size_t i = 0; i < np; i++)
+            ord[cnt[u[i]]++] = (uint32_t)i;
+        for (size_t i = 0; i < np;) {
+            size_t n = 1, target = 0;
+            double cen[3] = {0, 0, 0}, best = INFINITY;
+            sm__cl_eval ev;
+            while (i + n < np && u[ord[i + n]] == u[ord[i]])
+                n++;
+            if (n >= 3 && ord[i] >= nv) {
+                for (size_t k = 0; k < n; k++)
+                    for (int a = 0; a < 3; a++)
+                        cen[a] += tm->p[3 * (size_t)ord[i + k] + (size_t)a] / (double)n;
+                for (size_t k = 0; k < n; k++) {
+                    double d2 = sm__dist2(tm->p + 3 * (size_t)ord[i + k], cen);
+                    if (d2 < best)
+                        best = d2, target = k;
+                }
+                if (n <= INT32_MAX && sm__cl_try(c, ord + i, (int)n, (int)target, &ev) &&
+                    SM__STAR_RULE(ev)) {
+                    sm__cl_apply(c, ord + i, (int)n, (int)target);
+                    nmerge += n - 1;
+                }
+            }
+            i += n;
+        }
+        sm_free(cnt);
+    }
+    sm_free(u);
+    sm_free(ord);
+    return nmerge;
+}
+
 #define SM__CL_MAX 16 /* points of one cluster collapse */
+/* the sweeps of sm__collapse's passes: converged groups first (2, checked on their own: a
+ * failing group must not take the pairs' collapses with it), then pairs (0), then pairs
+ * and their clusters (1) */
+#define SM__CL_MODE(pass) ((pass) == 0 ? 2 : (pass) > 1)
 
 /* One greedy sweep over the shell's poor tets (sm__collapse): collapses applied one after
  * the other; points with frozen[p] set never move nor take another. For an edge of a poor
@@ -783,7 +899,7 @@ static void sm__cl_apply(sm__cl *c, const uint32_t *C, int n, int target)
  * point: any pair collapse there inverts a tet, all of them at once do not). Resets c
  * first. Returns the number of points merged away. */
 static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *depth,
-                            const unsigned char *frozen, int clusters)
+                            const unsigned char *frozen, int mode /* SM__CL_MODE */)
 {
     const sm_tetmesh *tm = c->tm;
     size_t nmerge = 0;
@@ -793,6 +909,8 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
     memset(c->dead, 0, tm->ntet);
     memset(c->tmark, 0, tm->ntet * sizeof(uint32_t));
     memcpy(c->q, c->q0, tm->ntet * sizeof(double)); /* the shell as it was */
+    if (mode == 2)
+        return sm__cl_stars(c, nv, tol, depth, frozen);
     for (size_t t0 = 0; t0 < tm->ntet; t0++) {
         int again = 1;
         while (again && !c->dead[t0] && c->q[t0] < SM__COLLAPSE_BELOW) {
@@ -823,7 +941,7 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
                         again = 1; /* t0 may be gone, or still poor: look again */
                         continue;
                     }
-                    if (!clusters)
+                    if (mode != 1)
                         continue;
                     /* the cluster around the edge */
                     for (int k = 0; k < 3; k++)
@@ -915,7 +1033,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         sm_free(frozen_lab);
         return lp0 && frozen_lab ? SM_OK : SM_ENOMEM;
     }
-    for (int pass = 0; pass < SM__COLLAPSE_PASSES; pass++) {
+    for (int pass = 0; pass < 1 + SM__COLLAPSE_PASSES; pass++) {
         sm_tetmesh *tm = *tmp;
         const size_t np = tm->np;
         size_t *ptoff = NULL;
@@ -957,7 +1075,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
             for (size_t l = nv; l < nl; l++)
                 if (lp[l] != UINT32_MAX && frozen_lab[l])
                     near[lp[l]] = 1;
-            nmerge = sm__cl_greedy(&c, nv, tol, depth, near, pass > 0);
+            nmerge = sm__cl_greedy(&c, nv, tol, depth, near, SM__CL_MODE(pass));
         }
         if (st == SM_OK && nmerge) {
             /* apply in label space, re-split, validate; revert the collapses at failures */
@@ -1032,7 +1150,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                     uint32_t p0 = lp0[l];
                     if (p0 != UINT32_MAX && (bad[l] || (lp[l] != UINT32_MAX && S->lab_of[lp[l]] != UINT32_MAX &&
                                                         bad[S->lab_of[lp[l]]])))
-                        near[p0] = 1, frozen_lab[l] = 1;
+                        near[p0] = 1, frozen_lab[l] = pass > 0 || frozen_lab[l];
                 }
                 if (tries >= SM__COLLAPSE_TRIES - 1) {
                     size_t before = nmerge;
@@ -1044,7 +1162,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                     last++;
                     continue;
                 }
-                nmerge = sm__cl_greedy(&c, nv, tol, depth, near, pass > 0);
+                nmerge = sm__cl_greedy(&c, nv, tol, depth, near, SM__CL_MODE(pass));
             }
             if (st == SM_OK && !nmerge) {
                 /* nothing kept: the view and lp back to the shell as it was */
@@ -1063,8 +1181,8 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         sm_free(near);
         sm_free(pmark);
         sm_free(tmark);
-        if (st != SM_OK || !nmerge)
-            break;
+        if (st != SM_OK || (!nmerge && pass > 0))
+            break; /* (the group pass may find nothing: the pairs come next) */
     }
     sm_free(lp0);
     sm_free(frozen_lab);

@@ -748,10 +748,41 @@ static void test_relocate_force_one_layer(void)
     sm_mesh_destroy(s);
 }
 
+/* the sphere: every force trace runs to the centre, the inner points end on a small ball
+ * around it, each prism under a tiny top; the pairs cannot mend that (any pair inverts a tet
+ * there), the converged group does: its points go to one, every prism a tet toward the
+ * centre (before: 2.5 % of the tets below 1 degree, 13 % below 5) */
+static void test_collapse_converged_group(void)
+{
+    sm_mesh *s = load("sphere.obj");
+    sm_params p;
+    sm_report r;
+    sm_result *res = NULL;
+    sm_params_default(&p);
+    p.diag_samples = 48;
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    REQUIRE(res && res->tets);
+    CHECK_EQ(res->diag.valid, 1);
+    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    fprintf(stderr, "  sphere force: %zu tets (%zu triangles), %zu points collapsed; %.2f %% below 1 "
+            "degree, %.2f %% below 5, fill %.2f %%\n", res->tets->ntet, s->nt,
+            res->diag.collapsed, 100 * res->diag.below_1_deg, 100 * res->diag.below_5_deg,
+            100 * res->diag.fill);
+    CHECK(res->diag.collapsed > 0);
+    CHECK(res->tets->ntet < s->nt + s->nt / 10); /* nearly one tet per prism */
+    CHECK(res->diag.below_1_deg < 0.002);
+    CHECK(res->diag.below_5_deg < 0.01);
+    CHECK(res->diag.fill > 0.995);
+    sm_result_destroy(res);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"collapse_close_points", test_collapse_close_points},
           {"collapse_undo_at_failures", test_collapse_undo_at_failures},
           {"relocate_force_one_layer", test_relocate_force_one_layer},
+          {"collapse_converged_group", test_collapse_converged_group},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
           {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
