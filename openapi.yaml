@@ -1196,6 +1196,13 @@ components:
               description: |
                 Points of that collapse whose weld was undone because the shell with
                 it failed validation (the other welds of the pass were kept).
+            flattened_vertices:
+              type: integer
+              description: |
+                Vertices the repair left with a length below a tenth of their shortest edge
+                (its thin fallback), set to length 0 after it: their prisms become pyramids
+                and tets on the surface vertex instead of needles (validated; every triangle
+                keeps a vertex with a length).
             shrink_rounds:
               type: integer
               description: Checks of the repair that failed and shortened extrusions.

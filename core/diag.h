@@ -112,6 +112,7 @@ typedef struct sm_diag {
     size_t collapsed; /* close inner points welded after the repair (slivers removed) */
     size_t collapses_undone; /* welds of the collapse undone where a check failed */
     int shrink_rounds, grow_steps; /* see sm_makevalid_stats */
+    size_t flattened; /* thin ends set to length 0 after the repair */
     double sec_repair, sec_relocate, sec_diagonals, sec_collapse;
     double raw_tet_volume;      /* before the overlap repair */
     size_t noverlap_sites;      /* <= SM_DIAG_MAX_OVERLAPS, found in the raw shell */

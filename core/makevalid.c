@@ -10,6 +10,9 @@
  *           A valid step whose tried vertices made new tets below grow_min_deg degrees
  *           reverts those vertices the same way (SM__MV_QTAIL times per step, then the
  *           slivers stay).
+ *   then: thin ends (below a tenth of an edge) set to length 0 (sm__flatten_thin), end points
+ *           of poor tets moved (sm__relocate, when asked), free side diagonals, the sliver
+ *           collapse (converged groups, pairs, clusters); each validated, kept only if valid.
  * Every round after the first re-checks only what changed (sm_validator, on a view of the
  * shell whose points are labels and whose tets are prism slots, stable from round to round),
  * so a round costs about what its moved vertices touch, plus one rebuild of the shell.
@@ -323,6 +326,110 @@ static sm_status sm__slots_build(const sm_mesh *m, const sm_extrusion *e,
 
 /* The tets around each point of tm: ptoff (np + 1 offsets) and ptet (tet indices), CSR;
  * caller frees both. */
+/* Thin ends onto the surface (after the repair, on its valid shell): a vertex left with a
+ * length below SM__FLAT_THIN of its shortest edge (the repair's thin fallback, at saddles
+ * whose inward cone is nearly empty) makes needles and flat tets with its own surface point;
+ * at length 0 its prisms are pyramids and tets on the surface vertex instead. Every triangle
+ * keeps a vertex with a length (its longest, where all three would be 0), so it keeps a tet.
+ * The shell is rebuilt and validated; the vertices next to failing elements get their length
+ * back and it is checked again (3 times, then none is kept). *tmp and lp/best_lp: the valid
+ * shell and its label map, replaced when the flattened one validates. */
+#define SM__FLAT_THIN 0.1
+static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
+                                  const size_t *voff, const uint32_t *vadj, sm_tetmesh **tmp,
+                                  uint32_t *lp, uint32_t *best_lp, sm__slots *S,
+                                  sm_validator *val, unsigned char *bad, unsigned char *cand,
+                                  size_t *flattened)
+{
+    const size_t nv = m->nv, nl = ((size_t)o->layers + 1) * nv;
+    double *old = sm_malloc_array(nv ? nv : 1, sizeof(double));
+    size_t nc = 0;
+    sm_status st = SM_OK;
+    *flattened = 0;
+    if (!old)
+        return SM_ENOMEM;
+    memcpy(old, e->len, nv * sizeof(double));
+    for (size_t v = 0; v < nv; v++) {
+        double emin = INFINITY;
+        for (size_t j = voff[v]; j < voff[v + 1]; j++)
+            emin = fmin(emin, sqrt(sm__dist2(m->v + 3 * v, m->v + 3 * (size_t)vadj[j])));
+        cand[v] = e->len[v] > 0 && e->len[v] < SM__FLAT_THIN * emin;
+    }
+    for (size_t t = 0; t < m->nt; t++) {
+        const uint32_t *tv = m->t + 3 * t;
+        int keep = -1;
+        for (int k = 0; k < 3; k++)
+            if (!cand[tv[k]] && e->len[tv[k]] > 0)
+                keep = 3; /* a vertex that keeps its length */
+        if (keep == 3)
+            continue;
+        for (int k = 0; k < 3; k++)
+            if (cand[tv[k]] && (keep < 0 || e->len[tv[k]] > e->len[tv[keep]]))
+                keep = k;
+        if (keep >= 0)
+            cand[tv[keep]] = 0;
+    }
+    for (size_t v = 0; v < nv; v++)
+        if (cand[v]) {
+            e->len[v] = 0;
+            nc++;
+        }
+    for (int tries = 0; tries < 3 && nc; tries++) {
+        sm_tetmesh *t2 = NULL;
+        sm_validate_result vr;
+        size_t back = 0;
+        st = sm_shell_build(m, e, o, &t2, lp, NULL, NULL);
+        if (st == SM_OK)
+            st = sm__slots_build(m, e, o, t2, lp, S);
+        if (st == SM_OK) {
+            memset(bad, 0, nl);
+            st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+        }
+        if (st != SM_OK) {
+            sm_tetmesh_destroy(t2);
+            break;
+        }
+        if (sm__passed(&vr)) {
+            sm_tetmesh_destroy(*tmp);
+            *tmp = t2;
+            memcpy(best_lp, lp, nl * sizeof(uint32_t));
+            *flattened = nc;
+            break;
+        }
+        /* a flattened vertex with a flagged point among its own or its neighbours' gets its
+         * length back */
+        for (size_t v = 0; v < nv; v++) {
+            int hit = 0;
+            if (!cand[v])
+                continue;
+            for (size_t l = 0; l < nl / nv && !hit; l++) {
+                uint32_t pt = lp[l * nv + v];
+                hit = pt != UINT32_MAX && S->lab_of[pt] != UINT32_MAX && bad[S->lab_of[pt]];
+                for (size_t j = voff[v]; j < voff[v + 1] && !hit; j++) {
+                    uint32_t q = lp[l * nv + vadj[j]];
+                    hit = q != UINT32_MAX && S->lab_of[q] != UINT32_MAX && bad[S->lab_of[q]];
+                }
+            }
+            if (hit || tries == 1) {
+                cand[v] = 0;
+                e->len[v] = old[v];
+                back++;
+                nc--;
+            }
+        }
+        sm_tetmesh_destroy(t2);
+        if (!back)
+            break;
+    }
+    if (!*flattened) {
+        /* nothing kept: the lengths and the label map of the valid shell */
+        memcpy(e->len, old, nv * sizeof(double));
+        memcpy(lp, best_lp, nl * sizeof(uint32_t));
+    }
+    sm_free(old);
+    return st;
+}
+
 static sm_status sm__point_tets(const sm_tetmesh *tm, size_t **ptoff_out, uint32_t **ptet_out)
 {
     size_t *ptoff = sm_calloc_array(tm->np + 1, sizeof(size_t));
@@ -1663,6 +1770,12 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         vst->final_crossings = 0;
         vst->final_inverted = 0;
         vst->valid = 1;
+    }
+    if (repair && vst->valid && m->nt) {
+        st = sm__flatten_thin(m, e, o, voff, vadj, &tm, label_point, best_lp, &S, val, bad,
+                              scratch, &vst->flattened);
+        if (st != SM_OK)
+            goto done;
     }
     vst->shrink_rounds = shrink_rounds;
     vst->grow_steps = grow_steps;

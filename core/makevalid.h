@@ -32,7 +32,8 @@ typedef struct sm_makevalid_stats {
     size_t converge_welds;          /* inner points welded in all (kept shell, converging) */
     size_t diagonal_flips;          /* side diagonals changed for quality (kept) */
     size_t diagonal_flips_rejected; /* flips found but dropped: the re-split shell failed */
-    int shrink_rounds, grow_steps;  /* of the repair: failed checks that shortened, growth steps */
+    int shrink_rounds, grow_steps;
+    size_t flattened;               /* thin ends set to length 0 after the repair (sm__flatten_thin) */  /* of the repair: failed checks that shortened, growth steps */
     /* wall-clock seconds of the phases: repair (build, check, shorten, grow), relocation of
      * poor end points, free side diagonals, sliver collapse (with its diagonal rounds) */
     double sec_repair, sec_relocate, sec_diagonals, sec_collapse;

@@ -382,6 +382,7 @@ static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts
             m2.collapsed += mv->collapsed;
             m2.collapses_undone += mv->collapses_undone;
             m2.shrink_rounds += mv->shrink_rounds;
+            m2.flattened += mv->flattened;
             m2.grow_steps += mv->grow_steps;
             m2.sec_repair += mv->sec_repair;
             m2.sec_relocate += mv->sec_relocate;
@@ -732,6 +733,7 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     res->diag.collapsed = mv.collapsed;
     res->diag.collapses_undone = mv.collapses_undone;
     res->diag.shrink_rounds = mv.shrink_rounds;
+    res->diag.flattened = mv.flattened;
     res->diag.grow_steps = mv.grow_steps;
     res->diag.sec_repair = mv.sec_repair;
     res->diag.sec_relocate = mv.sec_relocate;

@@ -207,6 +207,7 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "relocated_vertices", (double)d->relocated);
     ok = ok && add_num(sub, "collapsed_points", (double)d->collapsed);
     ok = ok && add_num(sub, "collapses_undone", (double)d->collapses_undone);
+    ok = ok && add_num(sub, "flattened_vertices", (double)d->flattened);
     ok = ok && add_num(sub, "diagonal_flips_rejected", (double)d->diagonal_flips_rejected);
     ok = ok && add_num(sub, "shrink_rounds", d->shrink_rounds);
     ok = ok && add_num(sub, "growth_steps", d->grow_steps);

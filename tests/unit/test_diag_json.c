@@ -46,6 +46,7 @@ static void fill(sm_result *res)
     d->repair_rounds = 2;
     d->crossings_initial = 10;
     d->shrink_rounds = 9;
+    d->flattened = 5;
     d->grow_steps = 4;
     d->sec_collapse = 0.25;
     d->crossings_final = 0;
@@ -119,6 +120,7 @@ static void every_key_with_values(void)
     sub = cJSON_GetObjectItemCaseSensitive(o, "validation");
     CHECK_EQ(num(sub, "crossings_initial"), 10);
     CHECK_EQ(num(sub, "shrink_rounds"), 9);
+    CHECK_EQ(num(sub, "flattened_vertices"), 5);
     CHECK_EQ(num(sub, "growth_steps"), 4);
     CHECK_NEAR(num(cJSON_GetObjectItemCaseSensitive(sub, "seconds"), "collapse"), 0.25, 0);
     CHECK_NEAR(num(cJSON_GetObjectItemCaseSensitive(sub, "seconds"), "repair"), 0, 0);

@@ -778,11 +778,39 @@ static void test_collapse_converged_group(void)
     sm_mesh_destroy(s);
 }
 
+/* spot: the repair leaves a few vertices at its thin fallback (a hundredth of an edge over
+ * the surface, around the saddles of the nostrils), whose own inner point makes needles with
+ * their surface point; set to length 0 they make pyramids (before: 0.33 % of the tets below 1
+ * degree) */
+static void test_flatten_thin_ends(void)
+{
+    sm_mesh *s = load("spot.obj");
+    sm_params p;
+    sm_report r;
+    sm_result *res = NULL;
+    sm_params_default(&p);
+    p.diag_samples = 48;
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    REQUIRE(res && res->tets);
+    CHECK_EQ(res->diag.valid, 1);
+    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    fprintf(stderr, "  spot force: %zu vertices flattened; %.2f %% below 1 degree, %.2f %% below 5, "
+            "fill %.2f %%\n", res->diag.flattened, 100 * res->diag.below_1_deg,
+            100 * res->diag.below_5_deg, 100 * res->diag.fill);
+    CHECK(res->diag.flattened > 0);
+    CHECK(res->diag.below_1_deg <= 0.0021);
+    CHECK(res->diag.fill > 0.97);
+    sm_result_destroy(res);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"collapse_close_points", test_collapse_close_points},
           {"collapse_undo_at_failures", test_collapse_undo_at_failures},
           {"relocate_force_one_layer", test_relocate_force_one_layer},
           {"collapse_converged_group", test_collapse_converged_group},
+          {"flatten_thin_ends", test_flatten_thin_ends},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
           {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
