@@ -742,7 +742,74 @@ typedef struct sm__cl {
     double *q;             /* smallest dihedral angle of each live tet, as it is now */
     const double *q0;      /* ... of each tet of the shell as it was */
     uint32_t *pmark, *tmark, pstamp, tstamp; /* scratch: members and tets of a candidate */
+    /* rejected pair collapses (sm__cl_greedy): a try depends only on the tets around its two
+     * points, and every point of a tet that a collapse changes gets a new version, so a pair
+     * refused at the versions its points still have is refused again without a try. Every
+     * sweep starts from the shell as it was (versions 0), so a refusal at versions 0 holds for
+     * every sweep of the pass, and one at later stamps only where those same changes were
+     * made. */
+    uint32_t *ver, vclock; /* a point's version: 0 = as in the shell, else the stamp of the
+                              last change around it (stamps never repeat within a pass) */
+    uint64_t *mkey, *mval; /* open addressing, mcap a power of 2; key 0 = empty */
+    size_t mcap, mn;
 } sm__cl;
+
+static uint64_t sm__cl_mkey(uint32_t from, uint32_t to)
+{
+    return (((uint64_t)from << 32) | to) + 1; /* never 0: from, to < UINT32_MAX */
+}
+
+static size_t sm__cl_mslot(const sm__cl *c, uint64_t k)
+{
+    uint64_t h = k * 0x9e3779b97f4a7c15ULL;
+    size_t i = (size_t)(h >> 20) & (c->mcap - 1);
+    while (c->mkey[i] && c->mkey[i] != k)
+        i = (i + 1) & (c->mcap - 1);
+    return i;
+}
+
+/* 1 if moving `from` onto `to` was refused at the points' present versions */
+static int sm__cl_refused(const sm__cl *c, uint32_t from, uint32_t to)
+{
+    uint64_t k = sm__cl_mkey(from, to);
+    size_t i;
+    if (!c->mcap || c->vclock > UINT32_MAX - 64)
+        return 0; /* (no room, or the stamps could wrap: try again) */
+    i = sm__cl_mslot(c, k);
+    return c->mkey[i] == k && c->mval[i] == (((uint64_t)c->ver[from] << 32) | c->ver[to]);
+}
+
+/* records a refusal (best effort: with no room the next try is simply made again) */
+static void sm__cl_refuse(sm__cl *c, uint32_t from, uint32_t to)
+{
+    uint64_t k = sm__cl_mkey(from, to);
+    size_t i;
+    if (2 * (c->mn + 1) > c->mcap) {
+        size_t ncap = c->mcap ? 2 * c->mcap : 4096, oc = c->mcap;
+        uint64_t *nk = sm_calloc_array(ncap, sizeof(uint64_t));
+        uint64_t *nvl = sm_malloc_array(ncap, sizeof(uint64_t));
+        uint64_t *ok = c->mkey, *ov = c->mval;
+        if (!nk || !nvl) {
+            sm_free(nk);
+            sm_free(nvl);
+            return;
+        }
+        c->mkey = nk, c->mval = nvl, c->mcap = ncap;
+        for (size_t j = 0; j < oc; j++)
+            if (ok[j]) {
+                size_t s2 = sm__cl_mslot(c, ok[j]);
+                c->mkey[s2] = ok[j];
+                c->mval[s2] = ov[j];
+            }
+        sm_free(ok);
+        sm_free(ov);
+    }
+    i = sm__cl_mslot(c, k);
+    if (!c->mkey[i])
+        c->mn++;
+    c->mkey[i] = k;
+    c->mval[i] = ((uint64_t)c->ver[from] << 32) | c->ver[to];
+}
 
 static uint32_t sm__cl_find(const sm__cl *c, uint32_t p)
 {
@@ -869,8 +936,11 @@ static void sm__cl_apply(sm__cl *c, const uint32_t *C, int n, int target)
             int hits = 0;
             for (int k = 0; k < 4; k++)
                 hits += c->pmark[sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k])] == c->pstamp;
-            if (hits >= 2)
+            if (hits >= 2) {
                 c->dead[t] = 1;
+                for (int k = 0; k < 4; k++)
+                    c->ver[sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k])] = ++c->vclock;
+            }
         }
     while (c->next[last] != UINT32_MAX)
         last = c->next[last];
@@ -886,6 +956,8 @@ static void sm__cl_apply(sm__cl *c, const uint32_t *C, int n, int target)
         const double *x[4];
         sm__cl_pts(c, t, UINT32_MAX, UINT32_MAX, x);
         c->q[t] = sm_tet_min_dihedral(x[0], x[1], x[2], x[3]);
+        for (int k = 0; k < 4; k++)
+            c->ver[sm__cl_find(c, c->tm->tet[4 * (size_t)t + (size_t)k])] = ++c->vclock;
     }
 }
 
@@ -1011,7 +1083,7 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
     const sm_tetmesh *tm = c->tm;
     size_t nmerge = 0;
     for (size_t i = 0; i < tm->np; i++)
-        c->root[i] = (uint32_t)i, c->next[i] = UINT32_MAX, c->pmark[i] = 0;
+        c->root[i] = (uint32_t)i, c->next[i] = UINT32_MAX, c->pmark[i] = 0, c->ver[i] = 0;
     c->pstamp = c->tstamp = 0;
     memset(c->dead, 0, tm->ntet);
     memset(c->tmark, 0, tm->ntet * sizeof(uint32_t));
@@ -1038,8 +1110,17 @@ static size_t sm__cl_greedy(sm__cl *c, size_t nv, double tol, const double *dept
                     if (!(dl <= tol) || 4.0 * dl * dl > fmin(depth[pa], depth[pb]) * fmin(depth[pa], depth[pb]))
                         continue;
                     C[0] = pa, C[1] = pb;
-                    for (int side = 0; side < 2; side++)
+                    for (int side = 0; side < 2; side++) {
+                        /* side 0: pb goes to pa */
+                        uint32_t from = C[1 - side], to = C[side];
+                        if (sm__cl_refused(c, from, to)) {
+                            ok[side] = 0;
+                            continue;
+                        }
                         ok[side] = sm__cl_try(c, C, 2, side, &ev[side]);
+                        if (!ok[side])
+                            sm__cl_refuse(c, from, to);
+                    }
                     if (ok[0] || ok[1]) {
                         int side = ok[1] && (!ok[0] || ev[1].nb_after < ev[0].nb_after ||
                                              (ev[1].nb_after == ev[0].nb_after && ev[1].after > ev[0].after));
@@ -1154,9 +1235,11 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         unsigned char *near = sm_calloc_array(np ? np : 1, 1);
         uint32_t *pmark = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
         uint32_t *tmark = sm_malloc_array(tm->ntet ? tm->ntet : 1, sizeof(uint32_t));
+        uint32_t *ver = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
         size_t nmerge = 0;
         sm__cl c;
-        if (!root || !next || !dead || !q || !q0 || !depth || !near || !pmark || !tmark)
+        memset(&c, 0, sizeof c);
+        if (!root || !next || !dead || !q || !q0 || !depth || !near || !pmark || !tmark || !ver)
             st = SM_ENOMEM;
         if (st == SM_OK)
             st = sm__point_tets(tm, &ptoff, &ptet);
@@ -1169,6 +1252,7 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         if (st == SM_OK) {
             c.tm = tm, c.ptoff = ptoff, c.ptet = ptet, c.root = root, c.next = next;
             c.dead = dead, c.q = q, c.q0 = q0, c.pmark = pmark, c.tmark = tmark;
+            c.ver = ver, c.mkey = c.mval = NULL, c.mcap = c.mn = 0;
             /* depth of a point: distance to the surface point of (one of) its labels */
             for (size_t i = 0; i < np; i++)
                 depth[i] = 0, root[i] = (uint32_t)i, next[i] = UINT32_MAX;
@@ -1288,6 +1372,9 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
         sm_free(near);
         sm_free(pmark);
         sm_free(tmark);
+        sm_free(ver);
+        sm_free(c.mkey);
+        sm_free(c.mval);
         if (st != SM_OK || (!nmerge && pass > 0))
             break; /* (the group pass may find nothing: the pairs come next) */
     }
