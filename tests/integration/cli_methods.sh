@@ -32,8 +32,9 @@ for spec in box:2.8000 cylinder:2.2555 pointy:3.5484 sphere:4.1527 torus:2.3837 
         # every trace either hit the medial surface or is accounted for
         jq -e '.method_stats | .hit_medial + .medial_vertices > 0' "$j" >/dev/null ||
             { echo "ERROR: $name $method: no method statistics"; fail=1; }
-        jq -e '.extrusion.zero == 0 or .method_stats.ignored > 0' "$j" >/dev/null ||
-            { echo "ERROR: $name $method: zero-length extrusions"; fail=1; }
+        # (zero lengths only where the repair's thin ends went onto the surface)
+        jq -e '.extrusion.zero <= .validation.flattened_vertices or .method_stats.ignored > 0' \
+            "$j" >/dev/null || { echo "ERROR: $name $method: zero-length extrusions"; fail=1; }
         if [ "$method" = junctions ]; then
             jq -e '.method_stats | .junctions > 0 and .snapped <= .medial_vertices' "$j" \
                 >/dev/null || { echo "ERROR: $name: no junctions"; fail=1; }
@@ -41,7 +42,7 @@ for spec in box:2.8000 cylinder:2.2555 pointy:3.5484 sphere:4.1527 torus:2.3837 
     done
 done
 # force (the default method, also checked on every mesh by cli_meshes.sh): its statistics,
-# no zero-length extrusion, and the fill it is the default for (measured at N = 128: box
+# no zero-length extrusion (but thin ends flattened after the repair), and the fill it is the default for (measured at N = 128: box
 # 99.4 %, bunny 96.9 %; floors a point below); then the trace-end variant and no smoothing
 for spec in box:2.8000:0.98 bunny:194.288:0.955; do
     name=${spec%%:*}
@@ -50,7 +51,7 @@ for spec in box:2.8000:0.98 bunny:194.288:0.955; do
     floor=${rest#*:}
     check "$name" --method force
     j="$tmp/$(echo "$name --method force" | tr -c 'a-z0-9\n' '_').json"
-    jq -e --argjson f "$floor" '.method == "force" and .extrusion.zero == 0 and .fill >= $f
+    jq -e --argjson f "$floor" '.method == "force" and .extrusion.zero <= .validation.flattened_vertices and .fill >= $f
            and (.method_stats | .merged > 0 and .junctions > 0 and .junctions <= .merged
                 and .reversed + .stalled <= $ARGS.named.nv)' --argjson nv 1000000 "$j" \
         >/dev/null || { echo "ERROR: $name force"; jq -c '[.fill, .extrusion, .method_stats]' "$j"; fail=1; }

@@ -461,19 +461,21 @@ static sm_result *run_pipeline(const char *name, int layers, double converge)
 }
 
 /* Converging traces (a sphere: every trace runs to the centre) make prisms with tiny tops;
- * the converging welds turn them into tets: no slivers, the shell still valid. */
+ * the converging welds turn them into tets: no slivers, the shell still valid. (At N = 64
+ * the collapse's converged groups do it too: both shells are one tet per prism; before
+ * them, the shell without the welds kept 3 % of its tets below 5 degrees.) */
 static void test_converging_welds(void)
 {
     sm_result *a = run_pipeline("sphere.obj", 1, 0.0), *b = run_pipeline("sphere.obj", 1, 0.2);
     CHECK_EQ(a->diag.valid, 1);
     CHECK_EQ(b->diag.valid, 1);
-    /* the collapse after the repair already removes most (26 -> 0.2 % below 1 degree, 6.9 %
-     * below 5): the converging welds leave none */
-    CHECK(a->diag.below_5_deg > 0.02);
+    CHECK(b->diag.welded_points > a->diag.welded_points); /* the welds did it there */
     CHECK(b->diag.below_1_deg < 0.001);
     CHECK(b->diag.below_5_deg < 0.005);
-    CHECK(b->diag.median_min_dihedral_deg > a->diag.median_min_dihedral_deg);
-    CHECK(b->tets->ntet < a->tets->ntet);
+    CHECK(a->diag.below_5_deg < 0.005);
+    CHECK(b->diag.median_min_dihedral_deg > 50);
+    CHECK(b->tets->ntet <= a->tets->ntet);
+    CHECK(b->tets->ntet <= a->surface->nt + a->surface->nt / 50);
     CHECK(b->diag.fill > 0.98);
     CHECK_EQ(check_invariant(b->surface, b->tets), 0);
     if (!(b->diag.below_1_deg < 0.01))
