@@ -1559,6 +1559,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
 {
     sm_status st = SM_ENOMEM;
     uint32_t *changed = NULL, *dpts = NULL, *found = NULL, *dedges = NULL;
+    unsigned char *moved = NULL; /* points that are new or moved since the last check */
     sm__k3 *dfaces = NULL;
     uint32_t *drec = NULL, *rrec = NULL, *fcount = NULL;
     size_t capfc = 0;
@@ -1597,10 +1598,9 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
      * the tets, both in parallel; the list in tet order) */
     {
         size_t n = oldntet > m->ntet ? oldntet : m->ntet;
-        unsigned char *moved = sm_malloc_array(m->np ? m->np : 1, 1);
         unsigned char *ch = sm_malloc_array(n ? n : 1, 1);
+        moved = sm_malloc_array(m->np ? m->np : 1, 1);
         if (!moved || !ch) {
-            sm_free(moved);
             sm_free(ch);
             goto done;
         }
@@ -1623,7 +1623,6 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
         for (size_t k = 0; k < n; k++)
             nch += ch[k];
         if (nch && sm__grow((void **)&changed, &capch, nch, sizeof(uint32_t), 0)) {
-            sm_free(moved);
             sm_free(ch);
             nch = 0;
             goto done;
@@ -1632,7 +1631,6 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
         for (size_t k = 0; k < n; k++)
             if (ch[k])
                 changed[nch++] = (uint32_t)k;
-        sm_free(moved);
         sm_free(ch);
     }
     /* 2. remove the old versions */
@@ -1758,6 +1756,16 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
             uint32_t r;
             sm__frec *F;
             if (ri) {
+                const sm__frec *F0 = &V->f[*ri];
+                int same = F0->tet == owner;
+                for (int c = 0; c < 3 && same; c++)
+                    same = F0->v[c] == V->tet[4 * (size_t)owner + (size_t)sm__fv[lf][c]];
+                for (int c = 0; c < 3 && same; c++)
+                    same = !moved[F0->v[c]]; /* (the owner's points: below m->np) */
+                if (same)
+                    continue; /* the same face of the same tet, its points where they were:
+                                 the record, its grid cells and its crossings stand (a face
+                                 that moved is tested against it from its own side) */
                 r = *ri;
                 sm__grid_remove(V, r);
             } else {
@@ -2184,6 +2192,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
     st = SM_OK;
 done:
     sm_free(changed);
+    sm_free(moved);
     sm_free(dpts);
     sm_free(found);
     sm_free(dedges);
