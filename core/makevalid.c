@@ -327,16 +327,20 @@ static sm_status sm__slots_build(const sm_mesh *m, const sm_extrusion *e,
 /* The tets around each point of tm: ptoff (np + 1 offsets) and ptet (tet indices), CSR;
  * caller frees both. */
 /* Thin ends onto the surface (after the repair, on its valid shell): a vertex left with a
- * length below SM__FLAT_THIN of its shortest edge (the repair's thin fallback, at saddles
- * whose inward cone is nearly empty) makes needles and flat tets with its own surface point;
+ * length below SM__FLAT_THIN of its shortest edge and below SM__FLAT_CUT of the method's own
+ * length (the repair's thin fallback, at saddles whose inward cone is nearly empty) makes needles and flat tets with its own surface point;
  * at length 0 its prisms are pyramids and tets on the surface vertex instead. Every triangle
  * keeps a vertex with a length (its longest, where all three would be 0), so it keeps a tet.
  * The shell is rebuilt and validated; the vertices next to failing elements get their length
  * back and it is checked again (3 times, then none is kept). *tmp and lp/best_lp: the valid
  * shell and its label map, replaced when the flattened one validates. */
 #define SM__FLAT_THIN 0.1
+#define SM__FLAT_CUT 0.25 /* ... and the repair cut it to this share of the method's length or
+                             less (a thin part's own short lengths stay: a plate a tenth of
+                             an edge thick lost 13 points of fill without this) */
 static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
-                                  const size_t *voff, const uint32_t *vadj, sm_tetmesh **tmp,
+                                  const double *len0, const size_t *voff,
+                                  const uint32_t *vadj, sm_tetmesh **tmp,
                                   uint32_t *lp, uint32_t *best_lp, sm__slots *S,
                                   sm_validator *val, unsigned char *bad, unsigned char *cand,
                                   size_t *flattened)
@@ -353,7 +357,8 @@ static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_sh
         double emin = INFINITY;
         for (size_t j = voff[v]; j < voff[v + 1]; j++)
             emin = fmin(emin, sqrt(sm__dist2(m->v + 3 * v, m->v + 3 * (size_t)vadj[j])));
-        cand[v] = e->len[v] > 0 && e->len[v] < SM__FLAT_THIN * emin;
+        cand[v] = e->len[v] > 0 && e->len[v] < SM__FLAT_THIN * emin &&
+                  e->len[v] < SM__FLAT_CUT * len0[v];
     }
     for (size_t t = 0; t < m->nt; t++) {
         const uint32_t *tv = m->t + 3 * t;
@@ -1859,7 +1864,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         vst->valid = 1;
     }
     if (repair && vst->valid && m->nt) {
-        st = sm__flatten_thin(m, e, o, voff, vadj, &tm, label_point, best_lp, &S, val, bad,
+        st = sm__flatten_thin(m, e, o, len0, voff, vadj, &tm, label_point, best_lp, &S, val, bad,
                               scratch, &vst->flattened);
         if (st != SM_OK)
             goto done;

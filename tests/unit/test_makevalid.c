@@ -807,12 +807,68 @@ static void test_flatten_thin_ends(void)
     sm_mesh_destroy(s);
 }
 
+/* A plate a tenth of an edge thick (a CAD part's thin wall): its own lengths are short
+ * against its edges but not cut by the repair, so the thin ends stay (flattening them, as a
+ * first rule did, took 13 points of fill) */
+static void test_flatten_spares_thin_parts(void)
+{
+    const int n = 10;
+    const size_t nv = 2 * (size_t)(n + 1) * (size_t)(n + 1), nt = 4 * (size_t)n * (size_t)n + 8 * (size_t)n;
+    sm_mesh *s = NULL;
+    sm_params p;
+    sm_report r;
+    sm_result *res = NULL;
+    size_t t = 0;
+#define PID(i, j, k) ((uint32_t)((k) * (n + 1) * (n + 1) + (j) * (n + 1) + (i)))
+    REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
+    for (int k = 0; k < 2; k++)
+        for (int j = 0; j <= n; j++)
+            for (int i = 0; i <= n; i++) {
+                double *v = s->v + 3 * (size_t)PID(i, j, k);
+                v[0] = (double)i / n, v[1] = (double)j / n, v[2] = k ? 0.01 : 0.0;
+            }
+    for (int j = 0; j < n; j++)
+        for (int i = 0; i < n; i++) {
+            uint32_t a = PID(i, j, 0), b = PID(i + 1, j, 0), c = PID(i + 1, j + 1, 0), d = PID(i, j + 1, 0);
+            uint32_t e = PID(i, j, 1), f = PID(i + 1, j, 1), g = PID(i + 1, j + 1, 1), h = PID(i, j + 1, 1);
+            uint32_t tri[4][3] = {{a, c, b}, {a, d, c}, {e, f, g}, {e, g, h}};
+            memcpy(s->t + 3 * t, tri, sizeof tri);
+            t += 4;
+        }
+    for (int i = 0; i < n; i++) {
+        int ends[4][4] = {{i, 0, i + 1, 0}, {n, i, n, i + 1}, {i + 1, n, i, n}, {0, i + 1, 0, i}};
+        for (int q = 0; q < 4; q++) {
+            uint32_t a = PID(ends[q][0], ends[q][1], 0), b = PID(ends[q][2], ends[q][3], 0);
+            uint32_t c = PID(ends[q][2], ends[q][3], 1), d = PID(ends[q][0], ends[q][1], 1);
+            uint32_t tri[2][3] = {{a, b, c}, {a, c, d}};
+            memcpy(s->t + 3 * t, tri, sizeof tri);
+            t += 2;
+        }
+    }
+#undef PID
+    REQUIRE(t == nt);
+    sm_params_default(&p);
+    p.diag_samples = 512; /* 5 samples across the plate */
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    REQUIRE(res && res->tets);
+    CHECK_EQ(res->diag.valid, 1);
+    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    fprintf(stderr, "  plate 1 x 1 x 0.01 (edges 0.1), force: %zu flattened, fill %.3f\n",
+            res->diag.flattened, res->diag.fill);
+    CHECK(res->diag.flattened <= nv / 20);
+    CHECK(res->diag.fill > 0.98);
+    sm_result_destroy(res);
+    sm_mesh_destroy(s);
+}
+
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"collapse_close_points", test_collapse_close_points},
           {"collapse_undo_at_failures", test_collapse_undo_at_failures},
           {"relocate_force_one_layer", test_relocate_force_one_layer},
           {"collapse_converged_group", test_collapse_converged_group},
           {"flatten_thin_ends", test_flatten_thin_ends},
+          {"flatten_spares_thin_parts", test_flatten_spares_thin_parts},
           {"random_torus", test_random_torus}, {"random_pointy", test_random_pointy},
           {"random_bunny", test_random_bunny}, {"near_touching_sheets", test_near_touching_sheets},
           {"needle_cone", test_needle_cone}, {"zero_lengths_lifted", test_zero_lengths_lifted},
