@@ -1199,8 +1199,8 @@ components:
             flattened_vertices:
               type: integer
               description: |
-                Vertices the repair left with a length below a tenth of their shortest edge
-                (its thin fallback), set to length 0 after it: their prisms become pyramids
+                Vertices the repair cut to a length below a tenth of their shortest edge and
+                a quarter of the method's (its thin fallback), set to length 0 after it: their prisms become pyramids
                 and tets on the surface vertex instead of needles (validated; every triangle
                 keeps a vertex with a length).
             shrink_rounds:
