@@ -847,6 +847,31 @@ typedef struct end_ctx {
     const double *key_at; /* its junction site (for counting sites), or NULL */
 } end_ctx;
 
+/* 1 if vertex i reaches q in a straight line: the direction stays in the inward cone of its
+ * triangles, the segment meets no surface on the way and (open input) q lies inside; then
+ * *len and dir are set */
+static int end_reaches(const end_ctx *c, size_t i, const double q[3], double *len,
+                       double dir[3])
+{
+    const double *v = c->m->v + 3 * i;
+    double d[3], l;
+    for (int a = 0; a < 3; a++)
+        d[a] = q[a] - v[a];
+    l = sm_norm3(d);
+    if (!(l > 0))
+        return 0;
+    for (int a = 0; a < 3; a++)
+        d[a] /= l;
+    if (cone_margin(d, c->P->fn, c->vt_off, c->vt, i) > 0.05 &&
+        first_hit(c->P, v, d, c->P->tmin, l) >= l &&
+        (!c->open || sm_mesh_winding_number(c->m, q) >= 0.5)) {
+        *len = l;
+        memcpy(dir, d, 3 * sizeof(double));
+        return 1;
+    }
+    return 0;
+}
+
 /* Sets vertex i's extrusion in e. crit: the end of the trace it merged into (then its own
  * junction), else the first junction along its trace (report 5.2); then the trace's own points
  * from there back: the first whose straight segment from the vertex stays in the inward cone
@@ -855,11 +880,10 @@ typedef struct end_ctx {
  * along the inward normal). */
 static int end_choose(end_ctx *c, size_t i, int crit, sm_extrusion *e)
 {
-    const sm_mesh *m = c->m;
-    const double *v = m->v + 3 * i, *cand[3];
+    const double *cand[3];
     const trace_buf *b = &c->tb[i];
     const junction *jn = c->jn;
-    double d[3], l = 0, best_l = 0, best_d[3];
+    double best_l = 0, best_d[3];
     int found = -1, nc = 0, tried = 0;
     size_t last = b->n ? b->n - 1 : 0;
     c->root_of = SIZE_MAX;
@@ -892,32 +916,12 @@ static int end_choose(end_ctx *c, size_t i, int crit, sm_extrusion *e)
         c->key_at = cand[nc - 1];
     if (b->n && last > b->n - 1)
         last = b->n - 1;
-    for (int k = 0; k < nc && found < 0; k++, tried++) {
-        for (int a = 0; a < 3; a++)
-            d[a] = cand[k][a] - v[a];
-        l = sm_norm3(d);
-        if (l > 0) {
-            for (int a = 0; a < 3; a++)
-                d[a] /= l;
-            if (cone_margin(d, c->P->fn, c->vt_off, c->vt, i) > 0.05 &&
-                first_hit(c->P, v, d, c->P->tmin, l) >= l &&
-                (!c->open || sm_mesh_winding_number(m, cand[k]) >= 0.5))
-                found = tried, best_l = l, memcpy(best_d, d, sizeof d);
-        }
-    }
-    for (size_t k = last; found < 0 && k >= 1 && k < b->n; k--, tried++) {
-        for (int a = 0; a < 3; a++)
-            d[a] = b->p[4 * k + (size_t)a] - v[a];
-        l = sm_norm3(d);
-        if (l > 0) {
-            for (int a = 0; a < 3; a++)
-                d[a] /= l;
-            if (cone_margin(d, c->P->fn, c->vt_off, c->vt, i) > 0.05 &&
-                first_hit(c->P, v, d, c->P->tmin, l) >= l &&
-                (!c->open || sm_mesh_winding_number(m, b->p + 4 * k) >= 0.5))
-                found = tried, best_l = l, memcpy(best_d, d, sizeof d);
-        }
-    }
+    for (int k = 0; k < nc && found < 0; k++, tried++)
+        if (end_reaches(c, i, cand[k], &best_l, best_d))
+            found = tried;
+    for (size_t k = last; found < 0 && k >= 1 && k < b->n; k--, tried++)
+        if (end_reaches(c, i, b->p + 4 * k, &best_l, best_d))
+            found = tried;
     if (found < 0) {
         for (int a = 0; a < 3; a++)
             best_d[a] = -c->nrm[3 * i + (size_t)a];
