@@ -750,6 +750,23 @@ static void test_relocate_force_one_layer(void)
     sm_mesh_destroy(s);
 }
 
+/* The default run on s (diagnostics sampled with `samples` cells), valid and keeping every
+ * input triangle as one boundary face */
+static sm_result *run_default_valid(const sm_mesh *s, int samples)
+{
+    sm_params p;
+    sm_report r;
+    sm_result *res = NULL;
+    sm_params_default(&p);
+    p.diag_samples = samples;
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    REQUIRE(res && res->tets);
+    CHECK_EQ(res->diag.valid, 1);
+    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    return res;
+}
+
 /* the sphere: every force trace runs to the centre, the inner points end on a small ball
  * around it, each prism under a tiny top; the pairs cannot mend that (any pair inverts a tet
  * there), the converged group does: its points go to one, every prism a tet toward the
@@ -757,16 +774,7 @@ static void test_relocate_force_one_layer(void)
 static void test_collapse_converged_group(void)
 {
     sm_mesh *s = load("sphere.obj");
-    sm_params p;
-    sm_report r;
-    sm_result *res = NULL;
-    sm_params_default(&p);
-    p.diag_samples = 48;
-    sm_report_init(&r);
-    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
-    REQUIRE(res && res->tets);
-    CHECK_EQ(res->diag.valid, 1);
-    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    sm_result *res = run_default_valid(s, 48);
     fprintf(stderr, "  sphere force: %zu tets (%zu triangles), %zu points collapsed; %.2f %% below 1 "
             "degree, %.2f %% below 5, fill %.2f %%\n", res->tets->ntet, s->nt,
             res->diag.collapsed, 100 * res->diag.below_1_deg, 100 * res->diag.below_5_deg,
@@ -787,16 +795,7 @@ static void test_collapse_converged_group(void)
 static void test_flatten_thin_ends(void)
 {
     sm_mesh *s = load("spot.obj");
-    sm_params p;
-    sm_report r;
-    sm_result *res = NULL;
-    sm_params_default(&p);
-    p.diag_samples = 48;
-    sm_report_init(&r);
-    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
-    REQUIRE(res && res->tets);
-    CHECK_EQ(res->diag.valid, 1);
-    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    sm_result *res = run_default_valid(s, 48);
     fprintf(stderr, "  spot force: %zu vertices flattened; %.2f %% below 1 degree, %.2f %% below 5, "
             "fill %.2f %%\n", res->diag.flattened, 100 * res->diag.below_1_deg,
             100 * res->diag.below_5_deg, 100 * res->diag.fill);
@@ -815,9 +814,7 @@ static void test_flatten_spares_thin_parts(void)
     const int n = 10;
     const size_t nv = 2 * (size_t)(n + 1) * (size_t)(n + 1), nt = 4 * (size_t)n * (size_t)n + 8 * (size_t)n;
     sm_mesh *s = NULL;
-    sm_params p;
-    sm_report r;
-    sm_result *res = NULL;
+    sm_result *res;
     size_t t = 0;
 #define PID(i, j, k) ((uint32_t)((k) * (n + 1) * (n + 1) + (j) * (n + 1) + (i)))
     REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
@@ -847,13 +844,7 @@ static void test_flatten_spares_thin_parts(void)
     }
 #undef PID
     REQUIRE(t == nt);
-    sm_params_default(&p);
-    p.diag_samples = 512; /* 5 samples across the plate */
-    sm_report_init(&r);
-    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
-    REQUIRE(res && res->tets);
-    CHECK_EQ(res->diag.valid, 1);
-    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    res = run_default_valid(s, 512); /* 5 samples across the plate */
     fprintf(stderr, "  plate 1 x 1 x 0.01 (edges 0.1), force: %zu flattened, fill %.3f\n",
             res->diag.flattened, res->diag.fill);
     CHECK(res->diag.flattened <= nv / 20);
