@@ -2,6 +2,7 @@
  * a sample is inside the surface by crossing parity along its x-row (exact edge tie-break,
  * so shared edges count once), and covered by a tet by a barycentric test. */
 #include "diag.h"
+#include "uf.h"
 #include "alloc.h"
 #include "predicates.h"
 #include "vec3.h"
@@ -494,15 +495,6 @@ static sm_status sm__missing_faces(const sm_mesh *s, const sm_tetmesh *m, size_t
     return SM_OK;
 }
 
-static uint32_t sm__uf_find(uint32_t *p, uint32_t x)
-{
-    while (p[x] != x) {
-        p[x] = p[p[x]];
-        x = p[x];
-    }
-    return x;
-}
-
 /* Connected (6-neighbour) regions of interior samples that no tet covers: count, and the
  * largest SM_DIAG_MAX_VOIDS with volume, centroid and bounding box. */
 static sm_status sm__void_regions(const sm__grid3 *g, const unsigned char *inside,
@@ -531,15 +523,15 @@ static sm_status sm__void_regions(const sm__grid3 *g, const unsigned char *insid
                 if (!SM__VOID(i))
                     continue;
                 if (x > 0 && SM__VOID(i - 1)) {
-                    uint32_t a = sm__uf_find(parent, (uint32_t)i), b = sm__uf_find(parent, (uint32_t)(i - 1));
+                    uint32_t a = sm_uf_find(parent, (uint32_t)i), b = sm_uf_find(parent, (uint32_t)(i - 1));
                     if (a != b) parent[a] = b;
                 }
                 if (y > 0 && SM__VOID(i - nx)) {
-                    uint32_t a = sm__uf_find(parent, (uint32_t)i), b = sm__uf_find(parent, (uint32_t)(i - nx));
+                    uint32_t a = sm_uf_find(parent, (uint32_t)i), b = sm_uf_find(parent, (uint32_t)(i - nx));
                     if (a != b) parent[a] = b;
                 }
                 if (z > 0 && SM__VOID(i - nx * ny)) {
-                    uint32_t a = sm__uf_find(parent, (uint32_t)i), b = sm__uf_find(parent, (uint32_t)(i - nx * ny));
+                    uint32_t a = sm_uf_find(parent, (uint32_t)i), b = sm_uf_find(parent, (uint32_t)(i - nx * ny));
                     if (a != b) parent[a] = b;
                 }
             }
@@ -549,7 +541,7 @@ static sm_status sm__void_regions(const sm__grid3 *g, const unsigned char *insid
         goto out;
     }
     for (size_t i = 0; i < ns; i++)
-        if (SM__VOID(i) && sm__uf_find(parent, (uint32_t)i) == i)
+        if (SM__VOID(i) && sm_uf_find(parent, (uint32_t)i) == i)
             slot[i] = (uint32_t)nreg++;
     d->void_regions = nreg;
     if (nreg == 0)
@@ -564,7 +556,7 @@ static sm_status sm__void_regions(const sm__grid3 *g, const unsigned char *insid
         double *a;
         if (!SM__VOID(i))
             continue;
-        a = acc[slot[sm__uf_find(parent, (uint32_t)i)]];
+        a = acc[slot[sm_uf_find(parent, (uint32_t)i)]];
         p[0] = g->lo[0] + ((double)(i % nx) + 0.5) * g->h;
         p[1] = g->lo[1] + ((double)((i / nx) % ny) + 0.5) * g->h;
         p[2] = g->lo[2] + ((double)(i / (nx * ny)) + 0.5) * g->h;

@@ -20,6 +20,7 @@
  * to a tiny fraction of the original (a thin offset along directions inside each vertex's
  * inward cone), and a failed growth round can always revert to the last valid shell. */
 #include "makevalid.h"
+#include "uf.h"
 #include "alloc.h"
 #include "cone.h"
 #include "predicates.h"
@@ -64,12 +65,6 @@ static double sm__mv_now(void)
 }
 
 /* 1 if the validator found nothing: the shell is valid. */
-static double sm__dist2(const double a[3], const double b[3])
-{
-    return (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-           (a[2] - b[2]) * (a[2] - b[2]);
-}
-
 static int sm__passed(const sm_validate_result *vr)
 {
     return vr->crossing_pairs == 0 && vr->inverted_tets == 0 && vr->flat_tets == 0 &&
@@ -356,7 +351,7 @@ static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_sh
     for (size_t v = 0; v < nv; v++) {
         double emin = INFINITY;
         for (size_t j = voff[v]; j < voff[v + 1]; j++)
-            emin = fmin(emin, sqrt(sm__dist2(m->v + 3 * v, m->v + 3 * (size_t)vadj[j])));
+            emin = fmin(emin, sqrt(sm_dist2(m->v + 3 * v, m->v + 3 * (size_t)vadj[j])));
         cand[v] = e->len[v] > 0 && e->len[v] < SM__FLAT_THIN * emin &&
                   e->len[v] < SM__FLAT_CUT * len0[v];
     }
@@ -976,15 +971,6 @@ static void sm__cl_apply(sm__cl *c, const uint32_t *C, int n, int target)
  * shells (2.47 -> 0.16 %, 13.1 -> 0.7 % below 5 degrees) */
 #define SM__STAR_RULE(ev) (4 * (ev).nb_after <= (ev).nb_before && (ev).after >= (ev).before)
 
-static uint32_t sm__uf_find(uint32_t *u, uint32_t x)
-{
-    while (u[x] != x) {
-        u[x] = u[u[x]];
-        x = u[x];
-    }
-    return x;
-}
-
 /* Converged groups (sm__cl_greedy, before the pairs): inner points that lie much closer to
  * each other than to the surface (tet edges shorter than SM__STAR_NEAR of their depth and
  * the collapse reach) are the top of prisms whose traces converge on one point or curve;
@@ -1015,9 +1001,9 @@ static size_t sm__cl_stars(sm__cl *c, size_t nv, double tol, const double *depth
                 double d;
                 if (pa < nv || pb < nv || pa == pb || frozen[pa] || frozen[pb])
                     continue;
-                d = sqrt(sm__dist2(tm->p + 3 * (size_t)pa, tm->p + 3 * (size_t)pb));
+                d = sqrt(sm_dist2(tm->p + 3 * (size_t)pa, tm->p + 3 * (size_t)pb));
                 if (d <= tol && d <= SM__STAR_NEAR * fmin(depth[pa], depth[pb])) {
-                    uint32_t ra = sm__uf_find(u, pa), rb = sm__uf_find(u, pb);
+                    uint32_t ra = sm_uf_find(u, pa), rb = sm_uf_find(u, pb);
                     if (ra != rb)
                         u[ra < rb ? rb : ra] = ra < rb ? ra : rb;
                 }
@@ -1032,7 +1018,7 @@ static size_t sm__cl_stars(sm__cl *c, size_t nv, double tol, const double *depth
             return 0;
         }
         for (size_t i = 0; i < np; i++) {
-            u[i] = sm__uf_find(u, (uint32_t)i); /* every entry its root from here on */
+            u[i] = sm_uf_find(u, (uint32_t)i); /* every entry its root from here on */
             cnt[u[i] + 1]++;
         }
         for (size_t i = 0; i < np; i++)
@@ -1050,7 +1036,7 @@ static size_t sm__cl_stars(sm__cl *c, size_t nv, double tol, const double *depth
                     for (int a = 0; a < 3; a++)
                         cen[a] += tm->p[3 * (size_t)ord[i + k] + (size_t)a] / (double)n;
                 for (size_t k = 0; k < n; k++) {
-                    double d2 = sm__dist2(tm->p + 3 * (size_t)ord[i + k], cen);
+                    double d2 = sm_dist2(tm->p + 3 * (size_t)ord[i + k], cen);
                     if (d2 < best)
                         best = d2, target = k;
                 }

@@ -2,6 +2,7 @@
  * along each axis collects all crossings; 3-axis median vote. Open meshes: holes are closed by
  * fan patches P, and w_S = w_{S+P} - w_P (generalized winding number, inside >= 0.5). */
 #include "alloc.h"
+#include "uf.h"
 #include "sdf_internal.h"
 #include <embree3/rtcore.h>
 #include <math.h>
@@ -268,15 +269,6 @@ static int cmp_edge(const void *a, const void *b)
     return (x->key > y->key) - (x->key < y->key);
 }
 
-static uint32_t uf_find(uint32_t *par, uint32_t x)
-{
-    while (par[x] != x) {
-        par[x] = par[par[x]];
-        x = par[x];
-    }
-    return x;
-}
-
 /* Boundary half-edges: per undirected edge the net count of its two directions; a nonzero
  * net leaves |net| half-edges without a twin. *be holds 2 * *nbe vertex ids (tail, head). */
 static sm_status boundary_edges(const sm_mesh *m, uint32_t **be, size_t *nbe)
@@ -362,12 +354,12 @@ static sm_status build_patches(const sm__sdf_ctx *c, const uint32_t *be, size_t 
         comp[i] = UINT32_MAX;
     }
     for (i = 0; i < nbe; i++) {
-        uint32_t ra = uf_find(par, be[2 * i]), rb = uf_find(par, be[2 * i + 1]);
+        uint32_t ra = sm_uf_find(par, be[2 * i]), rb = sm_uf_find(par, be[2 * i + 1]);
         if (ra != rb)
             par[ra] = rb;
     }
     for (i = 0; i < nbe; i++) {
-        uint32_t r = uf_find(par, be[2 * i]);
+        uint32_t r = sm_uf_find(par, be[2 * i]);
         if (comp[r] == UINT32_MAX)
             comp[r] = (uint32_t)ncomp++;
     }
@@ -380,7 +372,7 @@ static sm_status build_patches(const sm__sdf_ctx *c, const uint32_t *be, size_t 
         goto done;
     }
     for (i = 0; i < nbe; i++) {
-        uint32_t k = comp[uf_find(par, be[2 * i])];
+        uint32_t k = comp[sm_uf_find(par, be[2 * i])];
         int a;
         for (a = 0; a < 3; a++)
             apex[3 * k + (size_t)a] += c->v[3 * (size_t)be[2 * i] + (size_t)a];
@@ -395,7 +387,7 @@ static sm_status build_patches(const sm__sdf_ctx *c, const uint32_t *be, size_t 
         }
     }
     for (i = 0; i < nbe; i++) {
-        uint32_t k = comp[uf_find(par, be[2 * i])];
+        uint32_t k = comp[sm_uf_find(par, be[2 * i])];
         const double *p0 = c->v + 3 * (size_t)be[2 * i + 1], *p1 = c->v + 3 * (size_t)be[2 * i];
         const double *p2 = apex + 3 * (size_t)k;
         double *q = s->pv + 9 * i, e1[3], e2[3], nx, ny, nz;

@@ -1,6 +1,7 @@
 /* shellmesh: shell validation: boundary faces by sorting, candidate face pairs by a uniform
  * grid over their bounding boxes, exact crossing tests (predicates.c). */
 #include "validate.h"
+#include "uf.h"
 #include "alloc.h"
 #include "predicates.h"
 #include <math.h>
@@ -1477,15 +1478,6 @@ static void sm__pairs_of(const sm_validator *V, const sm_tetmesh *m, uint32_t d,
     }
 }
 
-static uint32_t sm__find32(uint32_t *parent, uint32_t x)
-{
-    while (parent[x] != x) {
-        parent[x] = parent[parent[x]];
-        x = parent[x];
-    }
-    return x;
-}
-
 /* The point where boundary face r's component's winding number is taken (as in
  * sm__check_winding): the face's centroid, the face itself left out of the sum and counted
  * as the -1/2 it has just outside. A point off the face by some distance would land inside
@@ -1996,7 +1988,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
         for (size_t e = 0; e < V->nel; e++) {
             const sm__vec *l = &V->elist[e];
             for (uint32_t j = 1; j < l->n; j++) {
-                uint32_t x = sm__find32(V->parent, l->a[j]), y = sm__find32(V->parent, l->a[0]);
+                uint32_t x = sm_uf_find(V->parent, l->a[j]), y = sm_uf_find(V->parent, l->a[0]);
                 if (x != y)
                     V->parent[x] = y;
             }
@@ -2007,7 +1999,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
             uint32_t root;
             if (!V->f[r].alive)
                 continue;
-            root = sm__find32(V->parent, (uint32_t)r);
+            root = sm_uf_find(V->parent, (uint32_t)r);
             if (root == r) {
                 if (sm__vec_push(&V->comps, (uint32_t)r))
                     goto done;
@@ -2031,7 +2023,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
                 uint32_t root;
                 if (!V->f[r].alive)
                     continue;
-                root = sm__find32(V->parent, (uint32_t)r);
+                root = sm_uf_find(V->parent, (uint32_t)r);
                 if (sm__less3(V->f[r].s, V->f[seed[root]].s))
                     seed[root] = (uint32_t)r;
             }
@@ -2124,7 +2116,7 @@ sm_status sm_validator_check(sm_validator *V, const sm_tetmesh *m, unsigned char
             /* flag 2 where no local check flagged (see sm__check_winding) */
             if (bad_point)
                 for (size_t r = 0; r < V->nf; r++)
-                    if (V->f[r].alive && sm__find32(V->parent, (uint32_t)r) == root)
+                    if (V->f[r].alive && sm_uf_find(V->parent, (uint32_t)r) == root)
                         for (int k = 0; k < 3; k++)
                             if (V->f[r].v[k] >= m->nsurf && !bad_point[V->f[r].v[k]])
                                 bad_point[V->f[r].v[k]] = 2;

@@ -16,6 +16,12 @@ static inline void sm_sub3(const double a[3], const double b[3], double out[3])
         out[k] = a[k] - b[k];
 }
 
+static inline double sm_dist2(const double a[3], const double b[3])
+{
+    return (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+           (a[2] - b[2]) * (a[2] - b[2]);
+}
+
 static inline void sm_cross3(const double a[3], const double b[3], double out[3])
 {
     out[0] = a[1] * b[2] - a[2] * b[1];
