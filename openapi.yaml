@@ -1203,6 +1203,13 @@ components:
                 a quarter of the method's (its thin fallback), set to length 0 after it: their prisms become pyramids
                 and tets on the surface vertex instead of needles (validated; every triangle
                 keeps a vertex with a length).
+            smoothed_points:
+              type: integer
+              description: |
+                Interior points (on no boundary face: the middle layer points of a shell
+                with several layers) moved inside their stars where their tets were poor;
+                the shell's faces, its fill and its validity stay as they were (every tet
+                of a moved star stays positive; validated).
             shrink_rounds:
               type: integer
               description: Checks of the repair that failed and shortened extrusions.
@@ -1215,12 +1222,14 @@ components:
                 Wall-clock seconds of the shell stage's phases: repair (build, exact
                 checks, shortening and growth), relocate (poor end points moved),
                 diagonals (free side diagonals), collapse (sliver collapse with its
-                diagonal rounds). Summed over both passes of layers auto.
+                diagonal rounds), smooth (interior points moved, several layers only).
+                Summed over both passes of layers auto.
               properties:
                 repair: {type: number}
                 relocate: {type: number}
                 diagonals: {type: number}
                 collapse: {type: number}
+                smooth: {type: number}
             raw_tet_volume: {type: [number, "null"]}
         sampling:
           type: object

@@ -113,7 +113,8 @@ typedef struct sm_diag {
     size_t collapses_undone; /* welds of the collapse undone where a check failed */
     int shrink_rounds, grow_steps; /* see sm_makevalid_stats */
     size_t flattened; /* thin ends set to length 0 after the repair */
-    double sec_repair, sec_relocate, sec_diagonals, sec_collapse;
+    size_t smoothed;  /* interior points moved inside their stars for quality */
+    double sec_repair, sec_relocate, sec_diagonals, sec_collapse, sec_smooth;
     double raw_tet_volume;      /* before the overlap repair */
     size_t noverlap_sites;      /* <= SM_DIAG_MAX_OVERLAPS, found in the raw shell */
     sm_overlap_site overlap_sites[SM_DIAG_MAX_OVERLAPS];

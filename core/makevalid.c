@@ -1376,6 +1376,326 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
     return st;
 }
 
+/* Quality by smoothing interior points (after the collapse, on the final shell): a point on
+ * no boundary face (a middle layer point of a vertex with several layers, or one welded
+ * there) has a closed link; while every tet of its star stays positive (exact) the star
+ * tiles the same region wherever the point is (the link's winding number), so it may move
+ * anywhere inside that kernel without changing the shell's faces, its fill or its validity.
+ * Each interior point of a tet below SM__SMOOTH_BELOW degrees tries the centroid of its link
+ * and half way to it, then a compass search (the three axes both ways, and the normal of the
+ * face opposite it in its worst tet), halving the step when no direction gains. A candidate
+ * is better if every tet stays positive and not flat, the smallest angle of the star does
+ * not fall, no more of its tets fall below 1, 5 and SM__SMOOTH_BELOW degrees, and the sum of
+ * 1 / sqrt(1 - cos) over its tets' smallest angles (about sqrt 2 over the angle: the worst
+ * weigh most) falls: raising the smallest angle alone took the sphere's median (--layers
+ * auto) from 44.9 to 42.0 degrees and pointy's from 30.0 to 29.3, the sum keeps the good tets
+ * around. Up to SM__SMOOTH_PASSES sweeps over the poor tets (Gauss-Seidel; after the first
+ * only points whose star changed); the moved shell is validated once (incremental: the moved
+ * points' tets), every move undone if it fails (not expected). Layer transitions under
+ * --layers auto (an inner point of a vertex with fewer layers next to two of a neighbour's)
+ * left the box and the cylinder 0.19 % of tets below 1 degree; this takes the box to none. */
+#define SM__SMOOTH_BELOW 10.0
+#define SM__SMOOTH_PASSES 3
+#define SM__SMOOTH_STAR 256 /* larger stars are left as they are */
+#define SM__SMOOTH_ITERS 40 /* compass steps per point (12 gave the same shells) */
+#define SM__SMOOTH_H 0.25   /* first step: this share of the mean distance to the link */
+
+typedef struct sm__star {
+    const sm_tetmesh *tm;
+    double c_below, c5, c1; /* cosines of SM__SMOOTH_BELOW, 5 and 1 degrees */
+    uint32_t p, t[SM__SMOOTH_STAR];
+    int n;
+} sm__star;
+
+/* the largest cosine of tet (a, b, c, d)'s dihedral angles (that of its smallest angle, as in
+ * sm_tet_min_dihedral, without the acos); 2 for a degenerate face */
+static double sm__tet_cmax(const double *a, const double *b, const double *c, const double *d)
+{
+    const double *p[4] = {a, b, c, d};
+    static const int fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+    double n[4][3], l[4], cmax = -1.0;
+    for (int f = 0; f < 4; f++) {
+        double u[3], w[3];
+        sm_sub3(p[fv[f][1]], p[fv[f][0]], u);
+        sm_sub3(p[fv[f][2]], p[fv[f][0]], w);
+        sm_cross3(u, w, n[f]);
+        l[f] = sm_norm3(n[f]);
+        if (!(l[f] > 0))
+            return 2.0;
+    }
+    for (int i = 0; i < 4; i++)
+        for (int j = i + 1; j < 4; j++)
+            cmax = fmax(cmax, -sm_dot3(n[i], n[j]) / (l[i] * l[j]));
+    return cmax > 1 ? 1 : cmax;
+}
+
+/* The star with its point at x: the largest cosine of its tets' smallest angles (-2 if a tet
+ * is not positive or is flat, or if a tet's cosine is at or above bound), how many of its
+ * tets are below 1, 5 and SM__SMOOTH_BELOW degrees (packed, each count in 10 bits: a star has
+ * at most SM__SMOOTH_STAR tets), the sum of 1 / sqrt(1 - cos) (about sqrt 2 / angle: the
+ * worst tets weigh most), and *worst = the index of the worst tet (tried first). */
+static double sm__star_eval(const sm__star *s, const double x[3], double bound, int first,
+                            int *nbelow, int *worst, double *pen)
+{
+    double cw = -1.0;
+    *nbelow = 0;
+    *worst = first;
+    *pen = 0;
+    for (int i0 = 0; i0 < s->n; i0++) {
+        int i = i0 == 0 ? first : i0 == first ? 0 : i0;
+        const uint32_t *tv = s->tm->tet + 4 * (size_t)s->t[i];
+        const double *y[4];
+        double cs;
+        for (int k = 0; k < 4; k++)
+            y[k] = tv[k] == s->p ? x : s->tm->p + 3 * (size_t)tv[k];
+        cs = sm__tet_cmax(y[0], y[1], y[2], y[3]);
+        if (cs >= bound || cs >= 1.0)
+            return -2;
+        if (sm_orient3d(y[0], y[1], y[2], y[3]) <= 0 || sm_tet_flat_or_inverted(y[0], y[1], y[2], y[3]))
+            return -2;
+        *nbelow += (cs > s->c_below) + ((cs > s->c5) << 10) + ((cs > s->c1) << 20);
+        *pen += 1.0 / sqrt(1.0 - cs);
+        if (cs > cw)
+            cw = cs, *worst = i;
+    }
+    return cw;
+}
+
+/* 1 if no count of a (packed as by sm__star_eval) is above b's */
+static int sm__star_no_more(int a, int b)
+{
+    for (int k = 0; k < 3; k++)
+        if (((a >> (10 * k)) & 1023) > ((b >> (10 * k)) & 1023))
+            return 0;
+    return 1;
+}
+
+/* 1 if point p of tm (star in s) is on no boundary face: every edge of its link is shared by
+ * two of its tets */
+static int sm__star_closed(const sm__star *s)
+{
+    uint64_t e[3 * SM__SMOOTH_STAR];
+    int ne = 0;
+    for (int i = 0; i < s->n; i++) {
+        const uint32_t *tv = s->tm->tet + 4 * (size_t)s->t[i];
+        uint32_t o[3];
+        int k2 = 0;
+        for (int k = 0; k < 4; k++)
+            if (tv[k] != s->p)
+                o[k2++] = tv[k];
+        if (k2 != 3)
+            return 0;
+        for (int a = 0; a < 3; a++) {
+            uint32_t u = o[a], w = o[(a + 1) % 3];
+            e[ne++] = u < w ? ((uint64_t)u << 32) | w : ((uint64_t)w << 32) | u;
+        }
+    }
+    /* insertion sort: stars are small */
+    for (int i = 1; i < ne; i++) {
+        uint64_t k = e[i];
+        int j = i - 1;
+        while (j >= 0 && e[j] > k) {
+            e[j + 1] = e[j];
+            j--;
+        }
+        e[j + 1] = k;
+    }
+    for (int i = 0; i < ne;) {
+        int j = i;
+        while (j < ne && e[j] == e[i])
+            j++;
+        if (j - i != 2)
+            return 0;
+        i = j;
+    }
+    return 1;
+}
+
+/* moves point s->p of tm (in place, pt) to a better position (as above); 1 if it moved */
+static int sm__smooth_point(sm__star *s, double *pt)
+{
+    double x[3], best[3], cen[3] = {0, 0, 0}, c0, cb, pb, h = 0;
+    int nb0, worst, nlink = 0;
+    memcpy(x, pt, sizeof x);
+    c0 = sm__star_eval(s, x, 2.0, 0, &nb0, &worst, &pb);
+    if (c0 < -1.5)
+        return 0;
+    for (int i = 0; i < s->n; i++) {
+        const uint32_t *tv = s->tm->tet + 4 * (size_t)s->t[i];
+        for (int k = 0; k < 4; k++)
+            if (tv[k] != s->p) {
+                const double *y = s->tm->p + 3 * (size_t)tv[k];
+                for (int c = 0; c < 3; c++)
+                    cen[c] += y[c];
+                h += sqrt(sm_dist2(y, x));
+                nlink++;
+            }
+    }
+    if (!nlink)
+        return 0;
+    for (int c = 0; c < 3; c++)
+        cen[c] /= nlink;
+    h = SM__SMOOTH_H * h / nlink;
+    memcpy(best, x, sizeof best);
+    cb = c0;
+    for (int it = -2, fails = 0; it < SM__SMOOTH_ITERS && fails < 6; it++) {
+        double dirs[7][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}, {0, 0, 0}};
+        double gc = cb, gp = pb, yb[3];
+        int gw = worst, found = 0, nd = 7;
+        if (it < 0) {
+            /* the link's centroid, then half way to it */
+            for (int c = 0; c < 3; c++)
+                dirs[0][c] = (it == -2 ? cen[c] : 0.5 * (cen[c] + x[c])) - best[c];
+            nd = 1;
+        } else {
+            /* the worst tet's height direction at the point: away from its opposite face */
+            const uint32_t *tv = s->tm->tet + 4 * (size_t)s->t[worst];
+            const double *f[3];
+            double u[3], v[3], n[3], d[3], nn;
+            int k2 = 0;
+            for (int k = 0; k < 4; k++)
+                if (tv[k] != s->p)
+                    f[k2++] = s->tm->p + 3 * (size_t)tv[k];
+            sm_sub3(f[1], f[0], u);
+            sm_sub3(f[2], f[0], v);
+            sm_cross3(u, v, n);
+            sm_sub3(best, f[0], d);
+            nn = sm_norm3(n);
+            if (!(nn > 0))
+                nd = 6;
+            else
+                for (int c = 0; c < 3; c++)
+                    dirs[6][c] = (sm_dot3(n, d) >= 0 ? 1 : -1) * h * n[c] / nn;
+            for (int dI = 0; dI < 6; dI++)
+                for (int c = 0; c < 3; c++)
+                    dirs[dI][c] *= h;
+        }
+        for (int dI = 0; dI < nd; dI++) {
+            double y[3], cq, pen;
+            int nb, w;
+            for (int c = 0; c < 3; c++)
+                y[c] = best[c] + dirs[dI][c];
+            /* the smallest angle may not fall (its cosine not rise) */
+            cq = sm__star_eval(s, y, cb + 1e-15, worst, &nb, &w, &pen);
+            if (cq < -1.5 || !sm__star_no_more(nb, nb0))
+                continue;
+            if (pen < gp * (1 - 1e-9))
+                gc = cq, gp = pen, gw = w, memcpy(yb, y, sizeof yb), found = 1;
+        }
+        if (found) {
+            cb = gc, pb = gp, worst = gw;
+            memcpy(best, yb, sizeof best);
+        } else if (it >= 0) {
+            h *= 0.5;
+            fails++;
+        }
+    }
+    if (memcmp(best, x, sizeof x) == 0 || !(cb <= c0))
+        return 0;
+    memcpy(pt, best, sizeof best);
+    return 1;
+}
+
+static sm_status sm__smooth(const sm_mesh *m, const sm_shell_opts *o, sm_tetmesh *tm,
+                            sm__slots *S, sm_validator *val, unsigned char *bad,
+                            size_t *moved_out)
+{
+    const size_t nv = m->nv, nl = ((size_t)o->layers + 1) * nv;
+    size_t *ptoff = NULL, nmoved = 0;
+    uint32_t *ptet = NULL;
+    unsigned char *state = sm_calloc_array(tm->np ? tm->np : 1, 1); /* 1 closed, 2 not */
+    double *old = NULL;
+    sm__star *s = sm_malloc_array(1, sizeof *s);
+    sm_status st = SM_OK;
+    *moved_out = 0;
+    if (!state || !s) {
+        st = SM_ENOMEM;
+        goto out;
+    }
+    st = sm__point_tets(tm, &ptoff, &ptet);
+    if (st != SM_OK)
+        goto out;
+    old = sm_malloc_array(tm->np ? tm->np : 1, 3 * sizeof(double));
+    if (!old) {
+        st = SM_ENOMEM;
+        goto out;
+    }
+    memcpy(old, tm->p, tm->np * 3 * sizeof(double));
+    s->tm = tm;
+    s->c_below = cos(SM__SMOOTH_BELOW * M_PI / 180.0);
+    s->c5 = cos(5.0 * M_PI / 180.0);
+    s->c1 = cos(1.0 * M_PI / 180.0);
+    for (int pass = 0; pass < SM__SMOOTH_PASSES; pass++) {
+        size_t moved = 0;
+        /* each point once per pass, and after the first pass only those whose star changed
+         * (state bit 4: to try in this pass; bit 8: a point of its star moved in it) */
+        for (size_t q = 0; q < tm->np; q++)
+            state[q] = (unsigned char)((state[q] & 3) | (pass == 0 || (state[q] & 8) ? 4 : 0));
+        for (size_t t = 0; t < tm->ntet; t++) {
+            const uint32_t *tv = tm->tet + 4 * t;
+            if (sm__tet_cmax(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                             tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]) <= s->c_below)
+                continue;
+            for (int k = 0; k < 4; k++) {
+                uint32_t p = tv[k];
+                size_t deg = ptoff[p + 1] - ptoff[p];
+                if (p < nv || (state[p] & 3) == 2 || deg > SM__SMOOTH_STAR)
+                    continue;
+                if (!(state[p] & 4))
+                    continue;
+                state[p] &= (unsigned char)~4; /* once per pass */
+                s->p = p;
+                s->n = (int)deg;
+                for (size_t j = 0; j < deg; j++)
+                    s->t[j] = ptet[ptoff[p] + j];
+                if (!(state[p] & 3))
+                    state[p] |= sm__star_closed(s) ? 1 : 2;
+                if ((state[p] & 3) == 2)
+                    continue;
+                if (sm__smooth_point(s, tm->p + 3 * (size_t)p)) {
+                    moved++;
+                    for (int i = 0; i < s->n; i++)
+                        for (int k2 = 0; k2 < 4; k2++)
+                            state[tm->tet[4 * (size_t)s->t[i] + (size_t)k2]] |= 8;
+                }
+            }
+        }
+        nmoved += moved;
+        if (!moved)
+            break;
+    }
+    if (nmoved) {
+        sm_validate_result vr;
+        for (size_t q = 0; q < tm->np; q++)
+            if (S->lab_of[q] != UINT32_MAX)
+                memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
+        memset(bad, 0, nl);
+        st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+        if (st == SM_OK && !sm__passed(&vr)) {
+            memcpy(tm->p, old, tm->np * 3 * sizeof(double));
+            for (size_t q = 0; q < tm->np; q++)
+                if (S->lab_of[q] != UINT32_MAX)
+                    memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
+            memset(bad, 0, nl);
+            st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+            nmoved = 0;
+        }
+    }
+    /* moved points count once however many passes moved them */
+    if (nmoved) {
+        nmoved = 0;
+        for (size_t q = 0; q < tm->np; q++)
+            nmoved += memcmp(old + 3 * q, tm->p + 3 * q, 3 * sizeof(double)) != 0;
+    }
+    *moved_out = nmoved;
+out:
+    sm_free(ptoff);
+    sm_free(ptet);
+    sm_free(state);
+    sm_free(old);
+    sm_free(s);
+    return st;
+}
 /* The smallest dihedral angle of the tets around each vertex's inner points (q[v], 180 if
  * none); only vertices with only[v] set when only is not NULL (the others get 180). */
 static sm_status sm__vertex_quality(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
@@ -1959,7 +2279,23 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
                 break;
         }
     }
-    vst->sec_collapse = sm__mv_now() - t0;
+    t1 = sm__mv_now();
+    vst->sec_collapse = t1 - t0;
+    t0 = t1;
+    if (repair && vst->valid && m->nt && o->layers > 1) {
+        /* quality: interior points (several layers) moved inside their stars (sm__smooth) */
+        size_t sm = 0;
+        sm_shell_opts o3 = *o;
+        if (ord)
+            o3.order = ord;
+        st = sm__slots_build(m, e, &o3, tm, best_lp, &S);
+        if (st == SM_OK)
+            st = sm__smooth(m, o, tm, &S, val, bad, &sm);
+        if (st != SM_OK)
+            goto done;
+        vst->smoothed = sm;
+    }
+    vst->sec_smooth = sm__mv_now() - t0;
     vst->final_volume = sm__tet_volume(tm);
     {
         size_t shorter = 0;

@@ -27,6 +27,7 @@ typedef struct sm_makevalid_stats {
     size_t stuck_triangles;     /* triangles none of whose corners can move (no tet possible) */
     size_t first_stuck;
     size_t relocated;               /* vertices whose end point moved for quality (kept) */
+    size_t smoothed;                /* interior points moved inside their stars for quality */
     size_t collapsed;               /* inner point pairs welded for quality after the repair */
     size_t collapses_undone;        /* ... whose weld was undone at a failed check (the rest kept) */
     size_t converge_welds;          /* inner points welded in all (kept shell, converging) */
@@ -36,7 +37,7 @@ typedef struct sm_makevalid_stats {
     size_t flattened;               /* thin ends set to length 0 after the repair (sm__flatten_thin) */  /* of the repair: failed checks that shortened, growth steps */
     /* wall-clock seconds of the phases: repair (build, check, shorten, grow), relocation of
      * poor end points, free side diagonals, sliver collapse (with its diagonal rounds) */
-    double sec_repair, sec_relocate, sec_diagonals, sec_collapse;
+    double sec_repair, sec_relocate, sec_diagonals, sec_collapse, sec_smooth;
 } sm_makevalid_stats;
 
 /* Builds the shell from e (lengths are shortened in place). repair = 0 builds the raw shell

@@ -388,6 +388,8 @@ static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts
             m2.sec_relocate += mv->sec_relocate;
             m2.sec_diagonals += mv->sec_diagonals;
             m2.sec_collapse += mv->sec_collapse;
+            m2.sec_smooth += mv->sec_smooth;
+            m2.smoothed += mv->smoothed;
             *mv = m2;
             *sst = s2;
         } else {
@@ -739,6 +741,8 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
     res->diag.sec_relocate = mv.sec_relocate;
     res->diag.sec_diagonals = mv.sec_diagonals;
     res->diag.sec_collapse = mv.sec_collapse;
+    res->diag.sec_smooth = mv.sec_smooth;
+    res->diag.smoothed = mv.smoothed;
     res->diag.diagonal_flips_rejected = mv.diagonal_flips_rejected;
     res->diag.raw_tet_volume = mv.raw_volume;
     res->diag.noverlap_sites = mv.nsites;

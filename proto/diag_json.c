@@ -208,6 +208,7 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_num(sub, "collapsed_points", (double)d->collapsed);
     ok = ok && add_num(sub, "collapses_undone", (double)d->collapses_undone);
     ok = ok && add_num(sub, "flattened_vertices", (double)d->flattened);
+    ok = ok && add_num(sub, "smoothed_points", (double)d->smoothed);
     ok = ok && add_num(sub, "diagonal_flips_rejected", (double)d->diagonal_flips_rejected);
     ok = ok && add_num(sub, "shrink_rounds", d->shrink_rounds);
     ok = ok && add_num(sub, "growth_steps", d->grow_steps);
@@ -218,6 +219,7 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
         ok = ok && add_num(ph, "relocate", floor(d->sec_relocate * 1e6 + 0.5) / 1e6);
         ok = ok && add_num(ph, "diagonals", floor(d->sec_diagonals * 1e6 + 0.5) / 1e6);
         ok = ok && add_num(ph, "collapse", floor(d->sec_collapse * 1e6 + 0.5) / 1e6);
+        ok = ok && add_num(ph, "smooth", floor(d->sec_smooth * 1e6 + 0.5) / 1e6);
     }
     ok = ok && add_num(sub, "raw_tet_volume", d->raw_tet_volume);
     {

@@ -49,6 +49,8 @@ static void fill(sm_result *res)
     d->flattened = 5;
     d->grow_steps = 4;
     d->sec_collapse = 0.25;
+    d->sec_smooth = 0.125;
+    d->smoothed = 11;
     d->crossings_final = 0;
     d->nstages = 2;
     strcpy(d->stages[0].name, "sdf");
@@ -123,6 +125,8 @@ static void every_key_with_values(void)
     CHECK_EQ(num(sub, "flattened_vertices"), 5);
     CHECK_EQ(num(sub, "growth_steps"), 4);
     CHECK_NEAR(num(cJSON_GetObjectItemCaseSensitive(sub, "seconds"), "collapse"), 0.25, 0);
+    CHECK_NEAR(num(cJSON_GetObjectItemCaseSensitive(sub, "seconds"), "smooth"), 0.125, 0);
+    CHECK_NEAR(num(sub, "smoothed_points"), 11, 0);
     CHECK_NEAR(num(cJSON_GetObjectItemCaseSensitive(sub, "seconds"), "repair"), 0, 0);
     sub = cJSON_GetObjectItemCaseSensitive(o, "warnings");
     CHECK_EQ(cJSON_GetArraySize(sub), 1);

@@ -442,14 +442,14 @@ static void test_empty_cone_rim(void)
     sm_mesh_destroy(s);
 }
 
-static sm_result *run_pipeline(const char *name, int layers, double converge)
+static sm_result *run_pipeline_at(const char *name, int layers, double converge, int resolution)
 {
     sm_mesh *s = load(name);
     sm_params p;
     sm_result *res = NULL;
     sm_report r;
     sm_params_default(&p);
-    p.resolution = 64;
+    p.resolution = resolution;
     p.layers = layers;
     p.weld_converge = converge;
     p.diag_samples = 48;
@@ -458,6 +458,11 @@ static sm_result *run_pipeline(const char *name, int layers, double converge)
     sm_mesh_destroy(s);
     REQUIRE(res && res->tets);
     return res;
+}
+
+static sm_result *run_pipeline(const char *name, int layers, double converge)
+{
+    return run_pipeline_at(name, layers, converge, 64);
 }
 
 /* Converging traces (a sphere: every trace runs to the centre) make prisms with tiny tops;
@@ -500,6 +505,30 @@ static void test_layers_auto(void)
     fprintf(stderr, "  pointy: 1 layer below 5 deg %.4f median %.1f; auto (%d layers) %.4f, %.1f\n",
             a->diag.below_5_deg, a->diag.median_min_dihedral_deg, b->tets->nlayers,
             b->diag.below_5_deg, b->diag.median_min_dihedral_deg);
+    sm_result_destroy(a);
+    sm_result_destroy(b);
+}
+
+/* layers auto on the box: along its edges the traces of the edge vertices run on the medial
+ * sheet, where the ends of their neighbours (fewer layers) lie too, so the transition tets
+ * between them are flat (0.2 % of the tets below 1 degree, 2.6 % below 5, at N = 128); the
+ * middle layer points are interior and move inside their stars: none below 1 degree, the
+ * inner surface (hence fill) the same as without (the 1-layer shell's end points) */
+static void test_smooth_interior(void)
+{
+    sm_result *a = run_pipeline_at("box.obj", 1, 0.0, 128), *b = run_pipeline_at("box.obj", 0, 0.0, 128);
+    CHECK_EQ(b->diag.valid, 1);
+    CHECK(b->tets->nlayers > 1);
+    CHECK(b->diag.smoothed > 0);
+    CHECK_EQ(b->diag.below_1_deg, 0);
+    CHECK(b->diag.below_5_deg < 0.015);
+    CHECK(b->diag.median_min_dihedral_deg > 30);
+    CHECK(b->diag.fill > a->diag.fill - 0.01);
+    CHECK_EQ(check_invariant(b->surface, b->tets), 0);
+    fprintf(stderr, "  box auto (%d layers): %zu points smoothed, below 1 deg %.4f, below 5 %.4f, "
+            "median %.1f, fill %.3f (1 layer %.3f)\n", b->tets->nlayers, b->diag.smoothed,
+            b->diag.below_1_deg, b->diag.below_5_deg, b->diag.median_min_dihedral_deg,
+            b->diag.fill, a->diag.fill);
     sm_result_destroy(a);
     sm_result_destroy(b);
 }
@@ -867,5 +896,6 @@ TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"self_intersecting_fails", test_self_intersecting_fails},
           {"converging_welds", test_converging_welds}, {"layers_auto", test_layers_auto},
           {"layers_auto_welded", test_layers_auto_welded},
+          {"smooth_interior", test_smooth_interior},
           {"empty_cone_rim", test_empty_cone_rim}, {"cap_slivers", test_cap_slivers},
           {"growth_sliver_gate", test_growth_sliver_gate})
