@@ -1206,10 +1206,12 @@ components:
             smoothed_points:
               type: integer
               description: |
-                Interior points (on no boundary face: the middle layer points of a shell
-                with several layers) moved inside their stars where their tets were poor;
-                the shell's faces, its fill and its validity stay as they were (every tet
-                of a moved star stays positive; validated).
+                Inner points moved inside their stars where their tets were poor (below
+                10 degrees), to where the smallest angle around them is no lower and the
+                poor tets fewer: interior points (the middle layer points of a shell with
+                several layers) anywhere their tets stay positive, points on the inner
+                boundary only where their star loses no volume (the shell only thickens).
+                Validated; moves at failing elements undone.
             shrink_rounds:
               type: integer
               description: Checks of the repair that failed and shortened extrusions.
@@ -1222,7 +1224,7 @@ components:
                 Wall-clock seconds of the shell stage's phases: repair (build, exact
                 checks, shortening and growth), relocate (poor end points moved),
                 diagonals (free side diagonals), collapse (sliver collapse with its
-                diagonal rounds), smooth (interior points moved, several layers only).
+                diagonal rounds), smooth (inner points moved inside their stars).
                 Summed over both passes of layers auto.
               properties:
                 repair: {type: number}

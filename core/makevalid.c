@@ -1376,33 +1376,45 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
     return st;
 }
 
-/* Quality by smoothing interior points (after the collapse, on the final shell): a point on
- * no boundary face (a middle layer point of a vertex with several layers, or one welded
- * there) has a closed link; while every tet of its star stays positive (exact) the star
- * tiles the same region wherever the point is (the link's winding number), so it may move
- * anywhere inside that kernel without changing the shell's faces, its fill or its validity.
- * Each interior point of a tet below SM__SMOOTH_BELOW degrees tries the centroid of its link
- * and half way to it, then a compass search (the three axes both ways, and the normal of the
- * face opposite it in its worst tet), halving the step when no direction gains. A candidate
- * is better if every tet stays positive and not flat, the smallest angle of the star does
- * not fall, no more of its tets fall below 1, 5 and SM__SMOOTH_BELOW degrees, and the sum of
- * 1 / sqrt(1 - cos) over its tets' smallest angles (about sqrt 2 over the angle: the worst
- * weigh most) falls: raising the smallest angle alone took the sphere's median (--layers
- * auto) from 44.9 to 42.0 degrees and pointy's from 30.0 to 29.3, the sum keeps the good tets
- * around. Up to SM__SMOOTH_PASSES sweeps over the poor tets (Gauss-Seidel; after the first
- * only points whose star changed); the moved shell is validated once (incremental: the moved
- * points' tets), every move undone if it fails (not expected). Layer transitions under
- * --layers auto (an inner point of a vertex with fewer layers next to two of a neighbour's)
- * left the box and the cylinder 0.19 % of tets below 1 degree; this takes the box to none. */
-#define SM__SMOOTH_BELOW 10.0
+/* Quality by smoothing inner points (after the collapse, on the final shell). A point on no
+ * boundary face (a middle layer point of a vertex with several layers, or one welded there)
+ * has a closed link; while every tet of its star stays positive (exact) the star tiles the
+ * same region wherever the point is (the link's winding number), so it may move anywhere
+ * inside that kernel without changing the shell's faces, its fill or its validity. A point on
+ * the inner boundary (every point of a one-layer shell but the surface's) moves too, as long
+ * as its star loses no volume (the shell only thickens there), and the validator judges the
+ * moved inner surface (crossings, folds). Each inner point of a poor tet (below
+ * SM__SMOOTH_BELOW degrees for one layer, SM__SMOOTH_BELOW_L for several) tries the
+ * centroid of its link and half way to it, then a compass search (the
+ * three axes both ways, and the normal of the face opposite it in its worst tet), halving
+ * the step when no direction gains. A candidate is better if every tet stays positive and
+ * not flat, the smallest angle of the star does not fall, no more of its tets fall below 1,
+ * 5 and the poor tets' bound, and the sum of 1 / sqrt(1 - cos) over its tets' smallest
+ * angles (about sqrt 2 over the angle: the worst weigh most) falls: raising the smallest
+ * angle alone took the sphere's median (--layers auto) from 44.9 to 42.0 degrees and
+ * pointy's from 30.0 to 29.3, the sum keeps the good tets around. Up to SM__SMOOTH_PASSES
+ * sweeps over the poor tets (Gauss-Seidel; after the first only points whose star changed);
+ * then validated (incremental: the moved points' tets), the moves at failures undone (with
+ * one ring around them, two from the second failure on), SM__SMOOTH_CHECKS times, then all.
+ * Measured on 10 meshes x 5 methods, one layer: below 1 degree lower or equal on every run
+ * (bunny sdf 0.24 -> 0.05 %, rocker-arm sdf 0.32 -> 0.07, sphere force 0.15 -> 0), fill up by
+ * 0-0.5 points; letting a star lose 0.5 % or 2 % of its volume gained little more quality
+ * for up to 1.3 points of fill. Layer transitions under --layers auto (an inner point of a
+ * vertex with fewer layers next to two of a neighbour's) left the box and the cylinder 0.19 %
+ * of tets below 1 degree; this takes the box to none. */
+#define SM__SMOOTH_BELOW 5.0   /* one layer */
+#define SM__SMOOTH_BELOW_L 10.0 /* several layers (the quality mode) */
+#define SM__SMOOTH_HALVINGS 4   /* the step halves this many times before a point stops */
 #define SM__SMOOTH_PASSES 3
+#define SM__SMOOTH_CHECKS 6 /* validations with partial reverts before every move goes back */
 #define SM__SMOOTH_STAR 256 /* larger stars are left as they are */
 #define SM__SMOOTH_ITERS 40 /* compass steps per point (12 gave the same shells) */
 #define SM__SMOOTH_H 0.25   /* first step: this share of the mean distance to the link */
 
 typedef struct sm__star {
     const sm_tetmesh *tm;
-    double c_below, c5, c1; /* cosines of SM__SMOOTH_BELOW, 5 and 1 degrees */
+    double c_below, c5, c1; /* cosines of the poor tets' bound, 5 and 1 degrees */
+    double vmin;            /* an open star's 6 V may not fall below this (-1: closed) */
     uint32_t p, t[SM__SMOOTH_STAR];
     int n;
 } sm__star;
@@ -1431,13 +1443,13 @@ static double sm__tet_cmax(const double *a, const double *b, const double *c, co
 
 /* The star with its point at x: the largest cosine of its tets' smallest angles (-2 if a tet
  * is not positive or is flat, or if a tet's cosine is at or above bound), how many of its
- * tets are below 1, 5 and SM__SMOOTH_BELOW degrees (packed, each count in 10 bits: a star has
+ * tets are below 1, 5 and the poor tets' bound (packed, each count in 10 bits: a star has
  * at most SM__SMOOTH_STAR tets), the sum of 1 / sqrt(1 - cos) (about sqrt 2 / angle: the
  * worst tets weigh most), and *worst = the index of the worst tet (tried first). */
 static double sm__star_eval(const sm__star *s, const double x[3], double bound, int first,
                             int *nbelow, int *worst, double *pen)
 {
-    double cw = -1.0;
+    double cw = -1.0, vol = 0;
     *nbelow = 0;
     *worst = first;
     *pen = 0;
@@ -1449,16 +1461,22 @@ static double sm__star_eval(const sm__star *s, const double x[3], double bound, 
         for (int k = 0; k < 4; k++)
             y[k] = tv[k] == s->p ? x : s->tm->p + 3 * (size_t)tv[k];
         cs = sm__tet_cmax(y[0], y[1], y[2], y[3]);
-        if (cs >= bound || cs >= 1.0)
-            return -2;
-        if (sm_orient3d(y[0], y[1], y[2], y[3]) <= 0 || sm_tet_flat_or_inverted(y[0], y[1], y[2], y[3]))
+        if (bound > 1.5) {
+            /* the point where it is (bound 2): its flat tets (passed by the validator,
+             * whose bound is far below sm_tet_flat_or_inverted's) are what a move mends */
+            if (sm_orient3d(y[0], y[1], y[2], y[3]) <= 0)
+                return -2;
+            cs = fmin(cs, 1.0);
+        } else if (cs >= bound || cs >= 1.0 || sm_orient3d(y[0], y[1], y[2], y[3]) <= 0 ||
+                   sm_tet_flat_or_inverted(y[0], y[1], y[2], y[3]))
             return -2;
         *nbelow += (cs > s->c_below) + ((cs > s->c5) << 10) + ((cs > s->c1) << 20);
-        *pen += 1.0 / sqrt(1.0 - cs);
+        vol += s->vmin >= 0 ? sm_det3(y[0], y[1], y[2], y[3]) : 0;
+        *pen += 1.0 / sqrt(fmax(1.0 - cs, 1e-300));
         if (cs > cw)
             cw = cs, *worst = i;
     }
-    return cw;
+    return s->vmin >= 0 && vol < s->vmin ? -2 : cw;
 }
 
 /* 1 if no count of a (packed as by sm__star_eval) is above b's */
@@ -1512,11 +1530,21 @@ static int sm__star_closed(const sm__star *s)
 }
 
 /* moves point s->p of tm (in place, pt) to a better position (as above); 1 if it moved */
-static int sm__smooth_point(sm__star *s, double *pt)
+static int sm__smooth_point(sm__star *s, double *pt, int open)
 {
     double x[3], best[3], cen[3] = {0, 0, 0}, c0, cb, pb, h = 0;
     int nb0, worst, nlink = 0;
     memcpy(x, pt, sizeof x);
+    s->vmin = -1;
+    if (open) {
+        double v = 0;
+        for (int i = 0; i < s->n; i++) {
+            const uint32_t *tv = s->tm->tet + 4 * (size_t)s->t[i];
+            v += sm_det3(s->tm->p + 3 * (size_t)tv[0], s->tm->p + 3 * (size_t)tv[1],
+                         s->tm->p + 3 * (size_t)tv[2], s->tm->p + 3 * (size_t)tv[3]);
+        }
+        s->vmin = v;
+    }
     c0 = sm__star_eval(s, x, 2.0, 0, &nb0, &worst, &pb);
     if (c0 < -1.5)
         return 0;
@@ -1538,7 +1566,7 @@ static int sm__smooth_point(sm__star *s, double *pt)
     h = SM__SMOOTH_H * h / nlink;
     memcpy(best, x, sizeof best);
     cb = c0;
-    for (int it = -2, fails = 0; it < SM__SMOOTH_ITERS && fails < 6; it++) {
+    for (int it = -2, fails = 0; it < SM__SMOOTH_ITERS && fails < SM__SMOOTH_HALVINGS; it++) {
         double dirs[7][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}, {0, 0, 0}};
         double gc = cb, gp = pb, yb[3];
         int gw = worst, found = 0, nd = 7;
@@ -1596,19 +1624,20 @@ static int sm__smooth_point(sm__star *s, double *pt)
     return 1;
 }
 
-static sm_status sm__smooth(const sm_mesh *m, const sm_shell_opts *o, sm_tetmesh *tm,
-                            sm__slots *S, sm_validator *val, unsigned char *bad,
-                            size_t *moved_out)
+static sm_status sm__smooth(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
+                            sm_tetmesh *tm, const uint32_t *lp, sm__slots *S,
+                            sm_validator *val, unsigned char *bad, size_t *moved_out)
 {
     const size_t nv = m->nv, nl = ((size_t)o->layers + 1) * nv;
     size_t *ptoff = NULL, nmoved = 0;
     uint32_t *ptet = NULL;
     unsigned char *state = sm_calloc_array(tm->np ? tm->np : 1, 1); /* 1 closed, 2 not */
+    unsigned char *hitp = sm_malloc_array(tm->np ? tm->np : 1, 1);
     double *old = NULL;
     sm__star *s = sm_malloc_array(1, sizeof *s);
     sm_status st = SM_OK;
     *moved_out = 0;
-    if (!state || !s) {
+    if (!state || !s || !hitp) {
         st = SM_ENOMEM;
         goto out;
     }
@@ -1620,78 +1649,114 @@ static sm_status sm__smooth(const sm_mesh *m, const sm_shell_opts *o, sm_tetmesh
         st = SM_ENOMEM;
         goto out;
     }
-    memcpy(old, tm->p, tm->np * 3 * sizeof(double));
     s->tm = tm;
-    s->c_below = cos(SM__SMOOTH_BELOW * M_PI / 180.0);
+    s->c_below = cos((o->layers > 1 ? SM__SMOOTH_BELOW_L : SM__SMOOTH_BELOW) * M_PI / 180.0);
     s->c5 = cos(5.0 * M_PI / 180.0);
     s->c1 = cos(1.0 * M_PI / 180.0);
-    for (int pass = 0; pass < SM__SMOOTH_PASSES; pass++) {
-        size_t moved = 0;
-        /* each point once per pass, and after the first pass only those whose star changed
-         * (state bit 4: to try in this pass; bit 8: a point of its star moved in it) */
-        for (size_t q = 0; q < tm->np; q++)
-            state[q] = (unsigned char)((state[q] & 3) | (pass == 0 || (state[q] & 8) ? 4 : 0));
-        for (size_t t = 0; t < tm->ntet; t++) {
-            const uint32_t *tv = tm->tet + 4 * t;
-            if (sm__tet_cmax(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
-                             tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]) <= s->c_below)
-                continue;
-            for (int k = 0; k < 4; k++) {
-                uint32_t p = tv[k];
-                size_t deg = ptoff[p + 1] - ptoff[p];
-                if (p < nv || (state[p] & 3) == 2 || deg > SM__SMOOTH_STAR)
+    /* phase 0: points on the inner boundary (validated, moves at failures undone); phase 1:
+     * interior points, on the inner surface phase 0 left (valid by construction) */
+    for (int phase = 0; phase < 2; phase++) {
+        size_t pmoved = 0;
+        memcpy(old, tm->p, tm->np * 3 * sizeof(double));
+        for (int pass = 0; pass < SM__SMOOTH_PASSES; pass++) {
+            size_t moved = 0;
+            /* each point once per pass, and after the first pass only those whose star
+             * changed (state bit 4: to try in this pass; bit 8: a point of its star moved) */
+            for (size_t q = 0; q < tm->np; q++)
+                state[q] = (unsigned char)((state[q] & 3) | (pass == 0 || (state[q] & 8) ? 4 : 0));
+            for (size_t t = 0; t < tm->ntet; t++) {
+                const uint32_t *tv = tm->tet + 4 * t;
+                if (sm__tet_cmax(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                 tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]) <= s->c_below)
                     continue;
-                if (!(state[p] & 4))
-                    continue;
-                state[p] &= (unsigned char)~4; /* once per pass */
-                s->p = p;
-                s->n = (int)deg;
-                for (size_t j = 0; j < deg; j++)
-                    s->t[j] = ptet[ptoff[p] + j];
-                if (!(state[p] & 3))
-                    state[p] |= sm__star_closed(s) ? 1 : 2;
-                if ((state[p] & 3) == 2)
-                    continue;
-                if (sm__smooth_point(s, tm->p + 3 * (size_t)p)) {
-                    moved++;
-                    for (int i = 0; i < s->n; i++)
-                        for (int k2 = 0; k2 < 4; k2++)
-                            state[tm->tet[4 * (size_t)s->t[i] + (size_t)k2]] |= 8;
+                for (int k = 0; k < 4; k++) {
+                    uint32_t p = tv[k];
+                    size_t deg = ptoff[p + 1] - ptoff[p];
+                    if (p < nv || deg > SM__SMOOTH_STAR || !(state[p] & 4))
+                        continue;
+                    state[p] &= (unsigned char)~4; /* once per pass */
+                    s->p = p;
+                    s->n = (int)deg;
+                    for (size_t j = 0; j < deg; j++)
+                        s->t[j] = ptet[ptoff[p] + j];
+                    if (!(state[p] & 3))
+                        state[p] |= sm__star_closed(s) ? 1 : 2;
+                    if ((state[p] & 3) != (phase ? 1 : 2))
+                        continue;
+                    if (sm__smooth_point(s, tm->p + 3 * (size_t)p, phase == 0)) {
+                        moved++;
+                        for (int i = 0; i < s->n; i++)
+                            for (int k2 = 0; k2 < 4; k2++)
+                                state[tm->tet[4 * (size_t)s->t[i] + (size_t)k2]] |= 8;
+                    }
                 }
             }
+            pmoved += moved;
+            if (!moved)
+                break;
         }
-        nmoved += moved;
-        if (!moved)
-            break;
-    }
-    if (nmoved) {
-        sm_validate_result vr;
-        for (size_t q = 0; q < tm->np; q++)
-            if (S->lab_of[q] != UINT32_MAX)
-                memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
-        memset(bad, 0, nl);
-        st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
-        if (st == SM_OK && !sm__passed(&vr)) {
-            memcpy(tm->p, old, tm->np * 3 * sizeof(double));
+        /* validate; the moved points at failing elements go back, with those sharing a tet
+         * with one (from the second failure on, two rings), up to SM__SMOOTH_CHECKS times,
+         * then every move of the phase (the shell as it was, valid) */
+        for (int tries = 0; pmoved && tries <= SM__SMOOTH_CHECKS + 1; tries++) {
+            sm_validate_result vr;
+            size_t back = 0;
             for (size_t q = 0; q < tm->np; q++)
                 if (S->lab_of[q] != UINT32_MAX)
                     memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
             memset(bad, 0, nl);
             st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
-            nmoved = 0;
+            if (st != SM_OK || sm__passed(&vr) || tries > SM__SMOOTH_CHECKS)
+                break;
+            for (size_t q = 0; q < tm->np; q++)
+                hitp[q] = tries == SM__SMOOTH_CHECKS || (S->lab_of[q] != UINT32_MAX && bad[S->lab_of[q]]);
+            for (int ring = 0; ring < (tries ? 2 : 1); ring++) {
+                for (size_t t = 0; t < tm->ntet; t++) {
+                    const uint32_t *tv = tm->tet + 4 * t;
+                    int hit = 0;
+                    for (int k = 0; k < 4; k++)
+                        hit |= hitp[tv[k]] & 1;
+                    for (int k = 0; k < 4 && hit; k++)
+                        hitp[tv[k]] |= 2;
+                }
+                for (size_t q = 0; q < tm->np; q++)
+                    hitp[q] = (unsigned char)(hitp[q] ? 1 : 0);
+            }
+            for (size_t q = 0; q < tm->np; q++)
+                if (hitp[q] && memcmp(old + 3 * q, tm->p + 3 * q, 3 * sizeof(double))) {
+                    memcpy(tm->p + 3 * q, old + 3 * q, 3 * sizeof(double));
+                    back++;
+                }
+            if (!back && tries < SM__SMOOTH_CHECKS)
+                tries = SM__SMOOTH_CHECKS - 1; /* nothing moved near the failure: all back next */
         }
-    }
-    /* moved points count once however many passes moved them */
-    if (nmoved) {
-        nmoved = 0;
-        for (size_t q = 0; q < tm->np; q++)
+        if (st != SM_OK)
+            goto out;
+        /* moved points count once however many passes moved them */
+        for (size_t q = 0; pmoved && q < tm->np; q++)
             nmoved += memcmp(old + 3 * q, tm->p + 3 * q, 3 * sizeof(double)) != 0;
+        /* the extrusion follows its moved end points (the inner surface handed out) */
+        for (size_t v = 0; pmoved && phase == 0 && v < nv; v++) {
+            size_t lv = o->vlayers ? o->vlayers[v] : (size_t)o->layers;
+            uint32_t q = lp[lv * nv + v];
+            double d[3], len;
+            if (q == UINT32_MAX || q < nv || !memcmp(old + 3 * (size_t)q, tm->p + 3 * (size_t)q, 3 * sizeof(double)))
+                continue;
+            sm_sub3(tm->p + 3 * (size_t)q, m->v + 3 * v, d);
+            len = sm_norm3(d);
+            if (!(len > 0))
+                continue;
+            e->len[v] = len;
+            for (int k = 0; k < 3; k++)
+                e->dir[3 * v + (size_t)k] = d[k] / len;
+        }
     }
     *moved_out = nmoved;
 out:
     sm_free(ptoff);
     sm_free(ptet);
     sm_free(state);
+    sm_free(hitp);
     sm_free(old);
     sm_free(s);
     return st;
@@ -2282,15 +2347,15 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     t1 = sm__mv_now();
     vst->sec_collapse = t1 - t0;
     t0 = t1;
-    if (repair && vst->valid && m->nt && o->layers > 1) {
-        /* quality: interior points (several layers) moved inside their stars (sm__smooth) */
+    if (repair && vst->valid && m->nt) {
+        /* quality: inner points moved inside their stars (sm__smooth) */
         size_t sm = 0;
         sm_shell_opts o3 = *o;
         if (ord)
             o3.order = ord;
         st = sm__slots_build(m, e, &o3, tm, best_lp, &S);
         if (st == SM_OK)
-            st = sm__smooth(m, o, tm, &S, val, bad, &sm);
+            st = sm__smooth(m, e, o, tm, best_lp, &S, val, bad, &sm);
         if (st != SM_OK)
             goto done;
         vst->smoothed = sm;

@@ -533,6 +533,34 @@ static void test_smooth_interior(void)
     sm_result_destroy(b);
 }
 
+/* one layer (every inner point on the inner boundary): the points of poor tets move where
+ * their stars lose no volume and the validator passes the moved inner surface; the bunny's
+ * sdf shell at N = 64 had 0.20 % of its tets below 1 degree and 1.3 % below 5 (fill 89.3 %) */
+static void test_smooth_inner_boundary(void)
+{
+    sm_mesh *s = load("bunny.obj");
+    sm_params p;
+    sm_result *res = NULL;
+    sm_report r;
+    sm_params_default(&p);
+    p.method = SM_METHOD_SDF;
+    p.resolution = 64;
+    p.diag_samples = 48;
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    REQUIRE(res && res->tets);
+    fprintf(stderr, "  bunny sdf N 64: %zu points smoothed, below 1 deg %.4f, below 5 %.4f, fill %.4f\n",
+            res->diag.smoothed, res->diag.below_1_deg, res->diag.below_5_deg, res->diag.fill);
+    CHECK_EQ(res->diag.valid, 1);
+    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    CHECK(res->diag.smoothed > 0);
+    CHECK(res->diag.below_1_deg < 0.0015);
+    CHECK(res->diag.below_5_deg < 0.01);
+    CHECK(res->diag.fill > 0.885);
+    sm_result_destroy(res);
+    sm_mesh_destroy(s);
+}
+
 /* layers auto with converging welds: an inner point welded across two vertices (one's
  * innermost point, another's inner layer) has as many labels as an unwelded innermost point
  * of a vertex with fewer layers; the quality pass must not move it as that vertex's own
@@ -897,5 +925,6 @@ TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"converging_welds", test_converging_welds}, {"layers_auto", test_layers_auto},
           {"layers_auto_welded", test_layers_auto_welded},
           {"smooth_interior", test_smooth_interior},
+          {"smooth_inner_boundary", test_smooth_inner_boundary},
           {"empty_cone_rim", test_empty_cone_rim}, {"cap_slivers", test_cap_slivers},
           {"growth_sliver_gate", test_growth_sliver_gate})
