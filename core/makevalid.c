@@ -2347,7 +2347,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     t1 = sm__mv_now();
     vst->sec_collapse = t1 - t0;
     t0 = t1;
-    if (repair && vst->valid && m->nt) {
+    if (repair && vst->valid && m->nt && o->smooth) {
         /* quality: inner points moved inside their stars (sm__smooth) */
         size_t sm = 0;
         sm_shell_opts o3 = *o;

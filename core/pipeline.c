@@ -360,6 +360,7 @@ static sm_status sm__auto_layers(sm_result *res, sm_extrusion *ex, sm_shell_opts
         o2.layers = lmax;
         o2.vlayers = vl;
         o2.relocate = 1; /* the quality mode: poor tets' inner points move too */
+        o2.smooth = 1;
         st = sm_shell_build_valid(m, ex, &o2, repair, pr, &t2, &s2, &m2, r);
         if (st != SM_OK)
             goto out;
@@ -668,6 +669,10 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
      * -0.4 .. +0.2 points, tets below 1 degree lower or equal on 49 of the 50 runs (bunny
      * force 4.6 -> 0.4 %; docs/RESULTS.md, "Slivers collapsed") */
     sho.collapse = 1;
+    /* inner points of poor tets smoothed last (sm__smooth), but not in the first pass of
+     * layers auto: its end points would become the second pass's directions (rocker-arm:
+     * 15 % more repair rounds there, 7.6 -> 10.9 s of shell stage) and it smooths anyway */
+    sho.smooth = p->layers != 0;
     /* growth back after the repair stops within a tenth of a cell (the traces' step is
      * half a cell): 10-25 % fewer repair rounds on the larger meshes, fill within 0.4
      * points on 10 meshes x 5 methods (a quarter cell cost the tube 0.8) */

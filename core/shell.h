@@ -33,6 +33,9 @@ typedef struct sm_shell_opts {
     int collapse;          /* 1: sm_shell_build_valid collapses inner edges of slivers (up to
                               8 weld_tol long) after the repair and the side diagonals, where
                               every changed tet stays positive; validated */
+    int smooth;            /* 1: sm_shell_build_valid then moves the inner points of poor tets
+                              inside their stars (the inner boundary's only where they lose
+                              no volume); validated */
 } sm_shell_opts;
 
 typedef struct sm_shell_stats {

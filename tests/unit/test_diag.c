@@ -24,7 +24,7 @@ static sm_tetmesh *shell_of(const sm_mesh *m, double len, double weld)
 {
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, weld, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, weld, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     REQUIRE(sm_extrusion_create(m->nv, &e) == SM_OK);
     for (size_t i = 0; i < m->nv; i++) {
         for (int k = 0; k < 3; k++)

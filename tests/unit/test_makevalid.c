@@ -173,7 +173,7 @@ static void random_extrusions(const char *name, int trials)
         sm_tetmesh *tm = NULL;
         sm_makevalid_stats vs;
         sm_shell_opts o = {trial % 2 ? 3 : 1, SM_SPACING_UNIFORM, 1.0, 0.01 * dg, NULL, NULL, 0.0,
-                           NULL, 0, 0.0, trial % 3 ? 1.0 : 0.0, trial < 2};
+                           NULL, 0, 0.0, trial % 3 ? 1.0 : 0.0, trial < 2, 1};
         double wild = (double)trial / (trials > 1 ? trials - 1 : 1); /* 0 .. 1 */
         REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
         for (size_t v = 0; v < s->nv; v++) {
@@ -211,7 +211,7 @@ static void test_near_touching_sheets(void)
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
     double *n;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     for (size_t v = 0; v < s->nv; v++)
         s->v[3 * v + 2] *= 0.01;
     n = sm_malloc_array(s->nv, 3 * sizeof(double));
@@ -243,7 +243,7 @@ static void test_needle_cone(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     size_t nv = (size_t)nseg + 2, nt = 2 * (size_t)nseg;
     REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
     s->v[0] = 0; s->v[1] = 0; s->v[2] = 1;      /* apex */
@@ -283,7 +283,7 @@ static void test_zero_lengths_lifted(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t v = 0; v < s->nv; v++) {
         for (int k = 0; k < 3; k++)
@@ -306,7 +306,7 @@ static void test_prism_order_keeps_triangle(void)
     sm_mesh *s = load("sphere.obj");
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t v = 0; v < s->nv; v++) {
         for (int k = 0; k < 3; k++)
@@ -374,7 +374,7 @@ static void test_empty_cone_rim(void)
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
     sm_makevalid_stats vs;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     double *n;
     REQUIRE(sm_mesh_create(nv, nt, &s) == SM_OK);
     /* vertex 0: top pole, 1: bottom pole; ring i (1..nr-1) of the top, then the rim (shared),
@@ -641,7 +641,7 @@ static void test_growth_sliver_gate(void)
         sm_tetmesh *tm = NULL;
         sm_makevalid_stats vs;
         sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.005 * dg, NULL, NULL, 0.0, NULL, 0,
-                           0.0, gate ? 1.0 : 0.0, 0};
+                           0.0, gate ? 1.0 : 0.0, 0, 0};
         REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
         memcpy(e->dir, n, 3 * s->nv * sizeof(double));
         for (size_t v = 0; v < s->nv; v++)
@@ -706,7 +706,7 @@ static void test_collapse_close_points(void)
         sm_extrusion *e = NULL;
         sm_tetmesh *tm = NULL;
         sm_makevalid_stats vs;
-        sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, h, NULL, NULL, 0.0, NULL, 0, 0.1 * h, 0.0, on};
+        sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, h, NULL, NULL, 0.0, NULL, 0, 0.1 * h, 0.0, on, 0};
         REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
         memcpy(e->dir, e0->dir, 3 * s->nv * sizeof(double));
         memcpy(e->len, e0->len, s->nv * sizeof(double));

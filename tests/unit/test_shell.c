@@ -132,7 +132,7 @@ static void test_build_octahedron(void)
     sm_mesh *m = octahedron();
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     sm_shell_stats st;
     memset(&st, 0, sizeof st);
     REQUIRE(sm_extrusion_create(6, &e) == SM_OK);
@@ -223,7 +223,7 @@ static void test_fix_inverted(void)
     sm_mesh *m = octahedron();
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     sm_shell_stats st;
     memset(&st, 0, sizeof st);
     REQUIRE(sm_extrusion_create(6, &e) == SM_OK);

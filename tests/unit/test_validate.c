@@ -294,7 +294,7 @@ static void test_makevalid_octahedron(void)
     sm_mesh *s = octahedron();
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     sm_makevalid_stats vs;
     sm_validate_result vr;
     REQUIRE(sm_extrusion_create(6, &e) == SM_OK);
@@ -393,7 +393,7 @@ static void test_validator_incremental(void)
     sm_mesh *s = uv_sphere(14, 24);
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {2, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     sm_validator *val = NULL;
     uint32_t *orig = NULL;
     unsigned char *bi, *bf;
@@ -472,7 +472,7 @@ static void test_validator_oom(void)
     sm_mesh *s = uv_sphere(6, 8);
     sm_extrusion *e = NULL;
     sm_tetmesh *tm = NULL;
-    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0};
+    sm_shell_opts o = {1, SM_SPACING_UNIFORM, 1.0, 0.0, NULL, NULL, 0.0, NULL, 0, 0.0, 0.0, 0, 0};
     REQUIRE(sm_extrusion_create(s->nv, &e) == SM_OK);
     for (size_t i = 0; i < s->nv; i++) {
         for (int k = 0; k < 3; k++)
