@@ -4,7 +4,7 @@
 # stage, 2 threads) and TetGen's whole process on the same surface, medians of RUNS runs each,
 # their ratio, our per-stage seconds (medians) and both peak memories; then a second table of
 # the shell stage's phases (medians of the diagnostics' validation.seconds: repair, relocation,
-# side diagonals, sliver collapse; the repair's checks). Prints Markdown tables (to
+# side diagonals, sliver collapse, smoothing; the repair's checks). Prints Markdown tables (to
 # BENCH_TETGEN_OUT too when set). Run by `make bench` after bench/run.sh, or alone:
 #   BUILD=build bench/vs_tetgen.sh
 # Knobs: BENCH_RUNS (3), BENCH_TETGEN_MESHES (tests/data/*.obj without the open ones),
@@ -54,7 +54,7 @@ for f in $cases; do
         if [ "$RC" -ne 0 ]; then ok=0; echo "vs_tetgen: $name: exit $RC: $(tail -c 300 "$TMP/err")" >&2; break; fi
         echo "$WALL $RSS" >>"$TMP/ours"
         jq -r '[.seconds.sdf // 0, .seconds.extrude // 0, .seconds.shell // 0, .seconds.diagnostics // 0] | @tsv' "$TMP/d.json" >>"$TMP/st"
-        jq -r '.validation | [.seconds.repair // 0, .seconds.relocate // 0, .seconds.diagonals // 0, .seconds.collapse // 0, .rounds // 0, .shrink_rounds // 0, .growth_steps // 0] | @tsv' "$TMP/d.json" >>"$TMP/ph"
+        jq -r '.validation | [.seconds.repair // 0, .seconds.relocate // 0, .seconds.diagonals // 0, .seconds.collapse // 0, .seconds.smooth // 0, .rounds // 0, .shrink_rounds // 0, .growth_steps // 0] | @tsv' "$TMP/d.json" >>"$TMP/ph"
         ntri=$(jq '.surface_triangles' "$TMP/d.json")
         ntet=$(jq '.tets' "$TMP/d.json")
         rm -f "$TMP"/tg.1.*
@@ -76,8 +76,8 @@ for f in $cases; do
     stages=""
     for c in 1 2 3 4; do stages="$stages | $(cut -f "$c" "$TMP/st" | median | awk '{ printf "%.2f", $1 }')"; done
     phases=""
-    for c in 1 2 3 4; do phases="$phases | $(cut -f "$c" "$TMP/ph" | median | awk '{ printf "%.2f", $1 }')"; done
-    echo "| $name | $(cut -f 3 "$TMP/st" | median | awk '{ printf "%.2f", $1 }')$phases | $(head -n 1 "$TMP/ph" | awk -F '\t' '{ printf "%d (%d shrink, %d growth)", $5, $6, $7 }') |" >>"$TMP/phases"
+    for c in 1 2 3 4 5; do phases="$phases | $(cut -f "$c" "$TMP/ph" | median | awk '{ printf "%.2f", $1 }')"; done
+    echo "| $name | $(cut -f 3 "$TMP/st" | median | awk '{ printf "%.2f", $1 }')$phases | $(head -n 1 "$TMP/ph" | awk -F '\t' '{ printf "%d (%d shrink, %d growth)", $6, $7, $8 }') |" >>"$TMP/phases"
     printf '| %s | %s | %.2f | %s | %s%s | %s | %s | %.0f / %.0f |\n' "$name" "$ntri" "$us" \
         "$(awk -v t="$tg" 'BEGIN { if (t == "failed") print t; else printf "%.2f", t }')" "$ratio" \
         "$stages" "$ntet" "$tgt" "$(awk -v k="$usm" 'BEGIN { print k / 1024 }')" \
@@ -86,7 +86,7 @@ done
 echo
 echo "The shell stage's phases (medians, seconds; checks: the repair's validation rounds of the first run):"
 echo
-echo "| surface | shell | repair | relocate | diagonals | collapse | checks |"
-echo "|---|---|---|---|---|---|---|"
+echo "| surface | shell | repair | relocate | diagonals | collapse | smooth | checks |"
+echo "|---|---|---|---|---|---|---|---|"
 cat "$TMP/phases"
 } | tee "${BENCH_TETGEN_OUT:-/dev/null}"
