@@ -1206,9 +1206,9 @@ components:
             smoothed_points:
               type: integer
               description: |
-                Inner points moved inside their stars where their tets were poor (below
-                10 degrees), to where the smallest angle around them is no lower and the
-                poor tets fewer: interior points (the middle layer points of a shell with
+                Inner points moved inside their stars where their tets were poor (below 5
+                degrees with one layer, 10 with several), to where the smallest angle
+                around them is no lower and no more tets fall below 1 and 5 degrees: interior points (the middle layer points of a shell with
                 several layers) anywhere their tets stay positive, points on the inner
                 boundary only where their star loses no volume (the shell only thickens).
                 Validated; moves at failing elements undone.

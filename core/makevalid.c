@@ -1388,8 +1388,9 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
  * centroid of its link and half way to it, then a compass search (the
  * three axes both ways, and the normal of the face opposite it in its worst tet), halving
  * the step when no direction gains. A candidate is better if every tet stays positive and
- * not flat, the smallest angle of the star does not fall, no more of its tets fall below 1,
- * 5 and the poor tets' bound, and the sum of 1 / sqrt(1 - cos) over its tets' smallest
+ * not flat, the smallest angle of the star does not fall, no more of its tets fall below 1
+ * and 5 degrees (with several layers, counting those below 10 too kept the box's last tet
+ * below 1 degree: a move that mends it pushes another below 10), and the sum of 1 / sqrt(1 - cos) over its tets' smallest
  * angles (about sqrt 2 over the angle: the worst weigh most) falls: raising the smallest
  * angle alone took the sphere's median (--layers auto) from 44.9 to 42.0 degrees and
  * pointy's from 30.0 to 29.3, the sum keeps the good tets around. Up to SM__SMOOTH_PASSES
@@ -1443,7 +1444,7 @@ static double sm__tet_cmax(const double *a, const double *b, const double *c, co
 
 /* The star with its point at x: the largest cosine of its tets' smallest angles (-2 if a tet
  * is not positive or is flat, or if a tet's cosine is at or above bound), how many of its
- * tets are below 1, 5 and the poor tets' bound (packed, each count in 10 bits: a star has
+ * tets are below 5 and 1 degrees (packed, each count in 10 bits: a star has
  * at most SM__SMOOTH_STAR tets), the sum of 1 / sqrt(1 - cos) (about sqrt 2 / angle: the
  * worst tets weigh most), and *worst = the index of the worst tet (tried first). */
 static double sm__star_eval(const sm__star *s, const double x[3], double bound, int first,
@@ -1470,7 +1471,7 @@ static double sm__star_eval(const sm__star *s, const double x[3], double bound, 
         } else if (cs >= bound || cs >= 1.0 || sm_orient3d(y[0], y[1], y[2], y[3]) <= 0 ||
                    sm_tet_flat_or_inverted(y[0], y[1], y[2], y[3]))
             return -2;
-        *nbelow += (cs > s->c_below) + ((cs > s->c5) << 10) + ((cs > s->c1) << 20);
+        *nbelow += (cs > s->c5) + ((cs > s->c1) << 10);
         vol += s->vmin >= 0 ? sm_det3(y[0], y[1], y[2], y[3]) : 0;
         *pen += 1.0 / sqrt(fmax(1.0 - cs, 1e-300));
         if (cs > cw)
@@ -1482,7 +1483,7 @@ static double sm__star_eval(const sm__star *s, const double x[3], double bound, 
 /* 1 if no count of a (packed as by sm__star_eval) is above b's */
 static int sm__star_no_more(int a, int b)
 {
-    for (int k = 0; k < 3; k++)
+    for (int k = 0; k < 2; k++)
         if (((a >> (10 * k)) & 1023) > ((b >> (10 * k)) & 1023))
             return 0;
     return 1;
