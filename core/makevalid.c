@@ -319,6 +319,18 @@ static sm_status sm__slots_build(const sm_mesh *m, const sm_extrusion *e,
     return SM_OK;
 }
 
+/* After points of tm moved in place (connectivity unchanged): their positions into the view
+ * S and the incremental check (bad, nl labels, cleared first). */
+static sm_status sm__check_moved(const sm_tetmesh *tm, sm__slots *S, sm_validator *val,
+                                 unsigned char *bad, size_t nl, sm_validate_result *vr)
+{
+    for (size_t q = 0; q < tm->np; q++)
+        if (S->lab_of[q] != UINT32_MAX)
+            memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
+    memset(bad, 0, nl);
+    return sm_validator_check(val, &S->view, bad, vr, NULL, 0);
+}
+
 /* The tets around each point of tm: ptoff (np + 1 offsets) and ptet (tet indices), CSR;
  * caller frees both. */
 /* Thin ends onto the surface (after the repair, on its valid shell): a vertex left with a
@@ -625,11 +637,7 @@ static sm_status sm__relocate(const sm_mesh *m, sm_extrusion *e, const sm_shell_
         for (int tries = 0; tries < 4; tries++) {
             sm_validate_result vr;
             size_t reverted = 0;
-            for (size_t q = 0; q < tm->np; q++)
-                if (S->lab_of[q] != UINT32_MAX)
-                    memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
-            memset(bad, 0, nl);
-            st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+            st = sm__check_moved(tm, S, val, bad, nl, &vr);
             if (st != SM_OK)
                 goto out;
             if (sm__passed(&vr))
@@ -1420,28 +1428,6 @@ typedef struct sm__star {
     int n;
 } sm__star;
 
-/* the largest cosine of tet (a, b, c, d)'s dihedral angles (that of its smallest angle, as in
- * sm_tet_min_dihedral, without the acos); 2 for a degenerate face */
-static double sm__tet_cmax(const double *a, const double *b, const double *c, const double *d)
-{
-    const double *p[4] = {a, b, c, d};
-    static const int fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
-    double n[4][3], l[4], cmax = -1.0;
-    for (int f = 0; f < 4; f++) {
-        double u[3], w[3];
-        sm_sub3(p[fv[f][1]], p[fv[f][0]], u);
-        sm_sub3(p[fv[f][2]], p[fv[f][0]], w);
-        sm_cross3(u, w, n[f]);
-        l[f] = sm_norm3(n[f]);
-        if (!(l[f] > 0))
-            return 2.0;
-    }
-    for (int i = 0; i < 4; i++)
-        for (int j = i + 1; j < 4; j++)
-            cmax = fmax(cmax, -sm_dot3(n[i], n[j]) / (l[i] * l[j]));
-    return cmax > 1 ? 1 : cmax;
-}
-
 /* The star with its point at x: the largest cosine of its tets' smallest angles (-2 if a tet
  * is not positive or is flat, or if a tet's cosine is at or above bound), how many of its
  * tets are below 5 and 1 degrees (packed, each count in 10 bits: a star has
@@ -1461,7 +1447,7 @@ static double sm__star_eval(const sm__star *s, const double x[3], double bound, 
         double cs;
         for (int k = 0; k < 4; k++)
             y[k] = tv[k] == s->p ? x : s->tm->p + 3 * (size_t)tv[k];
-        cs = sm__tet_cmax(y[0], y[1], y[2], y[3]);
+        cs = sm_tet_max_dihedral_cos(y[0], y[1], y[2], y[3]);
         if (bound > 1.5) {
             /* the point where it is (bound 2): its flat tets (passed by the validator,
              * whose bound is far below sm_tet_flat_or_inverted's) are what a move mends */
@@ -1667,8 +1653,9 @@ static sm_status sm__smooth(const sm_mesh *m, sm_extrusion *e, const sm_shell_op
                 state[q] = (unsigned char)((state[q] & 3) | (pass == 0 || (state[q] & 8) ? 4 : 0));
             for (size_t t = 0; t < tm->ntet; t++) {
                 const uint32_t *tv = tm->tet + 4 * t;
-                if (sm__tet_cmax(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
-                                 tm->p + 3 * (size_t)tv[2], tm->p + 3 * (size_t)tv[3]) <= s->c_below)
+                if (sm_tet_max_dihedral_cos(tm->p + 3 * (size_t)tv[0], tm->p + 3 * (size_t)tv[1],
+                                            tm->p + 3 * (size_t)tv[2],
+                                            tm->p + 3 * (size_t)tv[3]) <= s->c_below)
                     continue;
                 for (int k = 0; k < 4; k++) {
                     uint32_t p = tv[k];
@@ -1702,11 +1689,7 @@ static sm_status sm__smooth(const sm_mesh *m, sm_extrusion *e, const sm_shell_op
         for (int tries = 0; pmoved && tries <= SM__SMOOTH_CHECKS + 1; tries++) {
             sm_validate_result vr;
             size_t back = 0;
-            for (size_t q = 0; q < tm->np; q++)
-                if (S->lab_of[q] != UINT32_MAX)
-                    memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
-            memset(bad, 0, nl);
-            st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+            st = sm__check_moved(tm, S, val, bad, nl, &vr);
             if (st != SM_OK || sm__passed(&vr) || tries > SM__SMOOTH_CHECKS)
                 break;
             for (size_t q = 0; q < tm->np; q++)

@@ -256,8 +256,8 @@ double sm_mesh_winding_number(const sm_mesh *m, const double q[3])
     return w / (4.0 * M_PI);
 }
 
-double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[3],
-                           const double d[3])
+double sm_tet_max_dihedral_cos(const double a[3], const double b[3], const double c[3],
+                               const double d[3])
 {
     /* face k is opposite vertex k; the dihedral at the edge between faces i and j is
      * pi minus the angle of their outward normals */
@@ -275,16 +275,21 @@ double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[
         n[f][2] = u[0] * w[1] - u[1] * w[0];
         l[f] = sqrt(n[f][0] * n[f][0] + n[f][1] * n[f][1] + n[f][2] * n[f][2]);
         if (!(l[f] > 0))
-            return 0.0;
+            return 1.0;
     }
-    /* the smallest angle is the one of the largest cosine: one acos, not six */
     for (int i = 0; i < 4; i++)
         for (int j = i + 1; j < 4; j++) {
             double cs = -(n[i][0] * n[j][0] + n[i][1] * n[j][1] + n[i][2] * n[j][2]) / (l[i] * l[j]);
             cmax = fmax(cmax, cs);
         }
-    cmax = cmax > 1 ? 1 : cmax;
-    return acos(cmax) * (180.0 / M_PI);
+    return cmax > 1 ? 1 : cmax;
+}
+
+double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[3],
+                           const double d[3])
+{
+    /* the smallest angle is the one of the largest cosine: one acos, not six */
+    return acos(sm_tet_max_dihedral_cos(a, b, c, d)) * (180.0 / M_PI);
 }
 
 int sm_tet_flat_or_inverted(const double a[3], const double b[3], const double c[3],

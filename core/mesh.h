@@ -61,6 +61,12 @@ void sm_tetmesh_destroy(sm_tetmesh *m);
 int sm_tet_flat_or_inverted(const double a[3], const double b[3], const double c[3],
                             const double d[3]);
 
+/* The largest cosine of the 6 dihedral angles of tet (a, b, c, d) (that of its smallest
+ * angle), at most 1; 1 for a tet with a degenerate face. Cheaper than the angle: compare
+ * cosines against cos(bound). */
+double sm_tet_max_dihedral_cos(const double a[3], const double b[3], const double c[3],
+                               const double d[3]);
+
 /* The smallest of the 6 dihedral angles of tet (a, b, c, d), degrees; 0 for a flat one. */
 double sm_tet_min_dihedral(const double a[3], const double b[3], const double c[3],
                            const double d[3]);

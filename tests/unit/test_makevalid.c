@@ -465,6 +465,23 @@ static sm_result *run_pipeline(const char *name, int layers, double converge)
     return run_pipeline_at(name, layers, converge, 64);
 }
 
+/* s with `method` at `resolution` (0: the default), diagnostics on `samples` cells */
+static sm_result *run_method(const sm_mesh *s, sm_method method, int resolution, int samples)
+{
+    sm_params p;
+    sm_result *res = NULL;
+    sm_report r;
+    sm_params_default(&p);
+    p.method = method;
+    if (resolution)
+        p.resolution = resolution;
+    p.diag_samples = samples;
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    REQUIRE(res && res->tets);
+    return res;
+}
+
 /* Converging traces (a sphere: every trace runs to the centre) make prisms with tiny tops;
  * the converging welds turn them into tets: no slivers, the shell still valid. (At N = 64
  * the collapse's converged groups do it too: both shells are one tet per prism; before
@@ -539,16 +556,7 @@ static void test_smooth_interior(void)
 static void test_smooth_inner_boundary(void)
 {
     sm_mesh *s = load("bunny.obj");
-    sm_params p;
-    sm_result *res = NULL;
-    sm_report r;
-    sm_params_default(&p);
-    p.method = SM_METHOD_SDF;
-    p.resolution = 64;
-    p.diag_samples = 48;
-    sm_report_init(&r);
-    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
-    REQUIRE(res && res->tets);
+    sm_result *res = run_method(s, SM_METHOD_SDF, 64, 48);
     fprintf(stderr, "  bunny sdf N 64: %zu points smoothed, below 1 deg %.4f, below 5 %.4f, fill %.4f\n",
             res->diag.smoothed, res->diag.below_1_deg, res->diag.below_5_deg, res->diag.fill);
     CHECK_EQ(res->diag.valid, 1);
@@ -739,15 +747,7 @@ static void test_collapse_close_points(void)
 static void test_collapse_undo_at_failures(void)
 {
     sm_mesh *s = load("spot.obj");
-    sm_params p;
-    sm_result *res = NULL;
-    sm_report r;
-    sm_params_default(&p);
-    p.method = SM_METHOD_AOF;
-    p.diag_samples = 48;
-    sm_report_init(&r);
-    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
-    REQUIRE(res && res->tets);
+    sm_result *res = run_method(s, SM_METHOD_AOF, 0, 48);
     CHECK_EQ(res->diag.valid, 1);
     CHECK(res->diag.collapses_undone > 0);
     CHECK(res->diag.collapsed > 10 * res->diag.collapses_undone);
@@ -811,14 +811,7 @@ static void test_relocate_force_one_layer(void)
  * input triangle as one boundary face */
 static sm_result *run_default_valid(const sm_mesh *s, int samples)
 {
-    sm_params p;
-    sm_report r;
-    sm_result *res = NULL;
-    sm_params_default(&p);
-    p.diag_samples = samples;
-    sm_report_init(&r);
-    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
-    REQUIRE(res && res->tets);
+    sm_result *res = run_method(s, SM_METHOD_FORCE, 0, samples); /* force: the default */
     CHECK_EQ(res->diag.valid, 1);
     CHECK_EQ(check_invariant(res->surface, res->tets), 0);
     return res;
