@@ -319,16 +319,38 @@ static sm_status sm__slots_build(const sm_mesh *m, const sm_extrusion *e,
     return SM_OK;
 }
 
+/* After a failed check of a quality step (flatten, relocate, collapse, smooth): if local
+ * failures (crossings, folds, inverted or flat tets: flag 1) are flagged, the other points of
+ * a wrapped component (flag 2) are unflagged. Those failures make the winding number jump,
+ * so undoing the changes at them is what unwraps the component; undoing every change the
+ * component holds threw whole collapse sweeps away (the bunny's 750 collapses for 3 crossing
+ * pairs and one fold). Only a component wrapped with no local failure is undone whole. */
+static void sm__local_first(unsigned char *bad, size_t nl)
+{
+    size_t ones = 0;
+    for (size_t l = 0; l < nl && !ones; l++)
+        ones += bad[l] == 1;
+    if (ones)
+        for (size_t l = 0; l < nl; l++)
+            if (bad[l] == 2)
+                bad[l] = 0;
+}
+
 /* After points of tm moved in place (connectivity unchanged): their positions into the view
- * S and the incremental check (bad, nl labels, cleared first). */
+ * S and the incremental check (bad, nl labels, cleared first; local failures first, as in
+ * sm__local_first). */
 static sm_status sm__check_moved(const sm_tetmesh *tm, sm__slots *S, sm_validator *val,
                                  unsigned char *bad, size_t nl, sm_validate_result *vr)
 {
+    sm_status st;
     for (size_t q = 0; q < tm->np; q++)
         if (S->lab_of[q] != UINT32_MAX)
             memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
     memset(bad, 0, nl);
-    return sm_validator_check(val, &S->view, bad, vr, NULL, 0);
+    st = sm_validator_check(val, &S->view, bad, vr, NULL, 0);
+    if (st == SM_OK)
+        sm__local_first(bad, nl);
+    return st;
 }
 
 /* The tets around each point of tm: ptoff (np + 1 offsets) and ptet (tet indices), CSR;
@@ -396,6 +418,8 @@ static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_sh
         if (st == SM_OK) {
             memset(bad, 0, nl);
             st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+            if (st == SM_OK)
+                sm__local_first(bad, nl);
         }
         if (st != SM_OK) {
             sm_tetmesh_destroy(t2);
@@ -1285,6 +1309,8 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                 if (st == SM_OK) {
                     memset(bad, 0, nl);
                     st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
+                    if (st == SM_OK)
+                        sm__local_first(bad, nl);
                 }
                 if (st != SM_OK) {
                     sm_tetmesh_destroy(t2);

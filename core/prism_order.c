@@ -10,6 +10,9 @@
 #include <string.h>
 
 #define SM__ORDER_PASSES 4
+#ifndef SM__ORDER_POOR
+#define SM__ORDER_POOR 10.0 /* prisms below this many degrees try every order of theirs */
+#endif
 
 static int sm__rank(uint8_t o, int k) { return (o >> (2 * k)) & 3; }
 
@@ -124,6 +127,92 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
             q[t1] = n1;
             q[t2] = n2;
             nflip++;
+        }
+        if (nflip == before)
+            break;
+    }
+    /* A flip changes one diagonal; a prism can need two at once (a top triangle in the
+     * plane of one side face, as where a medial sheet meets a flat side: only the order
+     * that starts both diagonals at the third corner's bottom splits it without a flat tet,
+     * and the one flip on the way there mends nothing). So poor prisms also try each of
+     * their 6 orders, their neighbours across every changed edge taking the swap (allowed
+     * as above), kept when the smallest angle of all the prisms changed rises and the sum
+     * of their penalties (sm__penalty) falls. */
+    for (int pass = 0; pass < SM__ORDER_PASSES; pass++) {
+        size_t before = nflip;
+        for (size_t t = 0; t < m->nt; t++) {
+            static const uint8_t perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
+                                                {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+            const uint32_t *tv = m->t + 3 * t;
+            size_t nb[3];
+            uint8_t bestn[3] = {0, 0, 0}, besto = ord[t];
+            double bestq, base;
+            int changed_best = 0;
+            if (!(q[t] < SM__ORDER_POOR))
+                continue;
+            base = q[t];
+            for (int k = 0; k < 3; k++) {
+                uint32_t h = E.he_edge[3 * t + (size_t)k];
+                nb[k] = SIZE_MAX;
+                if (sm__edges_uses(&E, h) == 2) {
+                    uint32_t h1 = E.he[E.off[h]], h2 = E.he[E.off[h] + 1];
+                    nb[k] = (h1 / 3 == t ? h2 : h1) / 3;
+                    base = fmin(base, q[nb[k]]);
+                } else if (sm__edges_uses(&E, h) > 2) {
+                    nb[k] = SIZE_MAX - 1; /* non-manifold: this edge keeps its diagonal */
+                }
+            }
+            if ((nb[0] == nb[1] && nb[0] < SIZE_MAX - 1) || (nb[0] == nb[2] && nb[0] < SIZE_MAX - 1) ||
+                (nb[1] == nb[2] && nb[1] < SIZE_MAX - 1) || nb[0] == t || nb[1] == t || nb[2] == t)
+                continue;
+            bestq = base;
+            for (int pi = 0; pi < 6; pi++) {
+                uint8_t no = (uint8_t)(perms[pi][0] | perms[pi][1] << 2 | perms[pi][2] << 4);
+                uint8_t nn[3];
+                int ok = 1, changed = 0;
+                double qt, qm;
+                if (no == ord[t])
+                    continue;
+                for (int k = 0; k < 3 && ok; k++) {
+                    int a = k, b = (k + 1) % 3;
+                    int was = sm__rank(ord[t], a) < sm__rank(ord[t], b);
+                    int now = sm__rank(no, a) < sm__rank(no, b);
+                    nn[k] = 0;
+                    if (was == now || nb[k] == SIZE_MAX)
+                        continue;
+                    if (nb[k] == SIZE_MAX - 1 ||
+                        !sm__swapped(m, nb[k], ord[nb[k]], tv[a], tv[b], &nn[k]))
+                        ok = 0;
+                    changed |= 1 << k;
+                }
+                if (!ok)
+                    continue;
+                qt = sm__prism_quality(m, o, tm, label_point, t, no);
+                if (!(qt > bestq + 1e-9))
+                    continue;
+                qm = qt;
+                for (int k = 0; k < 3 && qm > bestq + 1e-9; k++)
+                    if (changed & (1 << k))
+                        qm = fmin(qm, sm__prism_quality(m, o, tm, label_point, nb[k], nn[k]));
+                    else if (nb[k] < SIZE_MAX - 1)
+                        qm = fmin(qm, q[nb[k]]);
+                if (!(qm > bestq + 1e-9))
+                    continue;
+                bestq = qm;
+                besto = no;
+                changed_best = changed;
+                memcpy(bestn, nn, sizeof bestn);
+            }
+            if (besto == ord[t])
+                continue;
+            ord[t] = besto;
+            q[t] = sm__prism_quality(m, o, tm, label_point, t, besto);
+            for (int k = 0; k < 3; k++)
+                if (changed_best & (1 << k)) {
+                    ord[nb[k]] = bestn[k];
+                    q[nb[k]] = sm__prism_quality(m, o, tm, label_point, nb[k], bestn[k]);
+                    nflip++;
+                }
         }
         if (nflip == before)
             break;

@@ -739,24 +739,54 @@ static void test_collapse_close_points(void)
     sm_mesh_destroy(s);
 }
 
-/* A collapse pass whose checks keep failing (spot, aof, N = 128: 34, 6, then 4 crossing face
- * pairs after three sweeps, each freezing the points flagged by the one before) keeps the
- * collapses away from the failures: those are undone, the rest checked again. Before, the
- * pass kept none, and the collapse stopped there (1.97 % of the tets below 1 degree, 14 %
- * below 5; now 0.2 %, 2.3 %). */
+/* A collapse pass whose checks keep failing keeps the collapses away from the failures:
+ * those are undone, the rest checked again (before, the pass kept none: spot's aof shell
+ * lost every collapse to 34, 6, then 4 crossing face pairs, 1.97 % of its tets below 1
+ * degree against 0.2 % with the undo). Since the prisms' orders try all 6 per poor prism,
+ * spot's sweeps validate at once; the box with aof and 3 layers still has a collapse whose
+ * check fails (one point undone, 22 kept). */
 static void test_collapse_undo_at_failures(void)
 {
-    sm_mesh *s = load("spot.obj");
-    sm_result *res = run_method(s, SM_METHOD_AOF, 0, 48);
+    sm_mesh *s = load("box.obj");
+    sm_params p;
+    sm_result *res = NULL;
+    sm_report r;
+    sm_params_default(&p);
+    p.method = SM_METHOD_AOF;
+    p.layers = 3;
+    p.diag_samples = 48;
+    sm_report_init(&r);
+    REQUIRE(sm_pipeline_run(s, &p, NULL, &res, &r) == SM_OK);
+    REQUIRE(res && res->tets);
     CHECK_EQ(res->diag.valid, 1);
     CHECK(res->diag.collapses_undone > 0);
     CHECK(res->diag.collapsed > 10 * res->diag.collapses_undone);
-    CHECK(res->diag.below_1_deg < 0.005);
-    CHECK(res->diag.below_5_deg < 0.05);
+    CHECK(res->diag.below_1_deg < 0.001);
+    CHECK(res->diag.below_5_deg < 0.01);
     CHECK_EQ(check_invariant(res->surface, res->tets), 0);
-    fprintf(stderr, "  spot aof: %zu points collapsed, %zu undone; %.2f %% below 1 degree, %.2f %% "
-            "below 5\n", res->diag.collapsed, res->diag.collapses_undone,
+    fprintf(stderr, "  box aof, 3 layers: %zu points collapsed, %zu undone; %.2f %% below 1 "
+            "degree, %.2f %% below 5\n", res->diag.collapsed, res->diag.collapses_undone,
             100 * res->diag.below_1_deg, 100 * res->diag.below_5_deg);
+    sm_result_destroy(res);
+    sm_mesh_destroy(s);
+}
+
+/* The box with sdf: along its long edges the edge vertices' traces run on the medial sheet
+ * and end in the plane of the next row of surface vertices, so a prism's top triangle lies
+ * in the plane of its side face over that row, and only the order that starts both
+ * diagonals at the third corner splits it without a flat tet: two flips at once, the one
+ * flip on the way mending nothing. The prisms' orders reach it (1.23 % of the tets below 1
+ * degree and 9.6 % below 5 with single flips only). */
+static void test_prism_orders_coplanar_top(void)
+{
+    sm_mesh *s = load("box.obj");
+    sm_result *res = run_method(s, SM_METHOD_SDF, 0, 48);
+    CHECK_EQ(res->diag.valid, 1);
+    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    CHECK(res->diag.below_1_deg == 0);
+    CHECK(res->diag.below_5_deg < 0.08);
+    fprintf(stderr, "  box sdf: %.2f %% below 1 degree, %.2f %% below 5, %zu diagonal flips\n",
+            100 * res->diag.below_1_deg, 100 * res->diag.below_5_deg, res->diag.diagonal_flips);
     sm_result_destroy(res);
     sm_mesh_destroy(s);
 }
@@ -906,6 +936,7 @@ static void test_flatten_spares_thin_parts(void)
 TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"collapse_close_points", test_collapse_close_points},
           {"collapse_undo_at_failures", test_collapse_undo_at_failures},
+          {"prism_orders_coplanar_top", test_prism_orders_coplanar_top},
           {"relocate_force_one_layer", test_relocate_force_one_layer},
           {"collapse_converged_group", test_collapse_converged_group},
           {"flatten_thin_ends", test_flatten_thin_ends},
