@@ -17,9 +17,10 @@
 static int sm__rank(uint8_t o, int k) { return (o >> (2 * k)) & 3; }
 
 /* Smallest dihedral angle over the prism's tets in every layer (degrees), -1 if a tet is not
- * positive or the input triangle loses its tet. */
+ * positive or the input triangle loses its tet. Stops at the first tet at or below bound
+ * (returning its angle, or -1): the callers reject such an order whatever the rest. */
 static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
-                                const uint32_t *label_point, size_t t, uint8_t ord)
+                                const uint32_t *label_point, size_t t, uint8_t ord, double bound)
 {
     double q = 180.0;
     for (size_t l = 0; l < (size_t)o->layers; l++) {
@@ -50,6 +51,8 @@ static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const 
                     sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
                     return -1;
                 q = fmin(q, sm_tet_min_dihedral(x[0], x[1], x[2], x[3]));
+                if (q <= bound)
+                    return q;
             }
         }
     }
@@ -78,11 +81,31 @@ static int sm__swapped(const sm_mesh *m, size_t t, uint8_t ord, uint32_t a, uint
     return 1;
 }
 
+/* Prism t and its neighbours across its manifold edges try again in the next sweep (dirty);
+ * those later in this sweep than the current prism are tried in it anyway (was_dirty). */
+static void sm__mark_around(const sm__edges *E, size_t nt, size_t t, unsigned char *dirty,
+                            unsigned char *was_dirty)
+{
+    dirty[t] = 1;
+    for (int k = 0; k < 3; k++) {
+        uint32_t h = E->he_edge[3 * t + (size_t)k];
+        if (sm__edges_uses(E, h) == 2) {
+            uint32_t h1 = E->he[E->off[h]], h2 = E->he[E->off[h] + 1];
+            size_t u = (h1 / 3 == t ? h2 : h1) / 3;
+            if (u < nt) {
+                dirty[u] = 1;
+                was_dirty[u] = 1;
+            }
+        }
+    }
+}
+
 sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
                                  const uint32_t *label_point, uint8_t *ord, size_t *flips)
 {
     sm__edges E;
     double *q = NULL;
+    unsigned char *dirty = NULL, *was_dirty = NULL;
     size_t nflip = 0;
     sm_status st;
     *flips = 0;
@@ -90,13 +113,18 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
     if (st != SM_OK)
         return st;
     q = sm_malloc_array(m->nt ? m->nt : 1, sizeof(double));
-    if (!q) {
+    dirty = sm_malloc_array(m->nt ? m->nt : 1, 1);
+    was_dirty = sm_malloc_array(m->nt ? m->nt : 1, 1);
+    if (!q || !dirty || !was_dirty) {
+        sm_free(q);
+        sm_free(dirty);
+        sm_free(was_dirty);
         sm__edges_free(&E);
         return SM_ENOMEM;
     }
 #pragma omp parallel for schedule(dynamic, 256)
     for (size_t t = 0; t < m->nt; t++)
-        q[t] = sm__prism_quality(m, o, tm, label_point, t, ord[t]);
+        q[t] = sm__prism_quality(m, o, tm, label_point, t, ord[t], -INFINITY);
     for (int pass = 0; pass < SM__ORDER_PASSES; pass++) {
         size_t before = nflip;
         for (size_t e = 0; e < E.ne; e++) {
@@ -116,10 +144,10 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
             if (t1 == t2 || !sm__swapped(m, t1, ord[t1], a, b, &o1) ||
                 !sm__swapped(m, t2, ord[t2], a, b, &o2))
                 continue;
-            n1 = sm__prism_quality(m, o, tm, label_point, t1, o1);
+            n1 = sm__prism_quality(m, o, tm, label_point, t1, o1, fmin(q[t1], q[t2]));
             if (!(n1 > fmin(q[t1], q[t2])))
                 continue;
-            n2 = sm__prism_quality(m, o, tm, label_point, t2, o2);
+            n2 = sm__prism_quality(m, o, tm, label_point, t2, o2, fmin(q[t1], q[t2]) + 1e-9);
             if (!(fmin(n1, n2) > fmin(q[t1], q[t2]) + 1e-9))
                 continue;
             ord[t1] = o1;
@@ -136,10 +164,15 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
      * that starts both diagonals at the third corner's bottom splits it without a flat tet,
      * and the one flip on the way there mends nothing). So poor prisms also try each of
      * their 6 orders, their neighbours across every changed edge taking the swap (allowed
-     * as above), kept when the smallest angle of all the prisms changed rises and the sum
-     * of their penalties (sm__penalty) falls. */
+     * as above), kept when the smallest angle of all the prisms changed rises. A prism's
+     * tries depend on its own order and its neighbours' (orders and angles): after the
+     * first sweep only the prisms next to a change try again (bunny x16: the phase 1.4 s
+     * against 0.7 s with single flips when every poor prism tried in every sweep). */
+    memset(dirty, 1, m->nt);
     for (int pass = 0; pass < SM__ORDER_PASSES; pass++) {
         size_t before = nflip;
+        memcpy(was_dirty, dirty, m->nt);
+        memset(dirty, 0, m->nt);
         for (size_t t = 0; t < m->nt; t++) {
             static const uint8_t perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
                                                 {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
@@ -148,7 +181,7 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
             uint8_t bestn[3] = {0, 0, 0}, besto = ord[t];
             double bestq, base;
             int changed_best = 0;
-            if (!(q[t] < SM__ORDER_POOR))
+            if (!was_dirty[t] || !(q[t] < SM__ORDER_POOR))
                 continue;
             base = q[t];
             for (int k = 0; k < 3; k++) {
@@ -187,13 +220,14 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
                 }
                 if (!ok)
                     continue;
-                qt = sm__prism_quality(m, o, tm, label_point, t, no);
+                qt = sm__prism_quality(m, o, tm, label_point, t, no, bestq + 1e-9);
                 if (!(qt > bestq + 1e-9))
                     continue;
                 qm = qt;
                 for (int k = 0; k < 3 && qm > bestq + 1e-9; k++)
                     if (changed & (1 << k))
-                        qm = fmin(qm, sm__prism_quality(m, o, tm, label_point, nb[k], nn[k]));
+                        qm = fmin(qm, sm__prism_quality(m, o, tm, label_point, nb[k], nn[k],
+                                                        bestq + 1e-9));
                     else if (nb[k] < SIZE_MAX - 1)
                         qm = fmin(qm, q[nb[k]]);
                 if (!(qm > bestq + 1e-9))
@@ -206,11 +240,14 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
             if (besto == ord[t])
                 continue;
             ord[t] = besto;
-            q[t] = sm__prism_quality(m, o, tm, label_point, t, besto);
+            q[t] = sm__prism_quality(m, o, tm, label_point, t, besto, -INFINITY);
+            sm__mark_around(&E, m->nt, t, dirty, was_dirty);
             for (int k = 0; k < 3; k++)
                 if (changed_best & (1 << k)) {
                     ord[nb[k]] = bestn[k];
-                    q[nb[k]] = sm__prism_quality(m, o, tm, label_point, nb[k], bestn[k]);
+                    q[nb[k]] = sm__prism_quality(m, o, tm, label_point, nb[k], bestn[k],
+                                                 -INFINITY);
+                    sm__mark_around(&E, m->nt, nb[k], dirty, was_dirty);
                     nflip++;
                 }
         }
@@ -219,6 +256,8 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
     }
     *flips = nflip;
     sm_free(q);
+    sm_free(dirty);
+    sm_free(was_dirty);
     sm__edges_free(&E);
     return SM_OK;
 }
