@@ -1253,6 +1253,7 @@ components:
             welded_vertices: {type: integer}
             unused_vertices: {type: integer}
             degenerate_triangles: {type: integer}
+            degenerate_flips: {type: integer, description: "edges flipped so that zero-area triangles (a corner on the opposite edge) become two proper ones instead of being removed"}
             duplicate_triangles: {type: integer}
             flipped_triangles: {type: integer}
             components: {type: integer}

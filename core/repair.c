@@ -328,11 +328,167 @@ static int even_perm(const uint32_t *t)
     return (t[0] < t[1]) + (t[1] < t[2]) + (t[2] < t[0]) == 2;
 }
 
+static double tri_area(const sm_mesh *m, const uint32_t *t)
+{
+    double e1[3], e2[3], nrm[3];
+    const double *a = m->v + 3 * (size_t)t[0];
+    sm_sub3(m->v + 3 * (size_t)t[1], a, e1);
+    sm_sub3(m->v + 3 * (size_t)t[2], a, e2);
+    sm_cross3(e1, e2, nrm);
+    return 0.5 * sqrt(sm_dot3(nrm, nrm));
+}
+
+static void tri_normal(const sm_mesh *m, const uint32_t *t, double nrm[3])
+{
+    double e1[3], e2[3];
+    const double *a = m->v + 3 * (size_t)t[0];
+    sm_sub3(m->v + 3 * (size_t)t[1], a, e1);
+    sm_sub3(m->v + 3 * (size_t)t[2], a, e2);
+    sm_cross3(e1, e2, nrm);
+}
+
+/* directed half-edges (u, v) -> 3 * triangle + corner of u; open addressing, key 0 empty */
+typedef struct hemap {
+    uint64_t *key;
+    uint32_t *val;
+    size_t cap, used; /* used: slots with a key (a deleted key keeps its slot) */
+} hemap;
+
+static size_t he_slot(const hemap *h, uint64_t k)
+{
+    size_t i = (size_t)((k * 0x9e3779b97f4a7c15ULL) >> 17) & (h->cap - 1);
+    while (h->key[i] && h->key[i] != k)
+        i = (i + 1) & (h->cap - 1);
+    return i;
+}
+
+static uint64_t he_key(uint32_t u, uint32_t v) { return (((uint64_t)u << 32) | v) + 1; }
+
+/* NONE if absent, NONE - 1 if the half-edge is used twice (non-manifold: left alone) */
+static uint32_t he_get(const hemap *h, uint32_t u, uint32_t v)
+{
+    size_t i = he_slot(h, he_key(u, v));
+    return h->key[i] ? h->val[i] : NONE;
+}
+
+static void he_put(hemap *h, uint32_t u, uint32_t v, uint32_t x)
+{
+    size_t i = he_slot(h, he_key(u, v));
+    if (h->key[i] && h->val[i] != NONE && h->val[i] != x)
+        x = NONE - 1;
+    h->used += !h->key[i];
+    h->key[i] = he_key(u, v);
+    h->val[i] = x;
+}
+
+/* (deleting from linear probing: the slot is kept with NONE, which reads as absent) */
+static void he_del(hemap *h, uint32_t u, uint32_t v)
+{
+    size_t i = he_slot(h, he_key(u, v));
+    if (h->key[i])
+        h->val[i] = NONE;
+}
+
+/* Zero-area triangles (below min_area) whose corners are distinct are collinear: one corner
+ * lies on the opposite edge, which is then the longest. Dropping such a triangle opens the
+ * surface (CAD and scan exports have them: a vertex on an edge of a fan), so it is flipped
+ * instead: with the neighbour (c, b, d) across its longest edge (b, c) it becomes (a, b, d)
+ * and (a, d, c), the neighbour split at a, the same surface. A flip is made only where the
+ * edges are manifold, the new edge (a, d) is not already there, and both new triangles face
+ * the way the neighbour did; a new triangle still of zero area (d on the line too) is tried
+ * again, up to 8 rounds. What stays degenerate is dropped below. deg[i]: 1 if triangle i is
+ * degenerate (updated). Returns the number of flips, SIZE_MAX when out of memory. */
+static size_t flip_degenerate(ctx *c, unsigned char *deg, double min_area)
+{
+    const sm_mesh *m = c->m;
+    hemap h;
+    size_t flips = 0, nd = 0;
+    for (size_t i = 0; i < c->n; i++)
+        nd += deg[i];
+    if (!nd)
+        return 0;
+    h.cap = 16;
+    h.used = 0;
+    while (h.cap < 6 * c->n)
+        h.cap *= 2;
+    h.key = sm_calloc_array(h.cap, sizeof *h.key);
+    h.val = sm_malloc_array(h.cap, sizeof *h.val);
+    if (!h.key || !h.val) {
+        sm_free(h.key);
+        sm_free(h.val);
+        return SIZE_MAX;
+    }
+    for (size_t i = 0; i < c->n; i++)
+        for (int k = 0; k < 3; k++)
+            he_put(&h, c->tri[3 * i + (size_t)k], c->tri[3 * i + (size_t)(k + 1) % 3],
+                   (uint32_t)(3 * i + (size_t)k));
+    for (int round = 0; round < 8; round++) {
+        size_t before = flips;
+        for (size_t i = 0; i < c->n; i++) {
+            uint32_t *t = c->tri + 3 * i, *u, x, a, b, cc, d;
+            double best = -1, n0[3], n1[3], n2[3];
+            int kl = 0;
+            size_t j;
+            if (!deg[i] || 2 * (h.used + 6) > h.cap)
+                continue; /* (no room left for new keys: the rest is dropped) */
+            for (int k = 0; k < 3; k++) {
+                const double *p = m->v + 3 * (size_t)t[k], *q = m->v + 3 * (size_t)t[(k + 1) % 3];
+                double d2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) +
+                            (p[2] - q[2]) * (p[2] - q[2]);
+                if (d2 > best) {
+                    best = d2;
+                    kl = k;
+                }
+            }
+            b = t[kl];
+            cc = t[(kl + 1) % 3];
+            a = t[(kl + 2) % 3];
+            if (he_get(&h, b, cc) != 3 * i + (size_t)kl)
+                continue; /* (b, c) used twice */
+            x = he_get(&h, cc, b);
+            if (x >= NONE - 1)
+                continue; /* a boundary or non-manifold edge */
+            j = x / 3;
+            u = c->tri + 3 * j;
+            d = u[(x % 3 + 2) % 3];
+            if (j == i || d == a || he_get(&h, a, d) != NONE || he_get(&h, d, a) != NONE)
+                continue;
+            {
+                uint32_t t1[3] = {a, b, d}, t2[3] = {a, d, cc};
+                tri_normal(m, u, n0);
+                tri_normal(m, t1, n1);
+                tri_normal(m, t2, n2);
+                if (!(sm_dot3(n0, n1) > 0) || !(sm_dot3(n0, n2) > 0))
+                    continue;
+                for (int k = 0; k < 3; k++) {
+                    he_del(&h, t[k], t[(k + 1) % 3]);
+                    he_del(&h, u[k], u[(k + 1) % 3]);
+                }
+                memcpy(t, t1, sizeof t1);
+                memcpy(u, t2, sizeof t2);
+                for (int k = 0; k < 3; k++) {
+                    he_put(&h, t[k], t[(k + 1) % 3], (uint32_t)(3 * i + (size_t)k));
+                    he_put(&h, u[k], u[(k + 1) % 3], (uint32_t)(3 * j + (size_t)k));
+                }
+                deg[i] = tri_area(m, t) < min_area || tri_area(m, t) == 0.0;
+                deg[j] = tri_area(m, u) < min_area || tri_area(m, u) == 0.0;
+                flips++;
+            }
+        }
+        if (flips == before)
+            break;
+    }
+    sm_free(h.key);
+    sm_free(h.val);
+    return flips;
+}
+
 static sm_status drop_degenerate(ctx *c)
 {
     const sm_mesh *m = c->m;
     double min_area = c->o->min_area_rel * c->diag * c->diag;
-    size_t nrep = 0, narea = 0, first = 0, i;
+    size_t nrep = 0, narea = 0, first = 0, flips, w = 0, i;
+    unsigned char *deg;
 
     c->n = 0;
     for (i = 0; i < m->nt; i++) {
@@ -340,25 +496,41 @@ static sm_status drop_degenerate(ctx *c)
         for (int k = 0; k < 3; k++)
             t[k] = c->vmap[m->t[3 * i + (size_t)k]];
         if (t[0] == t[1] || t[1] == t[2] || t[2] == t[0]) {
-            if (nrep++ + narea == 0)
+            if (nrep++ == 0)
                 first = i;
             continue;
         }
-        {
-            double e1[3], e2[3], nrm[3], area;
-            const double *a = m->v + 3 * (size_t)t[0];
-            sm_sub3(m->v + 3 * (size_t)t[1], a, e1);
-            sm_sub3(m->v + 3 * (size_t)t[2], a, e2);
-            sm_cross3(e1, e2, nrm);
-            area = 0.5 * sqrt(sm_dot3(nrm, nrm));
-            if (area == 0.0 || area < min_area) {
-                if (nrep + narea++ == 0)
-                    first = i;
-                continue;
-            }
-        }
         c->tid[c->n++] = (uint32_t)i;
     }
+    deg = sm_malloc_array(c->n ? c->n : 1, 1);
+    if (!deg)
+        return SM_ENOMEM;
+    for (i = 0; i < c->n; i++) {
+        double area = tri_area(m, c->tri + 3 * i);
+        deg[i] = area == 0.0 || area < min_area;
+    }
+    flips = flip_degenerate(c, deg, min_area);
+    if (flips == SIZE_MAX) {
+        sm_free(deg);
+        return SM_ENOMEM;
+    }
+    c->st.degenerate_flips = flips;
+    if (flips)
+        sm_report_warn(c->r, "degenerate_flips", flips, -1,
+                       "flipped %zu edges of zero-area triangles (a corner on the opposite "
+                       "edge) so that no triangle is removed: the surface is the same",
+                       flips);
+    for (i = 0; i < c->n; i++) {
+        if (deg[i]) {
+            if (nrep + narea++ == 0 || c->tid[i] < first)
+                first = c->tid[i];
+            continue;
+        }
+        memmove(c->tri + 3 * w, c->tri + 3 * i, 3 * sizeof *c->tri);
+        c->tid[w++] = c->tid[i];
+    }
+    c->n = w;
+    sm_free(deg);
     c->st.degenerate_triangles = nrep + narea;
     if (nrep + narea)
         sm_report_warn(c->r, "degenerate_triangles", nrep + narea, (long long)first,

@@ -20,6 +20,8 @@ typedef struct sm_repair_stats {
     size_t welded_vertices;      /* vertices merged into another within weld_tol */
     size_t unused_vertices;      /* vertices referenced by no triangle, removed */
     size_t degenerate_triangles; /* zero-area or repeated-index triangles, removed */
+    size_t degenerate_flips;     /* edges flipped to make zero-area triangles non-degenerate
+                                    (a corner on the opposite edge: the surface is the same) */
     size_t duplicate_triangles;  /* same vertex set as an earlier triangle, removed (both
                                     sides of an internal double wall included) */
     size_t flipped_triangles;    /* reoriented to agree with their neighbours */
@@ -34,7 +36,8 @@ void sm_repair_opts_default(sm_repair_opts *o);
 
 /* Checks and repairs m in place (arrays may be reallocated, vertices renumbered). Order:
  * empty -> SM_EEMPTY; NaN/Inf -> SM_ENONFINITE; index >= nv -> SM_EINDEX; then weld
- * duplicates, drop degenerate and duplicate triangles, drop unused vertices, classify edges,
+ * duplicates, flip the longest edge of zero-area triangles (a corner on the opposite edge)
+ * into their neighbours, drop what stays degenerate and duplicate triangles, drop unused vertices, classify edges,
  * orient each component consistently, orient outward by enclosed volume (a component inside
  * an odd number of others is a cavity and faces inward). stats may be NULL; o may be NULL
  * (defaults). Bounds and tolerances use the referenced vertices only.
@@ -44,7 +47,7 @@ void sm_repair_opts_default(sm_repair_opts *o);
  * vertices or (2^32 - 2) / 3 triangles, or overflowing coordinates), SM_EINVAL (bad options,
  * or several components with !allow_components), SM_EDEGENERATE (nothing left),
  * SM_ENONMANIFOLD (checked before boundary edges), SM_EOPEN, SM_ENONORIENTABLE, SM_ENOMEM.
- * Warning codes: welded_vertices, degenerate_triangles, duplicate_triangles, double_walls,
+ * Warning codes: welded_vertices, degenerate_flips, degenerate_triangles, duplicate_triangles, double_walls,
  * unused_vertices, nonmanifold_edges, boundary_edges, flipped_triangles, components,
  * inverted_components. Non-manifold edges (when allowed) do not join components; only
  * closed components count as containers when deciding what is a cavity. */

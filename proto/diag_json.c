@@ -64,6 +64,7 @@ static cJSON *repair_json(const sm_repair_stats *s)
     ok = ok && add_num(o, "welded_vertices", (double)s->welded_vertices);
     ok = ok && add_num(o, "unused_vertices", (double)s->unused_vertices);
     ok = ok && add_num(o, "degenerate_triangles", (double)s->degenerate_triangles);
+    ok = ok && add_num(o, "degenerate_flips", (double)s->degenerate_flips);
     ok = ok && add_num(o, "duplicate_triangles", (double)s->duplicate_triangles);
     ok = ok && add_num(o, "flipped_triangles", (double)s->flipped_triangles);
     ok = ok && add_num(o, "components", (double)s->components);

@@ -794,6 +794,43 @@ static void test_prism_orders_coplanar_top(void)
     sm_mesh_destroy(s);
 }
 
+/* The bunny with 20 zero-area caps (a corner of a triangle moved onto the opposite edge, as
+ * CAD and scan exports leave them): the repair flips them into their neighbours instead of
+ * removing them (which opened the surface: every distance-field method refused it, and
+ * potential had no valid shell), and every method makes a valid shell on it. */
+static void test_zero_area_caps(void)
+{
+    sm_mesh *s = load("bunny.obj");
+    unsigned char *used = sm_calloc_array(s->nv, 1);
+    int moved = 0;
+    REQUIRE(used);
+    for (size_t t = 0; t < s->nt && moved < 20; t += 181) {
+        const uint32_t *tv = s->t + 3 * t;
+        if (used[tv[0]] || used[tv[1]] || used[tv[2]])
+            continue;
+        used[tv[0]] = used[tv[1]] = used[tv[2]] = 1;
+        for (int k = 0; k < 3; k++)
+            s->v[3 * (size_t)tv[0] + (size_t)k] =
+                0.5 * (s->v[3 * (size_t)tv[1] + (size_t)k] + s->v[3 * (size_t)tv[2] + (size_t)k]);
+        moved++;
+    }
+    sm_free(used);
+    for (int k = 0; k < 3; k++) {
+        static const sm_method methods[3] = {SM_METHOD_FORCE, SM_METHOD_SDF, SM_METHOD_POTENTIAL};
+        sm_result *res = run_method(s, methods[k], 64, 32);
+        CHECK_EQ(res->repair.degenerate_flips, (size_t)moved);
+        CHECK_EQ(res->repair.degenerate_triangles, 0);
+        CHECK_EQ(res->repair.closed, 1);
+        CHECK_EQ(res->surface->nt, s->nt);
+        CHECK_EQ(res->diag.valid, 1);
+        CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+        sm_result_destroy(res);
+    }
+    fprintf(stderr, "  bunny with %d zero-area caps: flipped, valid shells (force, sdf, potential)\n",
+            moved);
+    sm_mesh_destroy(s);
+}
+
 /* force with one layer moves the inner points of poor tets (the relocation of layers auto):
  * fewer slivers for little fill, valid; sdf does not (it would cost fill). */
 static void test_relocate_force_one_layer(void)
@@ -940,6 +977,7 @@ TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"collapse_close_points", test_collapse_close_points},
           {"collapse_undo_at_failures", test_collapse_undo_at_failures},
           {"prism_orders_coplanar_top", test_prism_orders_coplanar_top},
+          {"zero_area_caps", test_zero_area_caps},
           {"relocate_force_one_layer", test_relocate_force_one_layer},
           {"collapse_converged_group", test_collapse_converged_group},
           {"flatten_thin_ends", test_flatten_thin_ends},

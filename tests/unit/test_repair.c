@@ -445,6 +445,46 @@ static void test_degenerate_area(void)
     sm_mesh_destroy(orig);
 }
 
+/* A closed tetrahedron whose edge (0, 1) carries a vertex 4 on it: one side is split at 4,
+ * the other side keeps the whole edge, and the zero-area cap (0, 4, 1) closes the gap (as a
+ * CAD export leaves a vertex on a fan's edge). Removing the cap would open the surface; it is
+ * flipped into its neighbour instead: the same solid, closed, no triangle removed. */
+static void test_degenerate_cap_flipped(void)
+{
+    sm_report r;
+    sm_repair_stats st;
+    const sm_warning *w;
+    static const double v[15] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1, 0.5, 0, 0};
+    static const uint32_t tri[18] = {0, 2, 4, 4, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3, 0, 4, 1};
+    sm_mesh *m = mesh_new(5, 6);
+    memcpy(m->v, v, sizeof v);
+    memcpy(m->t, tri, sizeof tri);
+    CHECK_EQ(run(m, NULL, &st, &r), SM_OK);
+    CHECK_EQ(st.degenerate_flips, 1);
+    CHECK_EQ(st.degenerate_triangles, 0);
+    CHECK_EQ(st.closed, 1);
+    CHECK_EQ(m->nt, 6);
+    CHECK_NEAR(sm_mesh_volume(m), 1.0 / 6.0, 1e-12);
+    CHECK(consistently_closed(m));
+    w = find_warning(&r, "degenerate_flips");
+    REQUIRE(w != NULL);
+    CHECK_EQ(w->count, 1);
+    CHECK(find_warning(&r, "degenerate_triangles") == NULL);
+    for (size_t t = 0; t < m->nt; t++) {
+        double e1[3], e2[3], n[3];
+        const double *a = m->v + 3 * (size_t)m->t[3 * t];
+        for (int k = 0; k < 3; k++) {
+            e1[k] = m->v[3 * (size_t)m->t[3 * t + 1] + (size_t)k] - a[k];
+            e2[k] = m->v[3 * (size_t)m->t[3 * t + 2] + (size_t)k] - a[k];
+        }
+        n[0] = e1[1] * e2[2] - e1[2] * e2[1];
+        n[1] = e1[2] * e2[0] - e1[0] * e2[2];
+        n[2] = e1[0] * e2[1] - e1[1] * e2[0];
+        CHECK(n[0] * n[0] + n[1] * n[1] + n[2] * n[2] > 1e-6); /* every triangle has area */
+    }
+    sm_mesh_destroy(m);
+}
+
 static void test_all_degenerate(void)
 {
     sm_report r;
@@ -1200,7 +1240,8 @@ static void test_fault_injection(void)
 TEST_MAIN("repair", T(test_empty), T(test_nonfinite), T(test_index), T(test_bad_options),
           T(test_clean_cube_untouched), T(test_weld_soup), T(test_weld_exact),
           T(test_weld_tolerance), T(test_weld_sphere_soup), T(test_degenerate_repeated),
-          T(test_degenerate_after_weld), T(test_degenerate_area), T(test_all_degenerate),
+          T(test_degenerate_after_weld), T(test_degenerate_area),
+          T(test_degenerate_cap_flipped), T(test_all_degenerate),
           T(test_duplicate_same_orientation), T(test_double_wall), T(test_unused_vertices),
           T(test_open_refused_and_allowed), T(test_nonmanifold), T(test_cube_flipped_faces),
           T(test_inside_out_sphere), T(test_hollow_ball), T(test_two_cubes),
