@@ -164,7 +164,9 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
      * that starts both diagonals at the third corner's bottom splits it without a flat tet,
      * and the one flip on the way there mends nothing). So poor prisms also try each of
      * their 6 orders, their neighbours across every changed edge taking the swap (allowed
-     * as above), kept when the smallest angle of all the prisms changed rises. A prism's
+     * as above), kept when the smallest angle over the prism and all its neighbours rises
+     * (over the changed prisms only, a prism next to a worse one it leaves alone: 28 of 35
+     * one-layer targets met instead of 30, 4.3 against 3.0 points below 1 degree). A prism's
      * tries depend on its own order and its neighbours' (orders and angles): after the
      * first sweep only the prisms next to a change try again (bunny x16: the phase 1.4 s
      * against 0.7 s with single flips when every poor prism tried in every sweep). */
