@@ -336,21 +336,28 @@ static void sm__local_first(unsigned char *bad, size_t nl)
                 bad[l] = 0;
 }
 
-/* After points of tm moved in place (connectivity unchanged): their positions into the view
- * S and the incremental check (bad, nl labels, cleared first; local failures first, as in
- * sm__local_first). */
-static sm_status sm__check_moved(const sm_tetmesh *tm, sm__slots *S, sm_validator *val,
-                                 unsigned char *bad, size_t nl, sm_validate_result *vr)
+/* The incremental check of a quality step's shell, the view S (bad: nl labels, cleared
+ * first; local failures first, as in sm__local_first). */
+static sm_status sm__check_step(sm__slots *S, sm_validator *val, unsigned char *bad, size_t nl,
+                                sm_validate_result *vr)
 {
     sm_status st;
-    for (size_t q = 0; q < tm->np; q++)
-        if (S->lab_of[q] != UINT32_MAX)
-            memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
     memset(bad, 0, nl);
     st = sm_validator_check(val, &S->view, bad, vr, NULL, 0);
     if (st == SM_OK)
         sm__local_first(bad, nl);
     return st;
+}
+
+/* After points of tm moved in place (connectivity unchanged): their positions into the view
+ * S and the check (sm__check_step). */
+static sm_status sm__check_moved(const sm_tetmesh *tm, sm__slots *S, sm_validator *val,
+                                 unsigned char *bad, size_t nl, sm_validate_result *vr)
+{
+    for (size_t q = 0; q < tm->np; q++)
+        if (S->lab_of[q] != UINT32_MAX)
+            memcpy(S->p + 3 * (size_t)S->lab_of[q], tm->p + 3 * q, 3 * sizeof(double));
+    return sm__check_step(S, val, bad, nl, vr);
 }
 
 /* The tets around each point of tm: ptoff (np + 1 offsets) and ptet (tet indices), CSR;
@@ -415,12 +422,8 @@ static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_sh
         st = sm_shell_build(m, e, o, &t2, lp, NULL, NULL);
         if (st == SM_OK)
             st = sm__slots_build(m, e, o, t2, lp, S);
-        if (st == SM_OK) {
-            memset(bad, 0, nl);
-            st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
-            if (st == SM_OK)
-                sm__local_first(bad, nl);
-        }
+        if (st == SM_OK)
+            st = sm__check_step(S, val, bad, nl, &vr);
         if (st != SM_OK) {
             sm_tetmesh_destroy(t2);
             break;
@@ -1306,12 +1309,8 @@ static sm_status sm__collapse(const sm_mesh *m, const sm_extrusion *e, const sm_
                 st = sm_shell_resplit(m, o, tm, lp, &t2);
                 if (st == SM_OK)
                     st = sm__slots_build(m, e, o, t2, lp, S);
-                if (st == SM_OK) {
-                    memset(bad, 0, nl);
-                    st = sm_validator_check(val, &S->view, bad, &vr, NULL, 0);
-                    if (st == SM_OK)
-                        sm__local_first(bad, nl);
-                }
+                if (st == SM_OK)
+                    st = sm__check_step(S, val, bad, nl, &vr);
                 if (st != SM_OK) {
                     sm_tetmesh_destroy(t2);
                     break;

@@ -81,22 +81,31 @@ static int sm__swapped(const sm_mesh *m, size_t t, uint8_t ord, uint32_t a, uint
     return 1;
 }
 
+#define SM__NO_NEIGHBOUR SIZE_MAX         /* a boundary edge: its diagonal is free */
+#define SM__NONMANIFOLD (SIZE_MAX - 1)     /* an edge of 3 or more triangles: it stays */
+
+/* The triangle across edge k (from corner k to k + 1) of triangle t, or one of the two
+ * markers above. */
+static size_t sm__across(const sm__edges *E, size_t t, int k)
+{
+    uint32_t h = E->he_edge[3 * t + (size_t)k], h1, h2;
+    if (sm__edges_uses(E, h) != 2)
+        return sm__edges_uses(E, h) > 2 ? SM__NONMANIFOLD : SM__NO_NEIGHBOUR;
+    h1 = E->he[E->off[h]];
+    h2 = E->he[E->off[h] + 1];
+    return (h1 / 3 == t ? h2 : h1) / 3;
+}
+
 /* Prism t and its neighbours across its manifold edges try again in the next sweep (dirty);
  * those later in this sweep than the current prism are tried in it anyway (was_dirty). */
-static void sm__mark_around(const sm__edges *E, size_t nt, size_t t, unsigned char *dirty,
+static void sm__mark_around(const sm__edges *E, size_t t, unsigned char *dirty,
                             unsigned char *was_dirty)
 {
     dirty[t] = 1;
     for (int k = 0; k < 3; k++) {
-        uint32_t h = E->he_edge[3 * t + (size_t)k];
-        if (sm__edges_uses(E, h) == 2) {
-            uint32_t h1 = E->he[E->off[h]], h2 = E->he[E->off[h] + 1];
-            size_t u = (h1 / 3 == t ? h2 : h1) / 3;
-            if (u < nt) {
-                dirty[u] = 1;
-                was_dirty[u] = 1;
-            }
-        }
+        size_t u = sm__across(E, t, k);
+        if (u < SM__NONMANIFOLD)
+            dirty[u] = was_dirty[u] = 1;
     }
 }
 
@@ -187,19 +196,18 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
                 continue;
             base = q[t];
             for (int k = 0; k < 3; k++) {
-                uint32_t h = E.he_edge[3 * t + (size_t)k];
-                nb[k] = SIZE_MAX;
-                if (sm__edges_uses(&E, h) == 2) {
-                    uint32_t h1 = E.he[E.off[h]], h2 = E.he[E.off[h] + 1];
-                    nb[k] = (h1 / 3 == t ? h2 : h1) / 3;
+                nb[k] = sm__across(&E, t, k);
+                if (nb[k] < SM__NONMANIFOLD)
                     base = fmin(base, q[nb[k]]);
-                } else if (sm__edges_uses(&E, h) > 2) {
-                    nb[k] = SIZE_MAX - 1; /* non-manifold: this edge keeps its diagonal */
-                }
             }
-            if ((nb[0] == nb[1] && nb[0] < SIZE_MAX - 1) || (nb[0] == nb[2] && nb[0] < SIZE_MAX - 1) ||
-                (nb[1] == nb[2] && nb[1] < SIZE_MAX - 1) || nb[0] == t || nb[1] == t || nb[2] == t)
-                continue;
+            {
+                /* a neighbour across two edges, or the prism itself: left alone */
+                int twice = nb[0] == t || nb[1] == t || nb[2] == t;
+                for (int k = 0; k < 3; k++)
+                    twice |= nb[k] < SM__NONMANIFOLD && nb[k] == nb[(k + 1) % 3];
+                if (twice)
+                    continue;
+            }
             bestq = base;
             for (int pi = 0; pi < 6; pi++) {
                 uint8_t no = (uint8_t)(perms[pi][0] | perms[pi][1] << 2 | perms[pi][2] << 4);
@@ -213,9 +221,9 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
                     int was = sm__rank(ord[t], a) < sm__rank(ord[t], b);
                     int now = sm__rank(no, a) < sm__rank(no, b);
                     nn[k] = 0;
-                    if (was == now || nb[k] == SIZE_MAX)
+                    if (was == now || nb[k] == SM__NO_NEIGHBOUR)
                         continue;
-                    if (nb[k] == SIZE_MAX - 1 ||
+                    if (nb[k] == SM__NONMANIFOLD ||
                         !sm__swapped(m, nb[k], ord[nb[k]], tv[a], tv[b], &nn[k]))
                         ok = 0;
                     changed |= 1 << k;
@@ -230,7 +238,7 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
                     if (changed & (1 << k))
                         qm = fmin(qm, sm__prism_quality(m, o, tm, label_point, nb[k], nn[k],
                                                         bestq + 1e-9));
-                    else if (nb[k] < SIZE_MAX - 1)
+                    else if (nb[k] < SM__NONMANIFOLD)
                         qm = fmin(qm, q[nb[k]]);
                 if (!(qm > bestq + 1e-9))
                     continue;
@@ -243,13 +251,13 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
                 continue;
             ord[t] = besto;
             q[t] = sm__prism_quality(m, o, tm, label_point, t, besto, -INFINITY);
-            sm__mark_around(&E, m->nt, t, dirty, was_dirty);
+            sm__mark_around(&E, t, dirty, was_dirty);
             for (int k = 0; k < 3; k++)
                 if (changed_best & (1 << k)) {
                     ord[nb[k]] = bestn[k];
                     q[nb[k]] = sm__prism_quality(m, o, tm, label_point, nb[k], bestn[k],
                                                  -INFINITY);
-                    sm__mark_around(&E, m->nt, nb[k], dirty, was_dirty);
+                    sm__mark_around(&E, nb[k], dirty, was_dirty);
                     nflip++;
                 }
         }

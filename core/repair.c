@@ -328,16 +328,7 @@ static int even_perm(const uint32_t *t)
     return (t[0] < t[1]) + (t[1] < t[2]) + (t[2] < t[0]) == 2;
 }
 
-static double tri_area(const sm_mesh *m, const uint32_t *t)
-{
-    double e1[3], e2[3], nrm[3];
-    const double *a = m->v + 3 * (size_t)t[0];
-    sm_sub3(m->v + 3 * (size_t)t[1], a, e1);
-    sm_sub3(m->v + 3 * (size_t)t[2], a, e2);
-    sm_cross3(e1, e2, nrm);
-    return 0.5 * sqrt(sm_dot3(nrm, nrm));
-}
-
+/* twice the area vector of triangle t of m */
 static void tri_normal(const sm_mesh *m, const uint32_t *t, double nrm[3])
 {
     double e1[3], e2[3];
@@ -345,6 +336,15 @@ static void tri_normal(const sm_mesh *m, const uint32_t *t, double nrm[3])
     sm_sub3(m->v + 3 * (size_t)t[1], a, e1);
     sm_sub3(m->v + 3 * (size_t)t[2], a, e2);
     sm_cross3(e1, e2, nrm);
+}
+
+/* 1 if triangle t has zero area or less than min_area */
+static int tri_degenerate(const sm_mesh *m, const uint32_t *t, double min_area)
+{
+    double nrm[3], area;
+    tri_normal(m, t, nrm);
+    area = 0.5 * sqrt(sm_dot3(nrm, nrm));
+    return area == 0.0 || area < min_area;
 }
 
 /* directed half-edges (u, v) -> 3 * triangle + corner of u; open addressing, key 0 empty */
@@ -470,8 +470,8 @@ static size_t flip_degenerate(ctx *c, unsigned char *deg, double min_area)
                     he_put(&h, t[k], t[(k + 1) % 3], (uint32_t)(3 * i + (size_t)k));
                     he_put(&h, u[k], u[(k + 1) % 3], (uint32_t)(3 * j + (size_t)k));
                 }
-                deg[i] = tri_area(m, t) < min_area || tri_area(m, t) == 0.0;
-                deg[j] = tri_area(m, u) < min_area || tri_area(m, u) == 0.0;
+                deg[i] = (unsigned char)tri_degenerate(m, t, min_area);
+                deg[j] = (unsigned char)tri_degenerate(m, u, min_area);
                 flips++;
             }
         }
@@ -505,10 +505,8 @@ static sm_status drop_degenerate(ctx *c)
     deg = sm_malloc_array(c->n ? c->n : 1, 1);
     if (!deg)
         return SM_ENOMEM;
-    for (i = 0; i < c->n; i++) {
-        double area = tri_area(m, c->tri + 3 * i);
-        deg[i] = area == 0.0 || area < min_area;
-    }
+    for (i = 0; i < c->n; i++)
+        deg[i] = (unsigned char)tri_degenerate(m, c->tri + 3 * i, min_area);
     flips = flip_degenerate(c, deg, min_area);
     if (flips == SIZE_MAX) {
         sm_free(deg);
