@@ -75,7 +75,9 @@ $(LIB): $(LIB_OBJ)
 	@mkdir -p $(@D)
 	ar rcs $@ $^
 
-$(B)/obj/%.o: %.c
+# objects wait for the install step (order-only), so `make -j` on a fresh machine does not
+# compile against headers that are still being installed
+$(B)/obj/%.o: %.c | deps
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS_ALL) -c $< -o $@
 
@@ -83,7 +85,7 @@ $(B)/obj/%.o: %.c
 # trap (the selects then become blends); the arithmetic and its rounding are unchanged
 $(B)/obj/core/force.o: CFLAGS_ALL += -fno-trapping-math
 
-$(B)/obj/%.o: %.cc
+$(B)/obj/%.o: %.cc | deps
 	@mkdir -p $(@D)
 	$(CXX) $(CXXFLAGS_ALL) -c $< -o $@
 
