@@ -1168,6 +1168,12 @@ components:
           properties:
             merged_points: {type: integer}
             dropped_tets: {type: integer}
+            undone:
+              type: integer
+              description: welds the shell's build gave back because a tet would be flat or inverted
+            orders_changed:
+              type: integer
+              description: prisms whose split (corner order) the build changed so that a weld keeps every tet positive
         boundary_faces_missing: {type: integer}
         validation:
           type: object

@@ -377,9 +377,9 @@ static sm_status sm__check_moved(const sm_tetmesh *tm, sm__slots *S, sm_validato
 static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
                                   const double *len0, const size_t *voff,
                                   const uint32_t *vadj, sm_tetmesh **tmp,
-                                  uint32_t *lp, uint32_t *best_lp, sm__slots *S,
-                                  sm_validator *val, unsigned char *bad, unsigned char *cand,
-                                  size_t *flattened)
+                                  uint32_t *lp, uint32_t *best_lp, uint8_t *ord,
+                                  uint8_t *best_ord, sm__slots *S, sm_validator *val,
+                                  unsigned char *bad, unsigned char *cand, size_t *flattened)
 {
     const size_t nv = m->nv, nl = ((size_t)o->layers + 1) * nv;
     double *old = sm_malloc_array(nv ? nv : 1, sizeof(double));
@@ -419,9 +419,11 @@ static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_sh
         sm_tetmesh *t2 = NULL;
         sm_validate_result vr;
         size_t back = 0;
-        st = sm_shell_build(m, e, o, &t2, lp, NULL, NULL);
+        sm_shell_opts of = *o;
+        st = sm_shell_build(m, e, o, &t2, lp, ord, NULL, NULL);
+        of.order = ord;
         if (st == SM_OK)
-            st = sm__slots_build(m, e, o, t2, lp, S);
+            st = sm__slots_build(m, e, &of, t2, lp, S);
         if (st == SM_OK)
             st = sm__check_step(S, val, bad, nl, &vr);
         if (st != SM_OK) {
@@ -432,6 +434,7 @@ static sm_status sm__flatten_thin(const sm_mesh *m, sm_extrusion *e, const sm_sh
             sm_tetmesh_destroy(*tmp);
             *tmp = t2;
             memcpy(best_lp, lp, nl * sizeof(uint32_t));
+            memcpy(best_ord, ord, m->nt);
             *flattened = nc;
             break;
         }
@@ -887,6 +890,7 @@ static double sm__cl_vol6(const sm__cl *c, uint32_t t, uint32_t from, uint32_t t
 typedef struct sm__cl_eval {
     double before, after, vol_all, vol_lost;
     size_t nb_before, nb_after;
+    uint32_t fail_tet; /* the tet that would not stay positive, or UINT32_MAX */
 } sm__cl_eval;
 
 /* The tet t as it would be after the candidate of sm__cl_try (points marked with the current
@@ -909,6 +913,7 @@ static int sm__cl_try(sm__cl *c, const uint32_t *C, int n, int target, sm__cl_ev
     ev->before = ev->after = 180.0;
     ev->vol_all = ev->vol_lost = 0;
     ev->nb_before = ev->nb_after = 0;
+    ev->fail_tet = UINT32_MAX;
     c->pstamp++;
     c->tstamp++;
     for (int i = 0; i < n; i++)
@@ -930,8 +935,10 @@ static int sm__cl_try(sm__cl *c, const uint32_t *C, int n, int target, sm__cl_ev
                 continue;
             }
             if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
-                sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
+                sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3])) {
+                ev->fail_tet = (uint32_t)t;
                 return 0;
+            }
             ev->vol_lost += v0 - sm_det3(x[0], x[1], x[2], x[3]);
         }
     if (!(ev->vol_lost <= SM__COLLAPSE_VOL * ev->vol_all))
@@ -997,6 +1004,13 @@ static void sm__cl_apply(sm__cl *c, const uint32_t *C, int n, int target)
 }
 
 #define SM__STAR_NEAR 0.1 /* star groups: inner points closer than this share of their depth */
+#ifndef SM__STAR_GROW
+#define SM__STAR_GROW 32  /* a star group takes the inner points of a tet it would invert, up
+                             to this many times */
+#endif
+#ifndef SM__STAR_FAR
+#define SM__STAR_FAR 0.35 /* ... each nearer the target than this share of its depth */
+#endif
 /* and a group must leave at most a quarter of the poor tets around it, its smallest angle no
  * lower (sm__cl_try alone takes any rise of the smallest angle, and a large group can trade
  * that for many new poor tets). Measured on 10 meshes x 5 methods: with fewer poor tets as
@@ -1020,10 +1034,12 @@ static size_t sm__cl_stars(sm__cl *c, size_t nv, double tol, const double *depth
     const size_t np = tm->np;
     uint32_t *u = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
     uint32_t *ord = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
+    uint32_t *G = sm_malloc_array(np ? np : 1, sizeof(uint32_t));
     size_t nmerge = 0;
-    if (!u || !ord) {
+    if (!u || !ord || !G) {
         sm_free(u);
         sm_free(ord);
+        sm_free(G);
         return 0; /* an optimisation only: nothing merged */
     }
     for (size_t i = 0; i < np; i++)
@@ -1061,24 +1077,57 @@ static size_t sm__cl_stars(sm__cl *c, size_t nv, double tol, const double *depth
         for (size_t i = 0; i < np; i++)
             ord[cnt[u[i]]++] = (uint32_t)i;
         for (size_t i = 0; i < np;) {
-            size_t n = 1, target = 0;
+            size_t n = 1, target = 0, g = 0;
             double cen[3] = {0, 0, 0}, best = INFINITY;
             sm__cl_eval ev;
             while (i + n < np && u[ord[i + n]] == u[ord[i]])
                 n++;
-            if (n >= 3 && ord[i] >= nv) {
-                for (size_t k = 0; k < n; k++)
+            /* members not already taken by an earlier group's growth (below) */
+            for (size_t k = 0; k < n; k++)
+                if (c->root[ord[i + k]] == ord[i + k])
+                    G[g++] = ord[i + k];
+            if (g >= 3 && ord[i] >= nv && g <= INT32_MAX) {
+                for (size_t k = 0; k < g; k++)
                     for (int a = 0; a < 3; a++)
-                        cen[a] += tm->p[3 * (size_t)ord[i + k] + (size_t)a] / (double)n;
-                for (size_t k = 0; k < n; k++) {
-                    double d2 = sm_dist2(tm->p + 3 * (size_t)ord[i + k], cen);
+                        cen[a] += tm->p[3 * (size_t)G[k] + (size_t)a] / (double)g;
+                for (size_t k = 0; k < g; k++) {
+                    double d2 = sm_dist2(tm->p + 3 * (size_t)G[k], cen);
                     if (d2 < best)
                         best = d2, target = k;
                 }
-                if (n <= INT32_MAX && sm__cl_try(c, ord + i, (int)n, (int)target, &ev) &&
-                    SM__STAR_RULE(ev)) {
-                    sm__cl_apply(c, ord + i, (int)n, (int)target);
-                    nmerge += n - 1;
+                /* a tet that would invert holds an inner point just outside the group (the
+                 * sphere's traces end scattered around the centre, and the repair leaves a
+                 * few shortened ones further out, beyond the reach of the edges above): the
+                 * group takes it if it is within twice the reach of the target and within
+                 * SM__STAR_FAR of its own depth, and tries again. On the sphere with force
+                 * at N = 112 and 128 the whole group failed on such a point and 2.9-3.1 % of
+                 * the tets stayed below 1 degree; now every trace ends at the one centre at
+                 * N = 96-160. */
+                for (int grow = 0;; grow++) {
+                    int added = 0;
+                    if (sm__cl_try(c, G, (int)g, (int)target, &ev) && SM__STAR_RULE(ev)) {
+                        sm__cl_apply(c, G, (int)g, (int)target);
+                        nmerge += g - 1;
+                        break;
+                    }
+                    if (grow >= SM__STAR_GROW || ev.fail_tet == UINT32_MAX)
+                        break;
+                    for (int k = 0; k < 4; k++) {
+                        uint32_t r = sm__cl_find(c, tm->tet[4 * (size_t)ev.fail_tet + (size_t)k]);
+                        double d;
+                        int dup = 0;
+                        if (r < nv || frozen[r] || c->root[r] != r)
+                            continue;
+                        for (size_t q = 0; q < g && !dup; q++)
+                            dup = G[q] == r;
+                        d = sqrt(sm_dist2(tm->p + 3 * (size_t)r, tm->p + 3 * (size_t)G[target]));
+                        if (dup || !(d <= 2.0 * tol) || !(d <= SM__STAR_FAR * depth[r]))
+                            continue;
+                        G[g++] = r;
+                        added = 1;
+                    }
+                    if (!added || g > INT32_MAX)
+                        break;
                 }
             }
             i += n;
@@ -1087,6 +1136,7 @@ static size_t sm__cl_stars(sm__cl *c, size_t nv, double tol, const double *depth
     }
     sm_free(u);
     sm_free(ord);
+    sm_free(G);
     return nmerge;
 }
 
@@ -1901,7 +1951,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     const size_t nv = m->nv, nl = ((size_t)o->layers + 1) * nv;
     sm_status st = SM_OK;
     uint32_t *label_point = NULL, *best_lp = NULL;
-    uint8_t *ord = NULL;
+    uint8_t *ord = NULL, *bord = NULL, *best_ord = NULL;
     unsigned char *bad = NULL, *vbad = NULL, *ever = NULL, *tried = NULL, *scratch = NULL;
     size_t *voff = NULL;
     uint32_t *vadj = NULL;
@@ -1941,11 +1991,13 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     qbest = sm_malloc_array(nv ? nv : 1, sizeof(double));
     qnow = sm_malloc_array(nv ? nv : 1, sizeof(double));
     scratch = sm_malloc_array(nv, 1);
+    bord = sm_malloc_array(m->nt ? m->nt : 1, 1);
+    best_ord = sm_malloc_array(m->nt ? m->nt : 1, 1);
     voff = sm_calloc_array(nv + 1, sizeof(size_t));
     vadj = sm_malloc_array(m->nt, 6 * sizeof(uint32_t));
     if (!label_point || !best_lp || !qbest || !qnow || !vbad || !ever || !tried || !len0 ||
         !good || !fail || !S.p || !thin ||
-        !pinned ||
+        !pinned || !bord || !best_ord ||
         !S.lab_of || !bad || !scratch || !voff || !vadj || sm_validator_create(&val) != SM_OK) {
         st = SM_ENOMEM;
         goto done;
@@ -1982,20 +2034,24 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         fail[v] = INFINITY;
     for (int round = 0; round < SM__MV_MAX_ROUNDS; round++) {
         sm_shell_stats tmp;
+        sm_shell_opts ob = *o;
         int valid, any_untried = 0, qfail;
         memset(&tmp, 0, sizeof tmp);
         sm_tetmesh_destroy(tm);
         tm = NULL;
-        st = sm_shell_build(m, e, o, &tm, label_point, &tmp, NULL);
+        st = sm_shell_build(m, e, o, &tm, label_point, bord, &tmp, NULL);
         if (st != SM_OK)
             goto done;
-        if (sst) {
+        ob.order = bord; /* the orders this shell was split with */
+        if (sst && !have_good) {
+            /* the weld figures are those of the shell kept: the last valid one, else this */
             sst->welded_points = tmp.welded_points;
             sst->unwelded_points = tmp.unwelded_points;
             sst->dropped_tets = tmp.dropped_tets;
+            sst->weld_orders = tmp.weld_orders;
         }
         /* rounds after the first re-check only what changed (same labels, same slots) */
-        st = sm__slots_build(m, e, o, tm, label_point, &S);
+        st = sm__slots_build(m, e, &ob, tm, label_point, &S);
         if (st != SM_OK)
             goto done;
         memset(bad, 0, nl);
@@ -2090,6 +2146,13 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             best = tm;
             tm = NULL;
             memcpy(best_lp, label_point, nl * sizeof(uint32_t));
+            memcpy(best_ord, bord, m->nt);
+            if (sst) {
+                sst->welded_points = tmp.welded_points;
+                sst->unwelded_points = tmp.unwelded_points;
+                sst->dropped_tets = tmp.dropped_tets;
+                sst->weld_orders = tmp.weld_orders;
+            }
             st = sm__weld_groups(best_lp, nl, nv, best->np, &wgoff, &wglab, &wgcap);
             if (st == SM_OK && o->grow_min_deg > 0)
                 st = sm__vertex_quality(m, o, best, best_lp, NULL, qbest);
@@ -2244,8 +2307,8 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         vst->valid = 1;
     }
     if (repair && vst->valid && m->nt) {
-        st = sm__flatten_thin(m, e, o, len0, voff, vadj, &tm, label_point, best_lp, &S, val, bad,
-                              scratch, &vst->flattened);
+        st = sm__flatten_thin(m, e, o, len0, voff, vadj, &tm, label_point, best_lp, bord,
+                              best_ord, &S, val, bad, scratch, &vst->flattened);
         if (st != SM_OK)
             goto done;
     }
@@ -2257,7 +2320,9 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
     if (repair && vst->valid && m->nt && o->relocate) {
         /* quality: inner points moved where their tets are poor (sm__relocate) */
         size_t moved = 0;
-        st = sm__slots_build(m, e, o, tm, best_lp, &S);
+        sm_shell_opts ob = *o;
+        ob.order = best_ord;
+        st = sm__slots_build(m, e, &ob, tm, best_lp, &S);
         if (st == SM_OK)
             st = sm__relocate(m, e, o, tm, best_lp, voff, vadj, &S, val, bad, &moved);
         if (st != SM_OK)
@@ -2276,8 +2341,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             st = SM_ENOMEM;
             goto done;
         }
-        for (size_t t = 0; t < m->nt; t++)
-            ord[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
+        memcpy(ord, best_ord, m->nt);
         st = sm_shell_improve_order(m, o, tm, best_lp, ord, &flips);
         if (st != SM_OK)
             goto done;
@@ -2310,8 +2374,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             goto done;
         }
         if (!vst->diagonal_flips)
-            for (size_t t = 0; t < m->nt; t++)
-                ord[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
+            memcpy(ord, best_ord, m->nt);
         o2.order = ord;
         /* rounds of collapse then side diagonals again (the prisms around a collapse have new
          * neighbours): bunny force below 1 degree 1.13 % after one collapse, 0.96 % with the
@@ -2409,6 +2472,8 @@ done:
     sm_free(label_point);
     sm_free(best_lp);
     sm_free(ord);
+    sm_free(bord);
+    sm_free(best_ord);
     sm_free(bad);
     sm_free(vbad);
     sm_free(ever);

@@ -805,6 +805,8 @@ static sm_status sm__pipeline_run(const sm_mesh *input, const sm_params *p,
         res->diag.zero_extrusions = zero;
         res->diag.welded_points = sst.welded_points;
         res->diag.dropped_tets = sst.dropped_tets;
+        res->diag.welds_undone = sst.unwelded_points;
+        res->diag.weld_orders = sst.weld_orders;
         res->diag.shortened_vertices = sst.shortened_vertices;
     }
 

@@ -19,7 +19,7 @@ static int sm__rank(uint8_t o, int k) { return (o >> (2 * k)) & 3; }
 /* Smallest dihedral angle over the prism's tets in every layer (degrees), -1 if a tet is not
  * positive or the input triangle loses its tet. Stops at the first tet at or below bound
  * (returning its angle, or -1): the callers reject such an order whatever the rest. */
-static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
+static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
                                 const uint32_t *label_point, size_t t, uint8_t ord, double bound)
 {
     double q = 180.0;
@@ -46,7 +46,7 @@ static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const 
             {
                 const double *x[4];
                 for (int k = 0; k < 4; k++)
-                    x[k] = tm->p + 3 * (size_t)p[k];
+                    x[k] = pts + 3 * (size_t)p[k];
                 if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
                     sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
                     return -1;
@@ -57,6 +57,41 @@ static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const 
         }
     }
     return q;
+}
+
+/* 1 if every tet of the prism in every layer is positive by the exact predicate and not
+ * flat, and the input triangle keeps its tet (sm__prism_quality > 0, without the angles). */
+static int sm__prism_positive(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
+                              const uint32_t *label_point, size_t t, uint8_t ord)
+{
+    for (size_t l = 0; l < (size_t)o->layers; l++) {
+        uint32_t tt[3][4];
+        sm_shell_prism_tets_order(m, ord, t, l, tt);
+        for (int i = 0; i < 3; i++) {
+            uint32_t p[4];
+            int rep = 0;
+            const double *x[4];
+            for (int k = 0; k < 4; k++) {
+                p[k] = label_point[tt[i][k]];
+                if (p[k] == UINT32_MAX)
+                    return 0;
+            }
+            for (int a = 0; a < 4; a++)
+                for (int b = a + 1; b < 4; b++)
+                    rep |= p[a] == p[b];
+            if (rep) {
+                if (l == 0 && i == 0)
+                    return 0;
+                continue;
+            }
+            for (int k = 0; k < 4; k++)
+                x[k] = pts + 3 * (size_t)p[k];
+            if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
+                sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
+                return 0;
+        }
+    }
+    return 1;
 }
 
 /* ord with the ranks of global vertices a and b swapped, if they are adjacent ranks in
@@ -80,6 +115,10 @@ static int sm__swapped(const sm_mesh *m, size_t t, uint8_t ord, uint32_t a, uint
     *out = (uint8_t)(ord | (unsigned)rb << (2 * ka) | (unsigned)ra << (2 * kb));
     return 1;
 }
+
+#ifndef SM__WELD_ORDER_MIN
+#define SM__WELD_ORDER_MIN 0.0 /* a weld's new order must reach this smallest angle */
+#endif
 
 #define SM__NO_NEIGHBOUR SIZE_MAX         /* a boundary edge: its diagonal is free */
 #define SM__NONMANIFOLD (SIZE_MAX - 1)     /* an edge of 3 or more triangles: it stays */
@@ -133,7 +172,7 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
     }
 #pragma omp parallel for schedule(dynamic, 256)
     for (size_t t = 0; t < m->nt; t++)
-        q[t] = sm__prism_quality(m, o, tm, label_point, t, ord[t], -INFINITY);
+        q[t] = sm__prism_quality(m, o, tm->p, label_point, t, ord[t], -INFINITY);
     for (int pass = 0; pass < SM__ORDER_PASSES; pass++) {
         size_t before = nflip;
         for (size_t e = 0; e < E.ne; e++) {
@@ -153,10 +192,10 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
             if (t1 == t2 || !sm__swapped(m, t1, ord[t1], a, b, &o1) ||
                 !sm__swapped(m, t2, ord[t2], a, b, &o2))
                 continue;
-            n1 = sm__prism_quality(m, o, tm, label_point, t1, o1, fmin(q[t1], q[t2]));
+            n1 = sm__prism_quality(m, o, tm->p, label_point, t1, o1, fmin(q[t1], q[t2]));
             if (!(n1 > fmin(q[t1], q[t2])))
                 continue;
-            n2 = sm__prism_quality(m, o, tm, label_point, t2, o2, fmin(q[t1], q[t2]) + 1e-9);
+            n2 = sm__prism_quality(m, o, tm->p, label_point, t2, o2, fmin(q[t1], q[t2]) + 1e-9);
             if (!(fmin(n1, n2) > fmin(q[t1], q[t2]) + 1e-9))
                 continue;
             ord[t1] = o1;
@@ -230,13 +269,13 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
                 }
                 if (!ok)
                     continue;
-                qt = sm__prism_quality(m, o, tm, label_point, t, no, bestq + 1e-9);
+                qt = sm__prism_quality(m, o, tm->p, label_point, t, no, bestq + 1e-9);
                 if (!(qt > bestq + 1e-9))
                     continue;
                 qm = qt;
                 for (int k = 0; k < 3 && qm > bestq + 1e-9; k++)
                     if (changed & (1 << k))
-                        qm = fmin(qm, sm__prism_quality(m, o, tm, label_point, nb[k], nn[k],
+                        qm = fmin(qm, sm__prism_quality(m, o, tm->p, label_point, nb[k], nn[k],
                                                         bestq + 1e-9));
                     else if (nb[k] < SM__NONMANIFOLD)
                         qm = fmin(qm, q[nb[k]]);
@@ -250,12 +289,12 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
             if (besto == ord[t])
                 continue;
             ord[t] = besto;
-            q[t] = sm__prism_quality(m, o, tm, label_point, t, besto, -INFINITY);
+            q[t] = sm__prism_quality(m, o, tm->p, label_point, t, besto, -INFINITY);
             sm__mark_around(&E, t, dirty, was_dirty);
             for (int k = 0; k < 3; k++)
                 if (changed_best & (1 << k)) {
                     ord[nb[k]] = bestn[k];
-                    q[nb[k]] = sm__prism_quality(m, o, tm, label_point, nb[k], bestn[k],
+                    q[nb[k]] = sm__prism_quality(m, o, tm->p, label_point, nb[k], bestn[k],
                                                  -INFINITY);
                     sm__mark_around(&E, nb[k], dirty, was_dirty);
                     nflip++;
@@ -269,5 +308,102 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
     sm_free(dirty);
     sm_free(was_dirty);
     sm__edges_free(&E);
+    return SM_OK;
+}
+
+/* A weld that flattens a tet under the prism's order is often kept by another order: where
+ * a medial sheet meets two flat sides at an edge of the solid, a side vertex's trace and the
+ * edge vertex's end on the same point; welded, the prism of a triangle with two edge
+ * vertices has a side quad in the plane of the edge and its neighbours' inner points, and
+ * only the orders that cut it away from the collapsed corner split it without a flat tet.
+ * Prisms with a welded point whose split is not positive try their 6 orders, neighbours
+ * across each changed edge taking the swap (as above); the order kept makes the prism
+ * positive, keeps its positive neighbours positive and has the largest smallest angle over
+ * them. Positions: label l at pts[label_point[l]]. */
+sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
+                               const uint32_t *label_point, const unsigned char *welded,
+                               uint8_t *ord, size_t *changed_out)
+{
+    static const uint8_t perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
+                                        {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+    sm__edges E;
+    int have_edges = 0;
+    size_t nchanged = 0;
+    sm_status st = SM_OK;
+    *changed_out = 0;
+    for (size_t t = 0; t < m->nt; t++) {
+        const uint32_t *tv = m->t + 3 * t;
+        size_t nb[3];
+        uint8_t bestn[3] = {0, 0, 0}, besto = ord[t];
+        double bestq = SM__WELD_ORDER_MIN;
+        int was_pos[3];
+        int changed_best = 0;
+        if (!(welded[tv[0]] || welded[tv[1]] || welded[tv[2]]) ||
+            sm__prism_positive(m, o, pts, label_point, t, ord[t]))
+            continue;
+        if (!have_edges) {
+            st = sm__edges_build(m->t, m->nt, m->nv, &E);
+            if (st != SM_OK)
+                return st;
+            have_edges = 1;
+        }
+        for (int k = 0; k < 3; k++) {
+            nb[k] = sm__across(&E, t, k);
+            was_pos[k] = nb[k] < SM__NONMANIFOLD &&
+                    sm__prism_positive(m, o, pts, label_point, nb[k], ord[nb[k]]);
+        }
+        {
+            int twice = nb[0] == t || nb[1] == t || nb[2] == t;
+            for (int k = 0; k < 3; k++)
+                twice |= nb[k] < SM__NONMANIFOLD && nb[k] == nb[(k + 1) % 3];
+            if (twice)
+                continue;
+        }
+        for (int pi = 0; pi < 6; pi++) {
+            uint8_t no = (uint8_t)(perms[pi][0] | perms[pi][1] << 2 | perms[pi][2] << 4);
+            uint8_t nn[3];
+            int ok = 1, changed = 0;
+            double qm;
+            if (no == ord[t])
+                continue;
+            for (int k = 0; k < 3 && ok; k++) {
+                int a = k, b = (k + 1) % 3;
+                int was = sm__rank(ord[t], a) < sm__rank(ord[t], b);
+                int now = sm__rank(no, a) < sm__rank(no, b);
+                nn[k] = 0;
+                if (was == now || nb[k] == SM__NO_NEIGHBOUR)
+                    continue;
+                if (nb[k] == SM__NONMANIFOLD ||
+                    !sm__swapped(m, nb[k], ord[nb[k]], tv[a], tv[b], &nn[k]))
+                    ok = 0;
+                changed |= 1 << k;
+            }
+            if (!ok)
+                continue;
+            qm = sm__prism_quality(m, o, pts, label_point, t, no, bestq);
+            /* a neighbour that was not positive may stay so (its own turn comes) */
+            for (int k = 0; k < 3 && qm > bestq; k++)
+                if ((changed & (1 << k)) && was_pos[k])
+                    qm = fmin(qm, sm__prism_quality(m, o, pts, label_point, nb[k], nn[k], bestq));
+            if (!(qm > bestq))
+                continue;
+            bestq = qm;
+            besto = no;
+            changed_best = changed;
+            memcpy(bestn, nn, sizeof bestn);
+        }
+        if (besto == ord[t])
+            continue;
+        ord[t] = besto;
+        nchanged++;
+        for (int k = 0; k < 3; k++)
+            if (changed_best & (1 << k)) {
+                ord[nb[k]] = bestn[k];
+                nchanged++;
+            }
+    }
+    if (have_edges)
+        sm__edges_free(&E);
+    *changed_out = nchanged;
     return SM_OK;
 }

@@ -312,8 +312,8 @@ sm_status sm_shell_resplit(const sm_mesh *m, const sm_shell_opts *o, const sm_te
 }
 
 sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
-                         sm_tetmesh **out, uint32_t *label_point, sm_shell_stats *st,
-                         sm_report *r)
+                         sm_tetmesh **out, uint32_t *label_point, uint8_t *order_out,
+                         sm_shell_stats *st, sm_report *r)
 {
     const size_t nv = m->nv, L = (size_t)o->layers, np = (L + 1) * nv;
     const size_t ntet_max = 3 * L * m->nt;
@@ -327,6 +327,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
     uint32_t *slot_lab = NULL;
     uint8_t *slot_out = NULL;
     uint64_t *utime = NULL;
+    const uint8_t *order = o->order;
     sm_tetmesh *tm = NULL;
     size_t welded = 0, unwelded = 0, dropped = 0, ntet = 0, npts = 0;
 
@@ -421,6 +422,36 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
         }
     }
 
+    /* Orders: the given or default ones; with order_out, prisms that a weld flattens take
+     * another order where one keeps them positive (sm_shell_weld_orders) */
+    if (order_out) {
+        for (size_t t = 0; t < m->nt; t++)
+            order_out[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
+        if (welded) {
+            uint32_t *lp = sm_malloc_array(np, sizeof(uint32_t));
+            unsigned char *wv = sm_calloc_array(nv ? nv : 1, 1);
+            size_t changed = 0;
+            if (!lp || !wv) {
+                sm_free(lp);
+                sm_free(wv);
+                status = SM_ENOMEM;
+                goto done;
+            }
+            for (size_t i = 0; i < np; i++) {
+                lp[i] = (uint32_t)rep[i];
+                if (i >= nv && rep[i] != sm__ident(e, o, nv, i / nv, i % nv))
+                    wv[i % nv] = 1;
+            }
+            status = sm_shell_weld_orders(m, o, pos, lp, wv, order_out, &changed);
+            sm_free(lp);
+            sm_free(wv);
+            if (status != SM_OK)
+                goto done;
+            if (st)
+                st->weld_orders += changed;
+        }
+        order = order_out;
+    }
     /* Tets: split every prism, map to representatives, drop repeated-point tets; a weld that
      * flattens or inverts a tet is undone and the pass repeated (bounded: each undo is
      * permanent). */
@@ -445,7 +476,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
             for (size_t l = 0; l < L; l++) {
                 uint32_t tt[3][4];
                 if (pass == 0)
-                    sm_shell_prism_tets(m, e, o->order, t, l, tt);
+                    sm_shell_prism_tets(m, e, order, t, l, tt);
                 else
                     memcpy(tt, slot_lab + 4 * slot, sizeof tt);
                 for (int i = 0; i < 3; i++, slot++) {

@@ -44,6 +44,7 @@ typedef struct sm_shell_stats {
     size_t welded_points;       /* inner points merged into another point */
     size_t unwelded_points;     /* merges undone because they would invert a tet */
     size_t dropped_tets;        /* tets with repeated points after welding */
+    size_t weld_orders;         /* prism orders changed so that a weld keeps them positive */
 } sm_shell_stats;
 
 /* Fractions s[0..L] along each extrusion (s[0] = 0, s[L] = 1) for L layers. */
@@ -95,6 +96,16 @@ void sm_shell_prism_tets_order(const sm_mesh *m, uint8_t order, size_t t, size_t
 sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const sm_tetmesh *tm,
                                  const uint32_t *label_point, uint8_t *ord, size_t *flips);
 
+/* Prisms with a welded inner point whose split under ord is not positive (a flat or
+ * inverted tet, or the input triangle's tet welded away) take another of their 6 orders
+ * where one makes them positive without making a positive neighbour not positive (the
+ * neighbours across each changed edge take the matching swap, so the split stays
+ * conforming); only prisms with a corner flagged in welded (nv bytes) are looked at. Label
+ * l is at pts[3 * label_point[l]] (labels of the build: the first nv are the surface). ord (nt bytes) is updated; *changed counts the prisms whose order changed. */
+sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
+                               const uint32_t *label_point, const unsigned char *welded,
+                               uint8_t *ord, size_t *changed);
+
 /* The shell tm (built by sm_shell_build with the same mesh and layers; label_point its
  * label map) split again with the orders o->order (not NULL, else SM_EINVAL): the same points and welds, each prism's
  * tets from its new order, tets with a repeated point dropped. label_point is updated for
@@ -110,9 +121,12 @@ sm_status sm_shell_fix_inverted(const sm_mesh *m, const sm_shell_opts *o, sm_ext
 /* Builds the layered, split, welded tet mesh. The first m->nv points are the surface
  * vertices, unchanged. Sets *out = NULL first. label_point (may be NULL; caller-allocated,
  * (layers + 1) * nv entries) receives, for label l * nv + v (vertex v at layer l), the index
- * of the tet mesh point that represents it, or UINT32_MAX if no tet uses it. */
+ * of the tet mesh point that represents it, or UINT32_MAX if no tet uses it. order_out
+ * (NULL, or nt bytes) receives the prism orders the shell is split with: o->order or the
+ * default ones, where a weld would flatten a prism another order that keeps it positive
+ * (sm_shell_weld_orders); without it the shell is split with o->order or the default. */
 sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell_opts *o,
-                         sm_tetmesh **out, uint32_t *label_point, sm_shell_stats *st,
-                         sm_report *r);
+                         sm_tetmesh **out, uint32_t *label_point, uint8_t *order_out,
+                         sm_shell_stats *st, sm_report *r);
 
 #endif

@@ -188,6 +188,8 @@ cJSON *sm__diag_cjson(const sm_result *res, const sm_report *rep, const sm_param
     ok = ok && add_obj(o, "weld", sub = cJSON_CreateObject());
     ok = ok && add_num(sub, "merged_points", (double)d->welded_points);
     ok = ok && add_num(sub, "dropped_tets", (double)d->dropped_tets);
+    ok = ok && add_num(sub, "undone", (double)d->welds_undone);
+    ok = ok && add_num(sub, "orders_changed", (double)d->weld_orders);
 
     ok = ok && add_num(o, "boundary_faces_missing", (double)d->boundary_faces_missing);
 

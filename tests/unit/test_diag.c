@@ -31,7 +31,7 @@ static sm_tetmesh *shell_of(const sm_mesh *m, double len, double weld)
             e->dir[3 * i + (size_t)k] = -m->v[3 * i + (size_t)k];
         e->len[i] = len;
     }
-    REQUIRE(sm_shell_build(m, e, &o, &tm, NULL, NULL, NULL) == SM_OK);
+    REQUIRE(sm_shell_build(m, e, &o, &tm, NULL, NULL, NULL, NULL) == SM_OK);
     sm_extrusion_destroy(e);
     return tm;
 }

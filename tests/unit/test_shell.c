@@ -143,7 +143,7 @@ static void test_build_octahedron(void)
     }
     REQUIRE(sm_shell_fix_inverted(m, &o, e, &st) == SM_OK);
     CHECK_EQ(st.shortened_vertices, 0);
-    REQUIRE(sm_shell_build(m, e, &o, &tm, NULL, &st, NULL) == SM_OK);
+    REQUIRE(sm_shell_build(m, e, &o, &tm, NULL, NULL, &st, NULL) == SM_OK);
     CHECK_EQ(tm->ntet, 3 * 2 * 8);
     CHECK_EQ(tm->np, 6 * 3);
     CHECK_EQ(tm->nsurf, 6);
@@ -169,7 +169,7 @@ static void test_build_octahedron(void)
     o.layers = 1;
     o.weld_tol = 1e-6;
     memset(&st, 0, sizeof st);
-    REQUIRE(sm_shell_build(m, e, &o, &tm, NULL, &st, NULL) == SM_OK);
+    REQUIRE(sm_shell_build(m, e, &o, &tm, NULL, NULL, &st, NULL) == SM_OK);
     CHECK_EQ(st.welded_points, 5);
     CHECK_EQ(tm->np, 7);
     /* each prism collapses to the tet (a, b, c, centre): 2 tets per prism dropped */
@@ -234,7 +234,7 @@ static void test_fix_inverted(void)
     }
     REQUIRE(sm_shell_fix_inverted(m, &o, e, &st) == SM_OK);
     CHECK(st.shortened_vertices > 0);
-    REQUIRE(sm_shell_build(m, e, &o, &tm, NULL, &st, NULL) == SM_OK);
+    REQUIRE(sm_shell_build(m, e, &o, &tm, NULL, NULL, &st, NULL) == SM_OK);
     for (size_t t = 0; t < tm->ntet; t++) {
         double d = sm_det3(tm->p + 3 * tm->tet[4 * t], tm->p + 3 * tm->tet[4 * t + 1],
                            tm->p + 3 * tm->tet[4 * t + 2], tm->p + 3 * tm->tet[4 * t + 3]);

@@ -404,7 +404,7 @@ static void test_validator_incremental(void)
             e->dir[3 * i + (size_t)k] = -s->v[3 * i + (size_t)k];
         e->len[i] = 0.3;
     }
-    REQUIRE(sm_shell_build(s, e, &o, &tm, NULL, NULL, NULL) == SM_OK);
+    REQUIRE(sm_shell_build(s, e, &o, &tm, NULL, NULL, NULL, NULL) == SM_OK);
     REQUIRE(sm_validator_create(&val) == SM_OK);
     bi = calloc(tm->np, 1);
     bf = calloc(tm->np, 1);
@@ -479,7 +479,7 @@ static void test_validator_oom(void)
             e->dir[3 * i + (size_t)k] = -s->v[3 * i + (size_t)k];
         e->len[i] = 0.5;
     }
-    REQUIRE(sm_shell_build(s, e, &o, &tm, NULL, NULL, NULL) == SM_OK);
+    REQUIRE(sm_shell_build(s, e, &o, &tm, NULL, NULL, NULL, NULL) == SM_OK);
     for (unsigned long n = 1; n < 400; n++) {
         sm_validator *val = NULL;
         sm_validate_result ri, rf;
