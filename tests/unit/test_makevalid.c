@@ -817,6 +817,27 @@ static void test_weld_orders_box_edges(void)
     sm_mesh_destroy(s);
 }
 
+/* The sphere with force: every trace runs to the centre, and the collapse's star group goes
+ * to one point. At N = 112 a few shortened traces end just outside the group; their tets
+ * inverted and the whole group failed (2.9 % of the tets below 1 degree). The group now takes
+ * the inner points of a tet it would invert and tries again: one inner point, a tet per
+ * triangle. */
+static void test_star_group_grows(void)
+{
+    sm_mesh *s = load("sphere.obj");
+    sm_result *res = run_method(s, SM_METHOD_FORCE, 112, 32);
+    CHECK_EQ(res->diag.valid, 1);
+    CHECK_EQ(check_invariant(res->surface, res->tets), 0);
+    CHECK_EQ(res->tets->np, res->surface->nv + 1);
+    CHECK_EQ(res->tets->ntet, res->surface->nt);
+    CHECK(res->diag.below_1_deg == 0);
+    CHECK(res->diag.below_5_deg == 0);
+    fprintf(stderr, "  sphere force, N = 112: %zu inner points, %zu tets, %.2f %% below 1 degree\n",
+            res->tets->np - res->surface->nv, res->tets->ntet, 100 * res->diag.below_1_deg);
+    sm_result_destroy(res);
+    sm_mesh_destroy(s);
+}
+
 /* The bunny with 20 zero-area caps (a corner of a triangle moved onto the opposite edge, as
  * CAD and scan exports leave them): the repair flips them into their neighbours instead of
  * removing them (which opened the surface: every distance-field method refused it, and
@@ -1004,6 +1025,7 @@ TEST_MAIN("makevalid", {"random_sphere", test_random_sphere},
           {"prism_orders_coplanar_top", test_prism_orders_coplanar_top},
           {"zero_area_caps", test_zero_area_caps},
           {"weld_orders_box_edges", test_weld_orders_box_edges},
+          {"star_group_grows", test_star_group_grows},
           {"relocate_force_one_layer", test_relocate_force_one_layer},
           {"collapse_converged_group", test_collapse_converged_group},
           {"flatten_thin_ends", test_flatten_thin_ends},
