@@ -60,9 +60,11 @@ static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const 
 }
 
 /* 1 if every tet of the prism in every layer is positive by the exact predicate and not
- * flat, and the input triangle keeps its tet (sm__prism_quality > 0, without the angles). */
+ * flat, and the input triangle keeps its tet (sm__prism_quality > 0, without the angles).
+ * With wlab (per label), only the tets with a label flagged there count: 1 if those are. */
 static int sm__prism_positive(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
-                              const uint32_t *label_point, size_t t, uint8_t ord)
+                              const uint32_t *label_point, const unsigned char *wlab, size_t t,
+                              uint8_t ord)
 {
     for (size_t l = 0; l < (size_t)o->layers; l++) {
         uint32_t tt[3][4];
@@ -71,6 +73,8 @@ static int sm__prism_positive(const sm_mesh *m, const sm_shell_opts *o, const do
             uint32_t p[4];
             int rep = 0;
             const double *x[4];
+            if (wlab && !(wlab[tt[i][0]] || wlab[tt[i][1]] || wlab[tt[i][2]] || wlab[tt[i][3]]))
+                continue;
             for (int k = 0; k < 4; k++) {
                 p[k] = label_point[tt[i][k]];
                 if (p[k] == UINT32_MAX)
@@ -326,6 +330,7 @@ sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const d
 {
     static const uint8_t perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
                                         {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+    const size_t nv = m->nv, L = (size_t)o->layers;
     sm__edges E;
     int have_edges = 0;
     size_t nchanged = 0;
@@ -338,8 +343,11 @@ sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const d
         double bestq = SM__WELD_ORDER_MIN;
         int was_pos[3];
         int changed_best = 0;
-        if (!(welded[tv[0]] || welded[tv[1]] || welded[tv[2]]) ||
-            sm__prism_positive(m, o, pts, label_point, t, ord[t]))
+        int any = 0;
+        for (size_t l = 1; l <= L && !any; l++)
+            any = welded[l * nv + tv[0]] || welded[l * nv + tv[1]] || welded[l * nv + tv[2]];
+        /* only where a tet with a welded point is not positive (the others are the repair's) */
+        if (!any || sm__prism_positive(m, o, pts, label_point, welded, t, ord[t]))
             continue;
         if (!have_edges) {
             st = sm__edges_build(m->t, m->nt, m->nv, &E);
@@ -350,7 +358,7 @@ sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const d
         for (int k = 0; k < 3; k++) {
             nb[k] = sm__across(&E, t, k);
             was_pos[k] = nb[k] < SM__NONMANIFOLD &&
-                    sm__prism_positive(m, o, pts, label_point, nb[k], ord[nb[k]]);
+                         sm__prism_positive(m, o, pts, label_point, NULL, nb[k], ord[nb[k]]);
         }
         {
             int twice = nb[0] == t || nb[1] == t || nb[2] == t;

@@ -429,7 +429,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
             order_out[t] = o->order ? o->order[t] : sm_shell_default_order(e, m->t + 3 * t);
         if (welded) {
             uint32_t *lp = sm_malloc_array(np, sizeof(uint32_t));
-            unsigned char *wv = sm_calloc_array(nv ? nv : 1, 1);
+            unsigned char *wv = sm_calloc_array(np ? np : 1, 1);
             size_t changed = 0;
             if (!lp || !wv) {
                 sm_free(lp);
@@ -439,8 +439,7 @@ sm_status sm_shell_build(const sm_mesh *m, const sm_extrusion *e, const sm_shell
             }
             for (size_t i = 0; i < np; i++) {
                 lp[i] = (uint32_t)rep[i];
-                if (i >= nv && rep[i] != sm__ident(e, o, nv, i / nv, i % nv))
-                    wv[i % nv] = 1;
+                wv[i] = i >= nv && rep[i] != sm__ident(e, o, nv, i / nv, i % nv);
             }
             status = sm_shell_weld_orders(m, o, pos, lp, wv, order_out, &changed);
             sm_free(lp);
