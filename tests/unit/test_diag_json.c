@@ -38,6 +38,8 @@ static void fill(sm_result *res)
     d->zero_extrusions = 4;
     d->welded_points = 44;
     d->dropped_tets = 167;
+    d->welds_undone = 3;
+    d->weld_orders = 21;
     d->boundary_faces_missing = 0;
     d->samples_inside = 123456;
     d->sample_spacing = 0.05;
@@ -113,6 +115,8 @@ static void every_key_with_values(void)
     sub = cJSON_GetObjectItemCaseSensitive(o, "weld");
     CHECK_EQ(num(sub, "merged_points"), 44);
     CHECK_EQ(num(sub, "dropped_tets"), 167);
+    CHECK_EQ(num(sub, "undone"), 3);
+    CHECK_EQ(num(sub, "orders_changed"), 21);
     sub = cJSON_GetObjectItemCaseSensitive(o, "sampling");
     CHECK_EQ(num(sub, "samples_inside"), 123456);
     CHECK_NEAR(num(sub, "error_bound"), 0.003, 0);
