@@ -357,8 +357,7 @@ sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const d
         }
         for (int k = 0; k < 3; k++) {
             nb[k] = sm__across(&E, t, k);
-            was_pos[k] = nb[k] < SM__NONMANIFOLD &&
-                         sm__prism_positive(m, o, pts, label_point, NULL, nb[k], ord[nb[k]]);
+            was_pos[k] = -1; /* not known yet: found when a candidate needs it */
         }
         {
             int twice = nb[0] == t || nb[1] == t || nb[2] == t;
@@ -390,9 +389,15 @@ sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const d
                 continue;
             qm = sm__prism_quality(m, o, pts, label_point, t, no, bestq);
             /* a neighbour that was not positive may stay so (its own turn comes) */
-            for (int k = 0; k < 3 && qm > bestq; k++)
-                if ((changed & (1 << k)) && was_pos[k])
+            for (int k = 0; k < 3 && qm > bestq; k++) {
+                if (!(changed & (1 << k)))
+                    continue;
+                if (was_pos[k] < 0)
+                    was_pos[k] = sm__prism_positive(m, o, pts, label_point, NULL, nb[k],
+                                                    ord[nb[k]]);
+                if (was_pos[k])
                     qm = fmin(qm, sm__prism_quality(m, o, pts, label_point, nb[k], nn[k], bestq));
+            }
             if (!(qm > bestq))
                 continue;
             bestq = qm;
