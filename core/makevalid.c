@@ -1066,6 +1066,7 @@ static size_t sm__cl_stars(sm__cl *c, size_t nv, double tol, const double *depth
         if (!cnt) {
             sm_free(u);
             sm_free(ord);
+            sm_free(G);
             return 0;
         }
         for (size_t i = 0; i < np; i++) {
