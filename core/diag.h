@@ -97,7 +97,8 @@ typedef struct sm_diag {
     double min_extrusion, mean_extrusion, max_extrusion;   /* mesh units */
     size_t zero_extrusions;
     size_t welded_points, dropped_tets, shortened_vertices;
-    size_t welds_undone;        /* welds the final shell's build gave back (a tet flat or inverted) */
+    size_t welds_undone;        /* welds the kept shell's build gave back (a tet flat or
+                                   inverted) */
     size_t weld_orders;         /* prism orders the final build changed so that its welds stay */
     size_t slope_limited;       /* lengths reduced by the slope limit */
     sm_method_stats method;

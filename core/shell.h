@@ -102,7 +102,8 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
  * neighbours across each changed edge take the matching swap, so the split stays
  * conforming); only prisms where a tet with a label flagged in welded ((layers + 1) nv
  * bytes: the label was welded) is not positive are looked at. Label l is at
- * pts[3 * label_point[l]] (labels of the build: the first nv are the surface). ord (nt bytes) is updated; *changed counts the prisms whose order changed. */
+ * pts[3 * label_point[l]] (labels of the build: the first nv are the surface). ord (nt
+ * bytes) is updated; *changed counts the prisms whose order changed. */
 sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
                                const uint32_t *label_point, const unsigned char *welded,
                                uint8_t *ord, size_t *changed);
