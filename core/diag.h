@@ -99,7 +99,7 @@ typedef struct sm_diag {
     size_t welded_points, dropped_tets, shortened_vertices;
     size_t welds_undone;        /* welds the kept shell's build gave back (a tet flat or
                                    inverted) */
-    size_t weld_orders;         /* prism orders the final build changed so that its welds stay */
+    size_t weld_orders;         /* prism orders that build changed so that its welds stay */
     size_t slope_limited;       /* lengths reduced by the slope limit */
     sm_method_stats method;
     /* pre-processing (core/preprocess.h) */
