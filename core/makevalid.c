@@ -1945,6 +1945,17 @@ static sm_status sm__resplit_checked(const sm_mesh *m, const sm_extrusion *e,
     return SM_OK;
 }
 
+/* The weld figures of a build (into sst, if given). */
+static void sm__weld_stats(sm_shell_stats *sst, const sm_shell_stats *b)
+{
+    if (!sst)
+        return;
+    sst->welded_points = b->welded_points;
+    sst->unwelded_points = b->unwelded_points;
+    sst->dropped_tets = b->dropped_tets;
+    sst->weld_orders = b->weld_orders;
+}
+
 sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell_opts *o,
                                int repair, const sm_progress *p, sm_tetmesh **out,
                                sm_shell_stats *sst, sm_makevalid_stats *vst, sm_report *r)
@@ -2044,13 +2055,9 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
         if (st != SM_OK)
             goto done;
         ob.order = bord; /* the orders this shell was split with */
-        if (sst && !have_good) {
-            /* the weld figures are those of the shell kept: the last valid one, else this */
-            sst->welded_points = tmp.welded_points;
-            sst->unwelded_points = tmp.unwelded_points;
-            sst->dropped_tets = tmp.dropped_tets;
-            sst->weld_orders = tmp.weld_orders;
-        }
+        /* the weld figures are those of the shell kept: the last valid one, else this */
+        if (!have_good)
+            sm__weld_stats(sst, &tmp);
         /* rounds after the first re-check only what changed (same labels, same slots) */
         st = sm__slots_build(m, e, &ob, tm, label_point, &S);
         if (st != SM_OK)
@@ -2148,12 +2155,7 @@ sm_status sm_shell_build_valid(const sm_mesh *m, sm_extrusion *e, const sm_shell
             tm = NULL;
             memcpy(best_lp, label_point, nl * sizeof(uint32_t));
             memcpy(best_ord, bord, m->nt);
-            if (sst) {
-                sst->welded_points = tmp.welded_points;
-                sst->unwelded_points = tmp.unwelded_points;
-                sst->dropped_tets = tmp.dropped_tets;
-                sst->weld_orders = tmp.weld_orders;
-            }
+            sm__weld_stats(sst, &tmp);
             st = sm__weld_groups(best_lp, nl, nv, best->np, &wgoff, &wglab, &wgcap);
             if (st == SM_OK && o->grow_min_deg > 0)
                 st = sm__vertex_quality(m, o, best, best_lp, NULL, qbest);

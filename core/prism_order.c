@@ -16,11 +16,14 @@
 
 static int sm__rank(uint8_t o, int k) { return (o >> (2 * k)) & 3; }
 
-/* Smallest dihedral angle over the prism's tets in every layer (degrees), -1 if a tet is not
- * positive or the input triangle loses its tet. Stops at the first tet at or below bound
- * (returning its angle, or -1): the callers reject such an order whatever the rest. */
-static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
-                                const uint32_t *label_point, size_t t, uint8_t ord, double bound)
+/* The prism's tets in every layer under order ord: -1 if a tet is not positive by the exact
+ * predicate (or flat), or the input triangle loses its tet; else, with angles, their smallest
+ * dihedral angle (degrees), stopping at the first tet at or below bound (returning its angle:
+ * the callers reject such an order whatever the rest), and without, 180. With wlab (per
+ * label), only the tets with a label flagged there are looked at. */
+static double sm__prism_eval(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
+                             const uint32_t *label_point, const unsigned char *wlab, size_t t,
+                             uint8_t ord, int angles, double bound)
 {
     double q = 180.0;
     for (size_t l = 0; l < (size_t)o->layers; l++) {
@@ -29,6 +32,8 @@ static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const 
         for (int i = 0; i < 3; i++) {
             uint32_t p[4];
             int rep = 0, unused = 0;
+            if (wlab && !(wlab[tt[i][0]] || wlab[tt[i][1]] || wlab[tt[i][2]] || wlab[tt[i][3]]))
+                continue;
             for (int k = 0; k < 4; k++) {
                 p[k] = label_point[tt[i][k]];
                 unused |= p[k] == UINT32_MAX;
@@ -50,6 +55,8 @@ static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const 
                 if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
                     sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
                     return -1;
+                if (!angles)
+                    continue;
                 q = fmin(q, sm_tet_min_dihedral(x[0], x[1], x[2], x[3]));
                 if (q <= bound)
                     return q;
@@ -59,43 +66,19 @@ static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const 
     return q;
 }
 
-/* 1 if every tet of the prism in every layer is positive by the exact predicate and not
- * flat, and the input triangle keeps its tet (sm__prism_quality > 0, without the angles).
- * With wlab (per label), only the tets with a label flagged there count: 1 if those are. */
+/* Smallest dihedral angle over the prism's tets, -1 if one is not positive (sm__prism_eval). */
+static double sm__prism_quality(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
+                                const uint32_t *label_point, size_t t, uint8_t ord, double bound)
+{
+    return sm__prism_eval(m, o, pts, label_point, NULL, t, ord, 1, bound);
+}
+
+/* 1 if the prism's tets (those with a label flagged in wlab, if given) are positive. */
 static int sm__prism_positive(const sm_mesh *m, const sm_shell_opts *o, const double *pts,
                               const uint32_t *label_point, const unsigned char *wlab, size_t t,
                               uint8_t ord)
 {
-    for (size_t l = 0; l < (size_t)o->layers; l++) {
-        uint32_t tt[3][4];
-        sm_shell_prism_tets_order(m, ord, t, l, tt);
-        for (int i = 0; i < 3; i++) {
-            uint32_t p[4];
-            int rep = 0;
-            const double *x[4];
-            if (wlab && !(wlab[tt[i][0]] || wlab[tt[i][1]] || wlab[tt[i][2]] || wlab[tt[i][3]]))
-                continue;
-            for (int k = 0; k < 4; k++) {
-                p[k] = label_point[tt[i][k]];
-                if (p[k] == UINT32_MAX)
-                    return 0;
-            }
-            for (int a = 0; a < 4; a++)
-                for (int b = a + 1; b < 4; b++)
-                    rep |= p[a] == p[b];
-            if (rep) {
-                if (l == 0 && i == 0)
-                    return 0;
-                continue;
-            }
-            for (int k = 0; k < 4; k++)
-                x[k] = pts + 3 * (size_t)p[k];
-            if (sm_orient3d(x[0], x[1], x[2], x[3]) <= 0 ||
-                sm_tet_flat_or_inverted(x[0], x[1], x[2], x[3]))
-                return 0;
-        }
-    }
-    return 1;
+    return sm__prism_eval(m, o, pts, label_point, wlab, t, ord, 0, 0.0) > 0;
 }
 
 /* ord with the ranks of global vertices a and b swapped, if they are adjacent ranks in
@@ -137,6 +120,42 @@ static size_t sm__across(const sm__edges *E, size_t t, int k)
     h1 = E->he[E->off[h]];
     h2 = E->he[E->off[h] + 1];
     return (h1 / 3 == t ? h2 : h1) / 3;
+}
+
+/* The 6 orders of a triangle's corners, as rank triples. */
+static const uint8_t sm__perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
+                                        {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+
+/* Prism t (neighbours nb across its edges, sm__across) going from ord[t] to order no: the
+ * neighbours across the edges whose diagonal changes take the matching swap (nn[k], changed
+ * bit k). Returns 0 where one cannot (a non-manifold edge, or the two corners not adjacent
+ * in the neighbour's order). */
+static int sm__order_neighbours(const sm_mesh *m, const uint8_t *ord, size_t t,
+                                const size_t nb[3], uint8_t no, uint8_t nn[3], int *changed)
+{
+    const uint32_t *tv = m->t + 3 * t;
+    *changed = 0;
+    for (int k = 0; k < 3; k++) {
+        int a = k, b = (k + 1) % 3;
+        int was = sm__rank(ord[t], a) < sm__rank(ord[t], b);
+        int now = sm__rank(no, a) < sm__rank(no, b);
+        nn[k] = 0;
+        if (was == now || nb[k] == SM__NO_NEIGHBOUR)
+            continue;
+        if (nb[k] == SM__NONMANIFOLD || !sm__swapped(m, nb[k], ord[nb[k]], tv[a], tv[b], &nn[k]))
+            return 0;
+        *changed |= 1 << k;
+    }
+    return 1;
+}
+
+/* A neighbour across two edges, or the prism itself: such a prism is left alone. */
+static int sm__neighbour_twice(const size_t nb[3], size_t t)
+{
+    int twice = nb[0] == t || nb[1] == t || nb[2] == t;
+    for (int k = 0; k < 3; k++)
+        twice |= nb[k] < SM__NONMANIFOLD && nb[k] == nb[(k + 1) % 3];
+    return twice;
 }
 
 /* Prism t and its neighbours across its manifold edges try again in the next sweep (dirty);
@@ -228,9 +247,6 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
         memcpy(was_dirty, dirty, m->nt);
         memset(dirty, 0, m->nt);
         for (size_t t = 0; t < m->nt; t++) {
-            static const uint8_t perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
-                                                {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
-            const uint32_t *tv = m->t + 3 * t;
             size_t nb[3];
             uint8_t bestn[3] = {0, 0, 0}, besto = ord[t];
             double bestq, base;
@@ -243,35 +259,16 @@ sm_status sm_shell_improve_order(const sm_mesh *m, const sm_shell_opts *o, const
                 if (nb[k] < SM__NONMANIFOLD)
                     base = fmin(base, q[nb[k]]);
             }
-            {
-                /* a neighbour across two edges, or the prism itself: left alone */
-                int twice = nb[0] == t || nb[1] == t || nb[2] == t;
-                for (int k = 0; k < 3; k++)
-                    twice |= nb[k] < SM__NONMANIFOLD && nb[k] == nb[(k + 1) % 3];
-                if (twice)
-                    continue;
-            }
+            if (sm__neighbour_twice(nb, t))
+                continue;
             bestq = base;
             for (int pi = 0; pi < 6; pi++) {
-                uint8_t no = (uint8_t)(perms[pi][0] | perms[pi][1] << 2 | perms[pi][2] << 4);
+                uint8_t no = (uint8_t)(sm__perms[pi][0] | sm__perms[pi][1] << 2 |
+                                       sm__perms[pi][2] << 4);
                 uint8_t nn[3];
-                int ok = 1, changed = 0;
+                int changed;
                 double qt, qm;
-                if (no == ord[t])
-                    continue;
-                for (int k = 0; k < 3 && ok; k++) {
-                    int a = k, b = (k + 1) % 3;
-                    int was = sm__rank(ord[t], a) < sm__rank(ord[t], b);
-                    int now = sm__rank(no, a) < sm__rank(no, b);
-                    nn[k] = 0;
-                    if (was == now || nb[k] == SM__NO_NEIGHBOUR)
-                        continue;
-                    if (nb[k] == SM__NONMANIFOLD ||
-                        !sm__swapped(m, nb[k], ord[nb[k]], tv[a], tv[b], &nn[k]))
-                        ok = 0;
-                    changed |= 1 << k;
-                }
-                if (!ok)
+                if (no == ord[t] || !sm__order_neighbours(m, ord, t, nb, no, nn, &changed))
                     continue;
                 qt = sm__prism_quality(m, o, tm->p, label_point, t, no, bestq + 1e-9);
                 if (!(qt > bestq + 1e-9))
@@ -328,8 +325,6 @@ sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const d
                                const uint32_t *label_point, const unsigned char *welded,
                                uint8_t *ord, size_t *changed_out)
 {
-    static const uint8_t perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
-                                        {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
     const size_t nv = m->nv, L = (size_t)o->layers;
     sm__edges E;
     int have_edges = 0;
@@ -359,33 +354,15 @@ sm_status sm_shell_weld_orders(const sm_mesh *m, const sm_shell_opts *o, const d
             nb[k] = sm__across(&E, t, k);
             was_pos[k] = -1; /* not known yet: found when a candidate needs it */
         }
-        {
-            int twice = nb[0] == t || nb[1] == t || nb[2] == t;
-            for (int k = 0; k < 3; k++)
-                twice |= nb[k] < SM__NONMANIFOLD && nb[k] == nb[(k + 1) % 3];
-            if (twice)
-                continue;
-        }
+        if (sm__neighbour_twice(nb, t))
+            continue;
         for (int pi = 0; pi < 6; pi++) {
-            uint8_t no = (uint8_t)(perms[pi][0] | perms[pi][1] << 2 | perms[pi][2] << 4);
+            uint8_t no = (uint8_t)(sm__perms[pi][0] | sm__perms[pi][1] << 2 |
+                                   sm__perms[pi][2] << 4);
             uint8_t nn[3];
-            int ok = 1, changed = 0;
+            int changed;
             double qm;
-            if (no == ord[t])
-                continue;
-            for (int k = 0; k < 3 && ok; k++) {
-                int a = k, b = (k + 1) % 3;
-                int was = sm__rank(ord[t], a) < sm__rank(ord[t], b);
-                int now = sm__rank(no, a) < sm__rank(no, b);
-                nn[k] = 0;
-                if (was == now || nb[k] == SM__NO_NEIGHBOUR)
-                    continue;
-                if (nb[k] == SM__NONMANIFOLD ||
-                    !sm__swapped(m, nb[k], ord[nb[k]], tv[a], tv[b], &nn[k]))
-                    ok = 0;
-                changed |= 1 << k;
-            }
-            if (!ok)
+            if (no == ord[t] || !sm__order_neighbours(m, ord, t, nb, no, nn, &changed))
                 continue;
             qm = sm__prism_quality(m, o, pts, label_point, t, no, bestq);
             /* a neighbour that was not positive may stay so (its own turn comes) */
